@@ -1,0 +1,39 @@
+"""The package's exception hierarchy: one root, :class:`PspError`.
+
+Every error raised on purpose by psp-opt derives from :class:`PspError`, so a
+script can ``except PspError`` and the CLI can turn any of them into a one-line
+message with exit code 2.
+"""
+
+from __future__ import annotations
+
+
+class PspError(Exception):
+    """Root of all psp-opt errors."""
+
+
+class InvalidParameterError(PspError, ValueError):
+    """A parameter or input value is out of its domain (NaN, negative, wrong shape...)."""
+
+
+class TerrainError(PspError):
+    """A terrain description is malformed, or a query falls on no block."""
+
+
+class InfeasiblePlanError(PspError):
+    """A plan cannot satisfy one of its constraints.
+
+    Attributes:
+        constraint: short name of the violated constraint (e.g. ``"orbit_intersection"``).
+        step: index of the step where it failed, or ``None``.
+    """
+
+    def __init__(self, message: str, *, constraint: str, step: int | None = None):
+        where = f" at step {step}" if step is not None else ""
+        super().__init__(f"infeasible plan ({constraint}{where}): {message}")
+        self.constraint = constraint
+        self.step = step
+
+
+class FileFormatError(PspError):
+    """A file (terrain, keyframes, plan, policy) is missing or malformed."""

@@ -1,0 +1,31 @@
+"""The prismatic inverted pendulum with a flywheel (paper Section II) and its manifolds."""
+
+from psp_opt.model.manifold import (
+    lateral_sigma,
+    orbital_energy,
+    sigma_apex,
+    sigma_general,
+)
+from psp_opt.model.pendulum import (
+    CoMSurface,
+    PendulumState1D,
+    moment_balance_residual,
+    pendulum_acceleration,
+    point_foot_yaw_torque,
+    propagate_1d,
+    time_to_position,
+)
+
+__all__ = [
+    "CoMSurface",
+    "PendulumState1D",
+    "lateral_sigma",
+    "moment_balance_residual",
+    "orbital_energy",
+    "pendulum_acceleration",
+    "point_foot_yaw_torque",
+    "propagate_1d",
+    "sigma_apex",
+    "sigma_general",
+    "time_to_position",
+]

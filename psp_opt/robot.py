@@ -1,0 +1,110 @@
+"""The one robot description used by default everywhere.
+
+The planner, the robust controller, the optimiser and the Drake model
+(``models/psp_biped/psp_biped.urdf``, generated from these numbers by
+``psp_opt.sim.biped_model``) all read this description, so a plan made with the
+defaults is executable by the default simulated robot.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from psp_opt.errors import InvalidParameterError
+from psp_opt.validation import finite, positive
+
+GRAVITY_MPS2 = 9.81
+"""Gravitational acceleration used throughout (m/s^2), along -z of the world frame."""
+
+
+@dataclass(frozen=True)
+class RobotDescription:
+    """Physical limits of the point-foot biped with a flywheel.
+
+    Attributes:
+        mass_kg: total mass (kg), lumped at the CoM by the pendulum model.
+        apex_height_m: nominal CoM height above the stance foot at apex (m); sets
+            the nominal phase-space asymptotic slope omega = sqrt(g / h).
+        leg_length_min_m, leg_length_max_m: range of the distance from a foot in
+            contact to the CoM (m).
+        friction_coefficient: Coulomb friction mu of every contact (1 = 45 degree cone).
+        flywheel_torque_max_nm: bound on each component of the flywheel moment (N m).
+        step_length_max_m: largest horizontal distance between consecutive footholds (m).
+        step_width_min_m, step_width_max_m: range of the lateral distance between
+            consecutive footholds, measured across the heading (m).
+        hip_width_m: lateral distance between the two hip joints (m).
+        min_swing_time_s: shortest time a swing foot may be in the air (s).
+        gravity_mps2: gravitational acceleration (m/s^2).
+    """
+
+    mass_kg: float = 30.0
+    apex_height_m: float = 1.0
+    leg_length_min_m: float = 0.55
+    leg_length_max_m: float = 1.3
+    friction_coefficient: float = 1.0
+    flywheel_torque_max_nm: float = 30.0
+    step_length_max_m: float = 0.7
+    step_width_min_m: float = 0.05
+    step_width_max_m: float = 0.5
+    hip_width_m: float = 0.2
+    min_swing_time_s: float = 0.2
+    gravity_mps2: float = GRAVITY_MPS2
+
+    def __post_init__(self) -> None:
+        for name in (
+            "mass_kg",
+            "apex_height_m",
+            "leg_length_min_m",
+            "leg_length_max_m",
+            "friction_coefficient",
+            "flywheel_torque_max_nm",
+            "step_length_max_m",
+            "step_width_max_m",
+            "hip_width_m",
+            "min_swing_time_s",
+            "gravity_mps2",
+        ):
+            positive(name, getattr(self, name))
+        finite("step_width_min_m", self.step_width_min_m)
+        if self.leg_length_min_m >= self.leg_length_max_m:
+            raise InvalidParameterError(
+                f"leg_length_min_m ({self.leg_length_min_m}) must be < "
+                f"leg_length_max_m ({self.leg_length_max_m})"
+            )
+        if not self.leg_length_min_m < self.apex_height_m < self.leg_length_max_m:
+            raise InvalidParameterError(
+                f"apex_height_m ({self.apex_height_m}) must lie inside the leg-length range "
+                f"({self.leg_length_min_m}, {self.leg_length_max_m})"
+            )
+        if not 0.0 <= self.step_width_min_m < self.step_width_max_m:
+            raise InvalidParameterError(
+                f"need 0 <= step_width_min_m ({self.step_width_min_m}) < "
+                f"step_width_max_m ({self.step_width_max_m})"
+            )
+
+    @property
+    def omega_nominal(self) -> float:
+        """Nominal phase-space asymptotic slope sqrt(g / apex_height) (1/s)."""
+        return math.sqrt(self.gravity_mps2 / self.apex_height_m)
+
+    @property
+    def weight_n(self) -> float:
+        """m g (N)."""
+        return self.mass_kg * self.gravity_mps2
+
+    def limits_dict(self) -> dict[str, float]:
+        """The ``limits`` block of the psp-plan/1 format."""
+        return {
+            "leg_length_min": self.leg_length_min_m,
+            "leg_length_max": self.leg_length_max_m,
+            "friction_coefficient": self.friction_coefficient,
+            "flywheel_torque_max": self.flywheel_torque_max_nm,
+            "step_length_max": self.step_length_max_m,
+            "step_width_min": self.step_width_min_m,
+            "step_width_max": self.step_width_max_m,
+        }
+
+
+DEFAULT_ROBOT = RobotDescription()
+"""The description used when none is given."""

@@ -1,0 +1,234 @@
+"""Terrain made of blocks with planar (level or tilted) top faces.
+
+A :class:`Block` is described by the four corners of its top face in the world
+frame (counter-clockwise seen from above); the face is a convex planar
+quadrilateral. The solid block extends from its top face down to ``bottom_z_m``.
+A :class:`Terrain` is a list of blocks with height and normal queries.
+"""
+
+from __future__ import annotations
+
+import json
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from psp_opt.errors import FileFormatError, TerrainError
+from psp_opt.validation import finite_array
+
+PLANARITY_TOL_M = 1e-6
+
+
+@dataclass(frozen=True)
+class Block:
+    """One block. ``corners_W``: (4, 3) top-face corners (m), counter-clockwise from above."""
+
+    corners_W: np.ndarray
+    bottom_z_m: float = -1.0
+
+    def __post_init__(self) -> None:
+        c = finite_array("block corners", self.corners_W, (4, 3)).copy()
+        c.setflags(write=False)
+        object.__setattr__(self, "corners_W", c)
+        xy = c[:, :2]
+        cross = [
+            np.cross(xy[(i + 1) % 4] - xy[i], xy[(i + 2) % 4] - xy[(i + 1) % 4]) for i in range(4)
+        ]
+        if not all(z > 1e-12 for z in cross):
+            raise TerrainError(
+                f"block top face must be convex and counter-clockwise seen from above, "
+                f"got corners {c.tolist()}"
+            )
+        n = self._plane_normal(c)
+        d = float(n @ c[0])
+        off = np.abs(c @ n - d)
+        if off.max() > PLANARITY_TOL_M:
+            raise TerrainError(f"block top face is not planar (off by {off.max():.3g} m): {c.tolist()}")
+        if self.bottom_z_m >= c[:, 2].min():
+            raise TerrainError(
+                f"block bottom {self.bottom_z_m} m is not below its top face {c[:, 2].min()} m"
+            )
+
+    @staticmethod
+    def _plane_normal(c: np.ndarray) -> np.ndarray:
+        n = np.cross(c[2] - c[0], c[3] - c[1])
+        return n / np.linalg.norm(n)
+
+    @property
+    def normal_W(self) -> np.ndarray:
+        """Unit upward normal of the top face (3,)."""
+        return self._plane_normal(self.corners_W)
+
+    @property
+    def plane(self) -> tuple[float, float, float]:
+        """Top-face plane as ``(a, b, c)`` with ``z = a x + b y + c``."""
+        n = self.normal_W
+        a, b = -n[0] / n[2], -n[1] / n[2]
+        c0 = self.corners_W[0]
+        return float(a), float(b), float(c0[2] - a * c0[0] - b * c0[1])
+
+    def height_at(self, x: float, y: float) -> float:
+        """Top-face height (m) at horizontal position (x, y) (on the face's plane)."""
+        a, b, c = self.plane
+        return a * x + b * y + c
+
+    def signed_margin(self, x: float, y: float) -> float:
+        """Horizontal distance (m) from (x, y) to the face's boundary: > 0 inside, < 0 outside."""
+        xy = self.corners_W[:, :2]
+        p = np.array([x, y])
+        dists = []
+        for i in range(4):
+            e = xy[(i + 1) % 4] - xy[i]
+            nrm = np.array([-e[1], e[0]]) / np.linalg.norm(e)  # inward for CCW
+            dists.append(float(nrm @ (p - xy[i])))
+        return min(dists)
+
+    def contains(self, x: float, y: float, margin_m: float = 0.0) -> bool:
+        """True if (x, y) lies on the top face at least ``margin_m`` (m) from its edges."""
+        return self.signed_margin(x, y) >= margin_m - 1e-12
+
+    def to_dict(self) -> dict:
+        """``{"corners": [[x, y, z] x 4], "bottom_z": z}``."""
+        return {"corners": self.corners_W.tolist(), "bottom_z": self.bottom_z_m}
+
+    @staticmethod
+    def from_dict(d: dict) -> Block:
+        """Inverse of :meth:`to_dict` (``bottom_z`` optional)."""
+        if not isinstance(d, dict) or "corners" not in d:
+            raise FileFormatError(f"a block needs a 'corners' list, got {d!r}")
+        corners = np.asarray(d["corners"], dtype=float) if _is_numeric(d["corners"]) else None
+        if corners is None or corners.shape != (4, 3):
+            raise FileFormatError(f"block 'corners' must be 4 [x, y, z] triples, got {d['corners']!r}")
+        bottom = d.get("bottom_z", float(np.min(corners[:, 2])) - 1.0)
+        return Block(corners, float(bottom))
+
+
+def _is_numeric(value) -> bool:
+    try:
+        np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def box_block(center_xy, length_m: float, width_m: float, height_m: float,
+              yaw_rad: float = 0.0, pitch_slope: float = 0.0, bottom_z_m: float | None = None) -> Block:
+    """A rectangular block centred at ``center_xy`` (m), long axis along ``yaw_rad``.
+
+    ``height_m`` is the top-face height at the centre; ``pitch_slope`` tilts the face
+    so that it rises by ``pitch_slope`` metres per metre along the long axis.
+    """
+    cx, cy = (float(v) for v in center_xy)
+    e = np.array([np.cos(yaw_rad), np.sin(yaw_rad)])
+    n = np.array([-e[1], e[0]])
+    corners = []
+    for s, l in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
+        xy = np.array([cx, cy]) + s * 0.5 * length_m * e + l * 0.5 * width_m * n
+        corners.append([xy[0], xy[1], height_m + pitch_slope * s * 0.5 * length_m])
+    corners = np.array(corners)
+    if bottom_z_m is None:
+        bottom_z_m = float(corners[:, 2].min()) - 1.0
+    return Block(corners, bottom_z_m)
+
+
+@dataclass(frozen=True)
+class Terrain:
+    """A set of blocks.
+
+    Attributes:
+        blocks: the blocks.
+        kind: generator name (``"flat"``, ``"stairs"``, ...) or ``"file"``.
+        seed: generator seed, or ``None``.
+        path_W: (K, 3) optional nominal path hints ``(x, y, heading)`` for each block, used by
+            the heuristic foothold rules (one foothold per block along the path).
+    """
+
+    blocks: tuple[Block, ...]
+    kind: str = "custom"
+    seed: int | None = None
+    path_W: np.ndarray | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        if len(self.blocks) == 0:
+            raise TerrainError("a terrain needs at least one block")
+
+    def block_index_at(self, x: float, y: float, margin_m: float = 0.0) -> int | None:
+        """Index of the highest block whose top face contains (x, y), or ``None``."""
+        best, best_z = None, -np.inf
+        for i, b in enumerate(self.blocks):
+            if b.contains(x, y, margin_m):
+                z = b.height_at(x, y)
+                if z > best_z:
+                    best, best_z = i, z
+        return best
+
+    def block_at(self, x: float, y: float) -> Block:
+        """The block under (x, y); raises :class:`TerrainError` if there is none."""
+        i = self.block_index_at(x, y)
+        if i is None:
+            raise TerrainError(f"no block under the point ({x:.4f}, {y:.4f}) m")
+        return self.blocks[i]
+
+    def height_at(self, x: float, y: float) -> float:
+        """Terrain height (m) at (x, y); raises :class:`TerrainError` off the terrain."""
+        return self.block_at(x, y).height_at(x, y)
+
+    def normal_at(self, x: float, y: float) -> np.ndarray:
+        """Upward unit surface normal (3,) at (x, y)."""
+        return self.block_at(x, y).normal_W
+
+    def height_profile(self, x, y) -> np.ndarray:
+        """Heights (m) along arrays of points, NaN where there is no block."""
+        out = np.full(np.shape(x), np.nan)
+        for idx in np.ndindex(np.shape(x)):
+            i = self.block_index_at(float(np.asarray(x)[idx]), float(np.asarray(y)[idx]))
+            if i is not None:
+                out[idx] = self.blocks[i].height_at(float(np.asarray(x)[idx]), float(np.asarray(y)[idx]))
+        return out
+
+    def to_dict(self) -> dict:
+        """The ``terrain`` block of psp-plan/1."""
+        d = {"kind": self.kind, "seed": self.seed, "blocks": [b.to_dict() for b in self.blocks]}
+        if self.path_W is not None:
+            d["path"] = np.asarray(self.path_W).tolist()
+        return d
+
+    @staticmethod
+    def from_dict(d: dict, kind: str | None = None) -> Terrain:
+        """Build a terrain from a dict with a ``blocks`` list (and optional ``path``)."""
+        if not isinstance(d, dict) or not isinstance(d.get("blocks"), list):
+            raise FileFormatError("a terrain needs a 'blocks' list")
+        blocks = tuple(Block.from_dict(b) for b in d["blocks"])
+        path = d.get("path")
+        if path is not None:
+            path = np.asarray(path, dtype=float)
+            if path.ndim != 2 or path.shape[1] != 3:
+                raise FileFormatError(f"terrain 'path' must be rows of [x, y, heading], got shape {path.shape}")
+        seed = d.get("seed")
+        return Terrain(blocks, kind or str(d.get("kind", "file")), seed if isinstance(seed, int) else None, path)
+
+
+def load_terrain(path: str | Path) -> Terrain:
+    """Read a terrain from a TOML or JSON file holding a list of blocks.
+
+    TOML::
+
+        [[blocks]]
+        corners = [[0, -0.5, 0], [0.4, -0.5, 0], [0.4, 0.5, 0], [0, 0.5, 0]]
+
+    JSON: ``{"blocks": [{"corners": [...]}, ...]}``. An optional ``path`` gives
+    ``[x, y, heading]`` per block for the foothold rules (default: block centres).
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise FileFormatError(f"terrain file not found: {p}")
+    text = p.read_text()
+    try:
+        data = tomllib.loads(text) if p.suffix.lower() == ".toml" else json.loads(text)
+    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
+        raise FileFormatError(f"terrain file {p} is malformed: {exc}") from exc
+    if isinstance(data, dict) and isinstance(data.get("terrain"), dict):
+        data = data["terrain"]
+    return Terrain.from_dict(data, kind="file")

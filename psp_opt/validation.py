@@ -1,0 +1,49 @@
+"""Small checks shared by the constructors of parameter types."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from psp_opt.errors import InvalidParameterError
+
+
+def finite(name: str, value: float) -> float:
+    """Return ``float(value)`` or raise if it is NaN or infinite."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"{name} must be a number, got {value!r}") from exc
+    if not math.isfinite(v):
+        raise InvalidParameterError(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def positive(name: str, value: float) -> float:
+    """Return ``float(value)`` or raise if it is not a finite number > 0."""
+    v = finite(name, value)
+    if v <= 0.0:
+        raise InvalidParameterError(f"{name} must be > 0, got {value!r}")
+    return v
+
+
+def non_negative(name: str, value: float) -> float:
+    """Return ``float(value)`` or raise if it is not a finite number >= 0."""
+    v = finite(name, value)
+    if v < 0.0:
+        raise InvalidParameterError(f"{name} must be >= 0, got {value!r}")
+    return v
+
+
+def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.ndarray:
+    """Return ``value`` as a float array, checking finiteness and (optionally) shape."""
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"{name} must be numeric, got {value!r}") from exc
+    if shape is not None and arr.shape != shape:
+        raise InvalidParameterError(f"{name} must have shape {shape}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidParameterError(f"{name} must be finite, got {value!r}")
+    return arr
