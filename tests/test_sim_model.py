@@ -1,0 +1,50 @@
+"""The generated biped URDF: checked-in file is current, Drake loads it, mass and limits match."""
+
+import numpy as np
+import pytest
+
+from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
+from psp_opt.sim.biped_model import URDF_PATH, biped_urdf
+
+pydrake = pytest.importorskip("pydrake")
+
+
+def test_checked_in_urdf_equals_generated():
+    assert URDF_PATH.read_text() == biped_urdf(DEFAULT_ROBOT)
+
+
+def _load(text=None):
+    from pydrake.all import MultibodyPlant, Parser
+
+    plant = MultibodyPlant(1e-3)
+    parser = Parser(plant)
+    if text is None:
+        parser.AddModels(str(URDF_PATH))
+    else:
+        parser.AddModelsFromString(text, "urdf")
+    plant.Finalize()
+    return plant
+
+
+def test_drake_loads_urdf_with_robot_mass_and_limits():
+    plant = _load()
+    ctx = plant.CreateDefaultContext()
+    assert plant.CalcTotalMass(ctx) == pytest.approx(DEFAULT_ROBOT.mass_kg, abs=1e-9)
+    assert plant.num_velocities() == 6 + 2 * 3 + 2
+    assert plant.num_actuators() == 8
+    leg = plant.GetJointByName("left_leg_length")
+    assert leg.position_lower_limits()[0] == pytest.approx(DEFAULT_ROBOT.leg_length_min_m)
+    assert leg.position_upper_limits()[0] == pytest.approx(DEFAULT_ROBOT.leg_length_max_m)
+    wheel = plant.GetJointActuatorByName("pitch_wheel_motor")
+    assert wheel.effort_limit() == pytest.approx(DEFAULT_ROBOT.flywheel_torque_max_nm)
+    # Leg joint position is the hip-to-foot distance.
+    leg.set_translation(ctx, 0.9)
+    X_WS = plant.EvalBodyPoseInWorld(ctx, plant.GetBodyByName("left_shin"))
+    X_WH = plant.EvalBodyPoseInWorld(ctx, plant.GetBodyByName("left_hip"))
+    assert np.linalg.norm(X_WS.translation() - X_WH.translation()) == pytest.approx(0.9)
+
+
+def test_other_robot_mass_is_respected():
+    robot = RobotDescription(mass_kg=45.0)
+    plant = _load(biped_urdf(robot))
+    assert plant.CalcTotalMass(plant.CreateDefaultContext()) == pytest.approx(45.0)
