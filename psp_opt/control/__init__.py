@@ -1,0 +1,47 @@
+"""Robust recovery control of paper Section IV: DP policies, boundary layer, bundles.
+
+Modules: :mod:`~psp_opt.control.dp` (Eq. 13 on a grid, exact stage transitions),
+:mod:`~psp_opt.control.policy` (tables, lookup, ``.npz`` files),
+:mod:`~psp_opt.control.boundary_layer` (Eq. 14), :mod:`~psp_opt.control.closed_loop_1d`
+(reduced-order closed loop of one step), :mod:`~psp_opt.control.bundles` (B, R and the
+Theorem's estimate), :mod:`~psp_opt.control.steps` (policies for a list of steps).
+"""
+
+from psp_opt.control.boundary_layer import BoundaryLayerController, boundary_layer_control
+from psp_opt.control.bundles import BundleResult, compute_bundles, sigma0_max
+from psp_opt.control.closed_loop_1d import ClosedLoopResult, simulate_closed_loop
+from psp_opt.control.dp import (
+    DPParameters,
+    DPTables,
+    scaled_to_robot,
+    solve_dp_reference,
+    solve_dp_tables,
+    stage_cost,
+    stage_transition,
+    table_one_parameters,
+    terminal_cost,
+)
+from psp_opt.control.policy import POLICY_FORMAT, Policy, build_policy, load_policy
+
+__all__ = [
+    "POLICY_FORMAT",
+    "BoundaryLayerController",
+    "BundleResult",
+    "ClosedLoopResult",
+    "DPParameters",
+    "DPTables",
+    "Policy",
+    "boundary_layer_control",
+    "build_policy",
+    "compute_bundles",
+    "load_policy",
+    "scaled_to_robot",
+    "sigma0_max",
+    "simulate_closed_loop",
+    "solve_dp_reference",
+    "solve_dp_tables",
+    "stage_cost",
+    "stage_transition",
+    "table_one_parameters",
+    "terminal_cost",
+]
