@@ -45,7 +45,9 @@ class Block:
         d = float(n @ c[0])
         off = np.abs(c @ n - d)
         if off.max() > PLANARITY_TOL_M:
-            raise TerrainError(f"block top face is not planar (off by {off.max():.3g} m): {c.tolist()}")
+            raise TerrainError(
+                f"block top face is not planar (off by {off.max():.3g} m): {c.tolist()}"
+            )
         if self.bottom_z_m >= c[:, 2].min():
             raise TerrainError(
                 f"block bottom {self.bottom_z_m} m is not below its top face {c[:, 2].min()} m"
@@ -100,7 +102,9 @@ class Block:
             raise FileFormatError(f"a block needs a 'corners' list, got {d!r}")
         corners = np.asarray(d["corners"], dtype=float) if _is_numeric(d["corners"]) else None
         if corners is None or corners.shape != (4, 3):
-            raise FileFormatError(f"block 'corners' must be 4 [x, y, z] triples, got {d['corners']!r}")
+            raise FileFormatError(
+                f"block 'corners' must be 4 [x, y, z] triples, got {d['corners']!r}"
+            )
         bottom = d.get("bottom_z", float(np.min(corners[:, 2])) - 1.0)
         return Block(corners, float(bottom))
 
@@ -113,8 +117,15 @@ def _is_numeric(value) -> bool:
     return True
 
 
-def box_block(center_xy, length_m: float, width_m: float, height_m: float,
-              yaw_rad: float = 0.0, pitch_slope: float = 0.0, bottom_z_m: float | None = None) -> Block:
+def box_block(
+    center_xy,
+    length_m: float,
+    width_m: float,
+    height_m: float,
+    yaw_rad: float = 0.0,
+    pitch_slope: float = 0.0,
+    bottom_z_m: float | None = None,
+) -> Block:
     """A rectangular block centred at ``center_xy`` (m), long axis along ``yaw_rad``.
 
     ``height_m`` is the top-face height at the centre; ``pitch_slope`` tilts the face
@@ -185,7 +196,9 @@ class Terrain:
         for idx in np.ndindex(np.shape(x)):
             i = self.block_index_at(float(np.asarray(x)[idx]), float(np.asarray(y)[idx]))
             if i is not None:
-                out[idx] = self.blocks[i].height_at(float(np.asarray(x)[idx]), float(np.asarray(y)[idx]))
+                out[idx] = self.blocks[i].height_at(
+                    float(np.asarray(x)[idx]), float(np.asarray(y)[idx])
+                )
         return out
 
     def to_dict(self) -> dict:
@@ -205,9 +218,16 @@ class Terrain:
         if path is not None:
             path = np.asarray(path, dtype=float)
             if path.ndim != 2 or path.shape[1] != 3:
-                raise FileFormatError(f"terrain 'path' must be rows of [x, y, heading], got shape {path.shape}")
+                raise FileFormatError(
+                    f"terrain 'path' must be rows of [x, y, heading], got shape {path.shape}"
+                )
         seed = d.get("seed")
-        return Terrain(blocks, kind or str(d.get("kind", "file")), seed if isinstance(seed, int) else None, path)
+        return Terrain(
+            blocks,
+            kind or str(d.get("kind", "file")),
+            seed if isinstance(seed, int) else None,
+            path,
+        )
 
 
 def load_terrain(path: str | Path) -> Terrain:

@@ -1,0 +1,63 @@
+"""A single-support arc: the closed-form motion of one step of the pendulum (Eqs. 8-10)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from psp_opt.model.pendulum import CoMSurface
+
+
+@dataclass(frozen=True)
+class SingleSupportArc:
+    """Unforced PIPM motion over one stance foot, in the world frame.
+
+    Attributes:
+        t0_s: global time of the arc's initial state (s).
+        p0_W: initial CoM position (3,) (m), on ``surface``.
+        v0_W: initial CoM velocity (3,) (m/s), tangent to ``surface``.
+        foot_W: stance foot (3,) (m).
+        surface: the step's CoM surface.
+        omega: sqrt(g / h) (1/s), h the surface height above the foot.
+    """
+
+    t0_s: float
+    p0_W: np.ndarray
+    v0_W: np.ndarray
+    foot_W: np.ndarray
+    surface: CoMSurface
+    omega: float
+
+    def coefficients(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(A, B)`` (2,) each with ``p_xy - foot_xy = A e^{w t} + B e^{-w t}`` (m)."""
+        d = self.p0_W[:2] - self.foot_W[:2]
+        vw = self.v0_W[:2] / self.omega
+        return 0.5 * (d + vw), 0.5 * (d - vw)
+
+    def state(self, t_local) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Position, velocity, acceleration (each (N, 3)) at local times ``t_local`` (N,) (s)."""
+        t = np.atleast_1d(np.asarray(t_local, dtype=float))
+        w = self.omega
+        d = self.p0_W[:2] - self.foot_W[:2]
+        ch = np.cosh(w * t)[:, None]
+        sh = np.sinh(w * t)[:, None]
+        rel = d * ch + self.v0_W[:2] / w * sh
+        vel = w * d * sh + self.v0_W[:2] * ch
+        acc = w * w * rel
+        a, b = self.surface.a, self.surface.b
+        p = np.empty((t.size, 3))
+        v = np.empty((t.size, 3))
+        acc3 = np.empty((t.size, 3))
+        p[:, :2] = rel + self.foot_W[:2]
+        p[:, 2] = self.surface.height(p[:, 0], p[:, 1])
+        v[:, :2] = vel
+        v[:, 2] = a * vel[:, 0] + b * vel[:, 1]
+        acc3[:, :2] = acc
+        acc3[:, 2] = a * acc[:, 0] + b * acc[:, 1]
+        return p, v, acc3
+
+    def state_at(self, t_local: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Single-time version of :meth:`state`: three (3,) arrays."""
+        p, v, a = self.state([t_local])
+        return p[0], v[0], a[0]

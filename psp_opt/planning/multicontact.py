@@ -1,0 +1,98 @@
+"""Multi-contact (dual-support) phases around step transitions (paper Remark 2).
+
+The CoM follows a fifth-order polynomial that matches position, velocity and
+acceleration of the single-support arcs at both ends, so the CoM acceleration —
+and with it the total contact force — is continuous. The total force
+``F = m (p'' + g e_z)`` is split between the trailing foot ``p1`` and the leading
+foot ``p2`` as
+
+    f1 = (1 - lam) F + s d,    f2 = lam F - s d,    d = (p2 - p1) / |p2 - p1|
+
+``lam`` moves the effective centre of pressure along the segment between the feet;
+it minimises the moment about the CoM that the feet leave unbalanced (0 at the start,
+1 at the end of the phase, where ``F`` points at one foot). ``s`` is the internal
+force along ``d``, which adds no moment; it vanishes at both ends of the phase and
+minimises the load-normalised tangential forces so that both feet stay deep inside
+their friction cones. Any remaining
+moment is assigned to the flywheel and reported.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def quintic_coefficients(x0, v0, a0, x1, v1, a1, duration_s: float) -> np.ndarray:
+    """Coefficients ``c`` (6, D) of ``x(t) = sum_k c_k t^k`` on ``[0, T]`` matching both ends.
+
+    ``x0, v0, a0, x1, v1, a1``: (D,) boundary positions, velocities, accelerations.
+    """
+    T = float(duration_s)
+    x0, v0, a0, x1, v1, a1 = (
+        np.atleast_1d(np.asarray(q, dtype=float)) for q in (x0, v0, a0, x1, v1, a1)
+    )
+    c0, c1, c2 = x0, v0, 0.5 * a0
+    # remaining three from the end conditions
+    M = np.array(
+        [[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]]
+    )
+    rhs = np.vstack([x1 - (c0 + c1 * T + c2 * T**2), v1 - (c1 + 2 * c2 * T), a1 - 2 * c2])
+    c345 = np.linalg.solve(M, rhs)
+    return np.vstack([c0, c1, c2, c345])
+
+
+def quintic_eval(coeffs: np.ndarray, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position, velocity, acceleration (each (N, D)) of a quintic at times ``t`` (N,)."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))[:, None]
+    c = coeffs
+    p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
+    v = c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5])))
+    a = 2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5]))
+    return p, v, a
+
+
+def split_contact_forces(
+    com_W: np.ndarray,
+    com_acc_W: np.ndarray,
+    foot1_W: np.ndarray,
+    foot2_W: np.ndarray,
+    normal1_W: np.ndarray,
+    normal2_W: np.ndarray,
+    mass_kg: float,
+    gravity_mps2: float,
+):
+    """Split the total contact force between two point feet.
+
+    Args:
+        com_W, com_acc_W: (N, 3) CoM positions (m) and accelerations (m/s^2).
+        foot1_W, foot2_W: (3,) trailing and leading foot positions (m).
+        normal1_W, normal2_W: (3,) unit surface normals under the feet.
+        mass_kg, gravity_mps2: m (kg), g (m/s^2).
+
+    Returns:
+        forces_W: (N, 2, 3) forces on the robot at foot 1 and foot 2 (N).
+        flywheel_torque_W: (N, 3) torque the flywheel exerts on the body (N m), such that
+            sum_i (p_i - p) x f_i + flywheel_torque = 0.
+        lam: (N,) share of the total force carried by the leading foot.
+    """
+    F = mass_kg * (com_acc_W + np.array([0.0, 0.0, gravity_mps2]))
+    A = np.cross(foot1_W - com_W, F)
+    B = np.cross(foot2_W - foot1_W, F)
+    lam = np.clip(-np.einsum("ij,ij->i", A, B) / np.einsum("ij,ij->i", B, B), 0.0, 1.0)
+    d = (foot2_W - foot1_W) / np.linalg.norm(foot2_W - foot1_W)
+
+    t1F = F - np.outer(F @ normal1_W, normal1_W)
+    t2F = F - np.outer(F @ normal2_W, normal2_W)
+    t1d = d - (d @ normal1_W) * normal1_W
+    t2d = d - (d @ normal2_W) * normal2_W
+    # internal force s = lam (1 - lam) sigma: zero when one foot carries everything; sigma
+    # minimises the load-normalised tangential forces |t1F + lam sigma t1d|^2 +
+    # |t2F - (1 - lam) sigma t2d|^2 (closed form).
+    num = (1.0 - lam) * (t2F @ t2d) - lam * (t1F @ t1d)
+    den = lam**2 * (t1d @ t1d) + (1.0 - lam) ** 2 * (t2d @ t2d) + 1e-12
+    s = lam * (1.0 - lam) * num / den
+    f1 = (1.0 - lam)[:, None] * F + s[:, None] * d
+    f2 = lam[:, None] * F - s[:, None] * d
+    forces = np.stack([f1, f2], axis=1)
+    moment = np.cross(foot1_W - com_W, f1) + np.cross(foot2_W - com_W, f2)
+    return forces, -moment, lam

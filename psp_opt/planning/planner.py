@@ -1,0 +1,558 @@
+"""Phase-space planning over rough terrain: keyframes + footholds -> :class:`~psp_opt.plan.Plan`.
+
+The planner runs the hybrid automaton forward, step by step:
+
+1. Step 0 starts at its apex: CoM above the foot sagittally, offset laterally for
+   the quasi-limit cycle, moving at the keyed apex velocity.
+2. For each next step, the transition is found in closed form
+   (:mod:`psp_opt.planning.transition`), the lateral foot is placed
+   (:mod:`psp_opt.planning.lateral`) and the next CoM surface is designed (Remark 1):
+   it passes through the transition point, has no lateral slope, and rises along the
+   heading towards the midpoint of the next two target apex points (target apex height
+   above each foothold), so it follows the terrain slope. The surface fixes the apex
+   height and hence ``omega``, which moves the transition: the three are solved
+   together by a fixed-point iteration (converged to 1e-12 1/s in a few iterations).
+3. The switch is smoothed by a dual-support phase of ``2 * dual_support_half_s``
+   centred on the guard crossing, with a quintic CoM and a force split
+   (:mod:`psp_opt.planning.multicontact`).
+4. The run is sampled on a uniform grid and checked: leg lengths, friction cones,
+   flywheel torque, step length and width, swing time. A violated constraint raises
+   :class:`~psp_opt.errors.InfeasiblePlanError` naming it and the step.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.model.pendulum import CoMSurface
+from psp_opt.plan import Plan, PlanSamples, PlanStep
+from psp_opt.planning.arc import SingleSupportArc
+from psp_opt.planning.automaton import Mode, other_foot
+from psp_opt.planning.keyframes import (
+    FootholdHint,
+    Keyframe,
+    footholds_from_terrain,
+    heading_unit,
+    heuristic_keyframes,
+)
+from psp_opt.planning.lateral import lateral_apex_offset, lateral_foot
+from psp_opt.planning.multicontact import quintic_coefficients, quintic_eval, split_contact_forces
+from psp_opt.planning.transition import NextOrbit, find_transition, time_to_apex
+from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
+from psp_opt.terrain.blocks import Terrain
+from psp_opt.validation import positive
+
+
+@dataclass(frozen=True)
+class PlannerOptions:
+    """Tuning of the planner.
+
+    Attributes:
+        dt_s: sampling period of the output trajectories (s).
+        dual_support_half_s: half duration of each dual-support phase (s).
+        step_width_m: nominal lateral distance between the feet, sets the initial
+            lateral offset of the quasi-limit cycle (m).
+        foot_margin_m: smallest distance of a foothold from its block's edges (m).
+        stop_distance_m: a stopping step ends when the CoM is this close to the foot (m).
+        surface_tracking: share (0..1) of the apex-height error that the CoM surface
+            slope corrects within one step (1 = slope points at the next target).
+        max_iterations: cap on the transition / surface fixed-point iteration.
+        check: run the constraint checks (leg length, friction, flywheel, swing time).
+    """
+
+    dt_s: float = 0.005
+    dual_support_half_s: float = 0.1
+    step_width_m: float = 0.2
+    foot_margin_m: float = 0.03
+    stop_distance_m: float = 0.02
+    surface_tracking: float = 1.0
+    max_iterations: int = 30
+    check: bool = True
+
+    def __post_init__(self) -> None:
+        for name in ("dt_s", "dual_support_half_s", "step_width_m", "stop_distance_m"):
+            positive(name, getattr(self, name))
+        if self.dt_s > 0.1:
+            raise InvalidParameterError(f"dt_s must be <= 0.1 s, got {self.dt_s}")
+        if not 0.0 < self.surface_tracking <= 1.0:
+            raise InvalidParameterError(
+                f"surface_tracking must be in (0, 1], got {self.surface_tracking}"
+            )
+
+
+@dataclass(frozen=True)
+class _StepDesign:
+    hint: FootholdHint
+    keyframe: Keyframe
+    foot_W: np.ndarray
+    surface: CoMSurface
+    omega: float
+    arc: SingleSupportArc
+    binding: tuple[str, ...]
+    switch_local_s: float = math.nan  # local arc time of the guard crossing onto the next step
+
+
+def _surface_through(point_W: np.ndarray, heading: float, slope: float) -> CoMSurface:
+    e, _ = heading_unit(heading)
+    a, b = slope * e[0], slope * e[1]
+    return CoMSurface(a, b, float(point_W[2] - a * point_W[0] - b * point_W[1]))
+
+
+def _foot_height(
+    terrain: Terrain, hint: FootholdHint, xy: np.ndarray, margin: float, step: int
+) -> float:
+    block = terrain.blocks[hint.block_index]
+    if not block.contains(xy[0], xy[1], margin):
+        raise InfeasiblePlanError(
+            f"foothold ({xy[0]:.3f}, {xy[1]:.3f}) m is not on block {hint.block_index} "
+            f"with a {margin} m margin (edge distance {block.signed_margin(*xy):.3f} m)",
+            constraint="foothold_on_block",
+            step=step,
+        )
+    return block.height_at(xy[0], xy[1])
+
+
+def plan_walk(
+    terrain: Terrain,
+    n_steps: int | None = None,
+    *,
+    keyframes: list[Keyframe] | None = None,
+    hints: list[FootholdHint] | None = None,
+    speed_mps: float = 0.6,
+    robot: RobotDescription = DEFAULT_ROBOT,
+    options: PlannerOptions = PlannerOptions(),
+    stop_at_end: bool = True,
+    backward: bool = False,
+    first_stance: str = "right",
+) -> Plan:
+    """Plan a walk over ``terrain``.
+
+    Args:
+        terrain: the terrain; its path gives one foothold hint per block.
+        n_steps: number of steps (default: one per hint / keyframe).
+        keyframes: explicit keyframes (default: :func:`heuristic_keyframes`).
+        hints: explicit foothold hints (default: :func:`footholds_from_terrain`).
+        speed_mps: average apex speed of the heuristic keyframes (m/s).
+        robot: robot description.
+        options: planner options.
+        stop_at_end: heuristic keyframes stop on the last step.
+        backward: heuristic keyframes walk backward (negative apex velocities).
+        first_stance: ``"right"`` or ``"left"``, stance foot of step 0.
+
+    Raises:
+        InvalidParameterError: bad arguments.
+        InfeasiblePlanError: a constraint cannot be met (names it and the step).
+        TerrainError: a foothold is on no block.
+    """
+    if first_stance not in ("left", "right"):
+        raise InvalidParameterError(f"first_stance must be 'left' or 'right', got {first_stance!r}")
+    if n_steps is not None and (
+        isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1
+    ):
+        raise InvalidParameterError(f"n_steps must be a positive integer, got {n_steps!r}")
+    if hints is None:
+        count = (
+            n_steps if n_steps is not None else (len(keyframes) if keyframes is not None else None)
+        )
+        if count is None:
+            raise InvalidParameterError("give n_steps, keyframes or hints")
+        hints = footholds_from_terrain(terrain, count)
+    if n_steps is not None and len(hints) < n_steps:
+        raise InvalidParameterError(f"{n_steps} steps asked but only {len(hints)} foothold hints")
+    if n_steps is not None:
+        hints = hints[:n_steps]
+    if keyframes is None:
+        keyframes = heuristic_keyframes(terrain, hints, speed_mps, robot, stop_at_end, backward)
+    if len(keyframes) != len(hints):
+        raise InvalidParameterError(
+            f"{len(keyframes)} keyframes for {len(hints)} footholds: give one keyframe per step"
+        )
+    _check_keyframe_sequence(keyframes)
+    designs = _design_steps(terrain, hints, keyframes, robot, options, first_stance)
+    return _assemble(terrain, designs, robot, options, first_stance)
+
+
+def _check_keyframe_sequence(kfs: list[Keyframe]) -> None:
+    if kfs[0].turnaround_offset_m is not None or kfs[0].apex_velocity_mps == 0.0:
+        raise InvalidParameterError(
+            "keyframe 0 must have a non-zero apex velocity (the plan starts at its apex)"
+        )
+    for k, kf in enumerate(kfs[:-1]):
+        if kf.is_stop:
+            raise InvalidParameterError(f"keyframe {k} stops (apex velocity 0) but is not the last")
+
+
+def _target_apex_points(terrain: Terrain, hints, kfs) -> np.ndarray:
+    pts = []
+    for h, kf in zip(hints, kfs, strict=True):
+        z = terrain.blocks[h.block_index].height_at(h.x_m, h.y_m)
+        pts.append((h.x_m, h.y_m, z + kf.apex_height_m))
+    return np.array(pts)
+
+
+def _surface_target(targets: np.ndarray, j: int) -> np.ndarray:
+    """The point the CoM surface of step j aims at: midway to the next target apex."""
+    if j + 1 < len(targets):
+        return 0.5 * (targets[j] + targets[j + 1])
+    return targets[j]
+
+
+def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[_StepDesign]:
+    g = robot.gravity_mps2
+    targets = _target_apex_points(terrain, hints, kfs)
+    n = len(hints)
+    designs: list[_StepDesign] = []
+    # ---- step 0: start at its apex -------------------------------------------------------
+    h0, kf0 = hints[0], kfs[0]
+    e0, n0 = heading_unit(kf0.heading_rad)
+    w0 = math.sqrt(g / kf0.apex_height_m)
+    if n > 1:
+        L0 = float(np.linalg.norm(targets[1, :2] - targets[0, :2]))
+        tau = math.asinh(0.5 * L0 * w0 / abs(kf0.apex_velocity_mps)) / w0
+        d0 = 0.5 * opt.step_width_m / math.cosh(w0 * tau)
+    else:
+        d0 = 0.5 * opt.step_width_m
+    side = 1.0 if first_stance == "right" else -1.0  # CoM left of a right foot
+    hint_xy = np.array([h0.x_m, h0.y_m])
+    foot_xy = hint_xy - side * d0 * n0
+    z_f = _foot_height(terrain, h0, foot_xy, opt.foot_margin_m, 0)
+    apex = np.array([hint_xy[0], hint_xy[1], z_f + kf0.apex_height_m])
+    tgt = _surface_target(targets, 0)
+    ds = float(e0 @ (tgt[:2] - apex[:2]))
+    slope = (tgt[2] - apex[2]) / ds if abs(ds) > 1e-6 else 0.0
+    surf = _surface_through(apex, kf0.heading_rad, slope)
+    foot = np.array([foot_xy[0], foot_xy[1], z_f])
+    v0 = np.array([kf0.apex_velocity_mps * e0[0], kf0.apex_velocity_mps * e0[1], 0.0])
+    v0[2] = surf.a * v0[0] + surf.b * v0[1]
+    arc = SingleSupportArc(0.0, apex, v0, foot, surf, surf.omega(foot, g))
+    designs.append(_StepDesign(h0, kf0, foot, surf, arc.omega, arc, ()))
+    # ---- following steps ---------------------------------------------------------------
+    for k in range(1, n):
+        prev = designs[-1]
+        hint, kf = hints[k], kfs[k]
+        e, nrm = heading_unit(kf.heading_rad)
+        hint_xy = np.array([hint.x_m, hint.y_m])
+        stance = first_stance if k % 2 == 0 else other_foot(first_stance)
+        w = math.sqrt(g / kf.apex_height_m)
+        for _it in range(opt.max_iterations):
+            energy = kf.orbital_energy(w)
+            nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, energy)
+            t_star = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
+            P, V, _ = prev.arc.state_at(t_star)
+            s0 = float(e @ P[:2]) - nxt.foot_sagittal_m
+            T = time_to_apex(s0, float(e @ V[:2]), w, energy)
+            l_f = lateral_foot(float(nrm @ P[:2]), float(nrm @ V[:2]), w, T)
+            binding = []
+            prev_l = float(nrm @ prev.foot_W[:2])
+            sign = 1.0 if stance == "left" else -1.0
+            width = sign * (l_f - prev_l)
+            if width < robot.step_width_min_m:
+                l_f = prev_l + sign * robot.step_width_min_m
+                binding.append("step_width_min")
+            elif width > robot.step_width_max_m:
+                l_f = prev_l + sign * robot.step_width_max_m
+                binding.append("step_width_max")
+            foot_xy = hint_xy + (l_f - float(nrm @ hint_xy)) * nrm
+            z_f = _foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)
+            foot = np.array([foot_xy[0], foot_xy[1], z_f])
+            tgt = _surface_target(targets, k)
+            ds = float(e @ (tgt[:2] - P[:2]))
+            apex_z_target = z_f + kf.apex_height_m
+            if k + 1 < n and abs(ds) > 1e-6:
+                slope_full = (tgt[2] - P[2]) / ds
+            else:
+                ds_f = float(e @ (foot_xy - P[:2]))
+                slope_full = (apex_z_target - P[2]) / ds_f if abs(ds_f) > 1e-6 else 0.0
+            slope = slope_full
+            surf = _surface_through(P, kf.heading_rad, slope)
+            h = surf.apex_height(foot)
+            if not robot.leg_length_min_m < h < robot.leg_length_max_m:
+                raise InfeasiblePlanError(
+                    f"the CoM surface puts the apex {h:.3f} m above the foot, outside the leg "
+                    f"range ({robot.leg_length_min_m}, {robot.leg_length_max_m}) m",
+                    constraint="apex_height",
+                    step=k,
+                )
+            w_new = math.sqrt(g / h)
+            if abs(w_new - w) < 1e-12:
+                w = w_new
+                break
+            w = w_new
+        else:
+            raise InfeasiblePlanError(
+                "transition and CoM surface did not converge",
+                constraint="surface_fixed_point",
+                step=k,
+            )
+        designs[-1] = replace(prev, switch_local_s=t_star)
+        p_new, v_new = P.copy(), V.copy()
+        v_new[2] = surf.a * V[0] + surf.b * V[1]
+        arc = SingleSupportArc(prev.arc.t0_s + t_star, p_new, v_new, foot, surf, w)
+        designs.append(_StepDesign(hint, kf, foot, surf, w, arc, tuple(binding)))
+    return designs
+
+
+DS_STRETCH_CANDIDATES = np.linspace(-0.5, 1.5, 41)
+"""Candidate stretches of a dual-support phase, in units of its half duration."""
+
+
+def _ds_residual(
+    d0: _StepDesign,
+    d1: _StepDesign,
+    half: float,
+    stretch: float,
+    n0: np.ndarray,
+    n1: np.ndarray,
+    m: float,
+    g: float,
+    n_pts: int = 16,
+) -> float:
+    ta = d0.switch_local_s - half
+    dur = 2 * half + stretch
+    pa, va, aa = d0.arc.state_at(ta)
+    pb, vb, ab = d1.arc.state_at(half)
+    c = quintic_coefficients(pa, va, aa, pb, vb, ab, dur)
+    p, _, a = quintic_eval(c, np.linspace(0.0, dur, n_pts))
+    _, tq, _ = split_contact_forces(p, a, d0.foot_W, d1.foot_W, n0, n1, m, g)
+    return float(np.max(np.abs(tq)))
+
+
+def _retime_dual_support(
+    designs: list[_StepDesign], normals, half: float, m: float, g: float
+) -> list[_StepDesign]:
+    """Stretch or shrink each dual-support phase to minimise the flywheel moment it needs.
+
+    The quintic joining the two arcs overshoots the pendulum accelerations when it spans
+    exactly the instantaneous switch; letting the phase last ``2 half + stretch`` (the next
+    arc, and everything after it, shifted by ``stretch``) removes most of that. The stretch
+    is picked from :data:`DS_STRETCH_CANDIDATES` by the largest flywheel moment it needs.
+    """
+    out = [designs[0]]
+    shift = 0.0
+    for k in range(1, len(designs)):
+        prev = out[-1]
+        cur = designs[k]
+        base = replace(cur, arc=replace(cur.arc, t0_s=prev.arc.t0_s + prev.switch_local_s))
+        costs = [
+            _ds_residual(prev, base, half, c * half, normals[k - 1], normals[k], m, g)
+            for c in DS_STRETCH_CANDIDATES
+        ]
+        stretch = float(DS_STRETCH_CANDIDATES[int(np.argmin(costs))]) * half
+        out.append(replace(base, arc=replace(base.arc, t0_s=base.arc.t0_s + stretch)))
+        shift += stretch
+    return out
+
+
+def _last_duration(d: _StepDesign, opt: PlannerOptions) -> float:
+    """Local duration (s) of the final step: to its apex, turning point, or stop distance."""
+    e, _ = heading_unit(d.keyframe.heading_rad)
+    s0 = float(e @ (d.arc.p0_W[:2] - d.foot_W[:2]))
+    sd0 = float(e @ d.arc.v0_W[:2])
+    energy = d.keyframe.orbital_energy(d.omega)
+    if d.keyframe.is_stop:
+        # |s(t)| = stop distance on the converging orbit: s = s0 e^{-wt} when on the stable manifold
+        a = 0.5 * (s0 + sd0 / d.omega)
+        b = 0.5 * (s0 - sd0 / d.omega)
+        target = math.copysign(opt.stop_distance_m, s0)
+        # a u^2 - target u + b = 0, smallest u > 1
+        disc = target * target - 4 * a * b
+        if abs(a) < 1e-12:
+            u = b / target
+        elif disc >= 0:
+            r = [(target + sq) / (2 * a) for sq in (math.sqrt(disc), -math.sqrt(disc))]
+            r = [x for x in r if x > 1.0]
+            u = min(r) if r else math.e
+        else:
+            u = math.e
+        return max(math.log(max(u, 1.0 + 1e-9)) / d.omega, opt.dual_support_half_s * 2)
+    T = time_to_apex(s0, sd0, d.omega, energy)
+    if not math.isfinite(T):
+        T = 1.0
+    return max(T, opt.dual_support_half_s * 2)
+
+
+def _assemble(
+    terrain: Terrain,
+    designs: list[_StepDesign],
+    robot: RobotDescription,
+    opt: PlannerOptions,
+    first_stance: str,
+) -> Plan:
+    g, m = robot.gravity_mps2, robot.mass_kg
+    n = len(designs)
+    half = opt.dual_support_half_s
+    normals = [terrain.blocks[d.hint.block_index].normal_W for d in designs]
+    designs = _retime_dual_support(designs, normals, half, m, g)
+    # each dual-support phase k spans [t_switch[k] - half, arc_{k+1}.t0 + half]
+    t_switch = [designs[k].arc.t0_s + designs[k].switch_local_s for k in range(n - 1)]
+    t_end = designs[-1].arc.t0_s + _last_duration(designs[-1], opt)
+    # single-support durations and swing times
+    for k in range(n):
+        start = 0.0 if k == 0 else designs[k].arc.t0_s + half
+        end = t_end if k == n - 1 else t_switch[k] - half
+        if end - start < 0.0:
+            raise InfeasiblePlanError(
+                f"single support lasts {end - start:.3f} s, shorter than the dual-support phases",
+                constraint="phase_timing",
+                step=k,
+            )
+        if 0 < k < n - 1 and end - start < robot.min_swing_time_s:
+            raise InfeasiblePlanError(
+                f"the swing foot would be in the air {end - start:.3f} s, less than the "
+                f"{robot.min_swing_time_s} s minimum swing time",
+                constraint="min_swing_time",
+                step=k + 1,
+            )
+    for k in range(1, n):
+        dist = float(np.linalg.norm(designs[k].foot_W[:2] - designs[k - 1].foot_W[:2]))
+        if dist > robot.step_length_max_m:
+            raise InfeasiblePlanError(
+                f"step length {dist:.3f} m exceeds the {robot.step_length_max_m} m limit",
+                constraint="step_length_max",
+                step=k,
+            )
+    n_samples = int(math.floor(t_end / opt.dt_s + 1e-9)) + 1
+    t = np.arange(n_samples) * opt.dt_s
+    com = np.empty((n_samples, 3))
+    vel = np.empty((n_samples, 3))
+    acc = np.empty((n_samples, 3))
+    fly = np.zeros((n_samples, 3))
+    lam = np.ones(n_samples)
+    contacts: list[tuple[int, ...]] = [()] * n_samples
+    forces: list[np.ndarray] = [np.zeros((0, 3))] * n_samples
+    modes = []
+    bounds = [0.0]
+    for k, ts in enumerate(t_switch):
+        bounds += [ts - half, designs[k + 1].arc.t0_s + half]
+    bounds.append(t_end)
+    seg = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, len(bounds) - 2)
+    for i in range(len(bounds) - 1):
+        idx = np.nonzero(seg == i)[0]
+        k = i // 2
+        if i % 2 == 0:
+            d = designs[k]
+            stance = first_stance if k % 2 == 0 else other_foot(first_stance)
+            modes.append((Mode(stance).value, bounds[i], bounds[i + 1], (k,)))
+            if idx.size == 0:
+                continue
+            p, v, a = d.arc.state(t[idx] - d.arc.t0_s)
+            com[idx], vel[idx], acc[idx] = p, v, a
+            F = m * (a + np.array([0.0, 0.0, g]))
+            for j, row in zip(idx, F, strict=True):
+                contacts[j] = (k,)
+                forces[j] = row[None, :]
+        else:
+            d0, d1 = designs[k], designs[k + 1]
+            modes.append((Mode.DUAL.value, bounds[i], bounds[i + 1], (k, k + 1)))
+            ta, tb = bounds[i], bounds[i + 1]
+            pa, va, aa = d0.arc.state_at(ta - d0.arc.t0_s)
+            pb, vb, ab = d1.arc.state_at(tb - d1.arc.t0_s)
+            coeffs = quintic_coefficients(pa, va, aa, pb, vb, ab, tb - ta)
+            if idx.size == 0:
+                continue
+            p, v, a = quintic_eval(coeffs, t[idx] - ta)
+            com[idx], vel[idx], acc[idx] = p, v, a
+            f2, tq, lm = split_contact_forces(
+                p, a, d0.foot_W, d1.foot_W, normals[k], normals[k + 1], m, g
+            )
+            fly[idx] = tq
+            lam[idx] = lm
+            for j, row in zip(idx, f2, strict=True):
+                contacts[j] = (k, k + 1)
+                forces[j] = row
+    samples = PlanSamples(t, com, vel, acc, tuple(contacts), tuple(forces), fly, lam)
+    steps = []
+    warnings = []
+    for k, d in enumerate(designs):
+        stance = first_stance if k % 2 == 0 else other_foot(first_stance)
+        touchdown = 0.0 if k == 0 else t_switch[k - 1] - half
+        liftoff = t_end if k == n - 1 else designs[k + 1].arc.t0_s + half
+        if k < n - 1:
+            nxt = designs[k + 1].arc
+            tt, tp, tv = t_switch[k], nxt.p0_W, d.arc.state_at(d.switch_local_s)[1]
+        else:
+            tt, tp, tv = math.nan, np.full(3, np.nan), np.full(3, np.nan)
+        e, nrm = heading_unit(d.keyframe.heading_rad)
+        s0 = float(e @ (d.arc.p0_W[:2] - d.foot_W[:2]))
+        energy = d.keyframe.orbital_energy(d.omega)
+        T = time_to_apex(s0, float(e @ d.arc.v0_W[:2]), d.omega, energy)
+        off, _ = lateral_apex_offset(
+            float(nrm @ d.arc.p0_W[:2]),
+            float(nrm @ d.arc.v0_W[:2]),
+            float(nrm @ d.foot_W[:2]),
+            d.omega,
+            T if k > 0 else 0.0,
+        )
+        for b in d.binding:
+            warnings.append(f"step {k}: limit {b} was binding for the lateral foot placement")
+        steps.append(
+            PlanStep(
+                index=k,
+                stance=stance,
+                foot_W=d.foot_W,
+                heading_rad=d.keyframe.heading_rad,
+                surface=d.surface,
+                omega=d.omega,
+                apex_velocity_mps=d.keyframe.apex_velocity_mps,
+                apex_height_m=d.surface.apex_height(d.foot_W),
+                orbital_energy=energy,
+                lateral_apex_offset_m=off,
+                touchdown_time_s=touchdown,
+                liftoff_time_s=liftoff,
+                transition_time_s=tt,
+                transition_com_W=tp,
+                transition_com_velocity_W=tv,
+                block_index=d.hint.block_index,
+                turnaround=d.keyframe.turnaround_offset_m is not None,
+                binding=d.binding,
+            )
+        )
+    plan = Plan(robot, terrain, tuple(steps), samples, tuple(modes), tuple(warnings))
+    if opt.check:
+        check_plan_limits(plan, normals)
+    return plan
+
+
+def check_plan_limits(plan: Plan, normals: list[np.ndarray] | None = None) -> None:
+    """Raise :class:`InfeasiblePlanError` at the first sample violating a robot limit.
+
+    Checks leg lengths of every contact, unilateral contact and friction cones, and the
+    flywheel torque bound.
+    """
+    r = plan.robot
+    s = plan.samples
+    if normals is None:
+        normals = [plan.terrain.blocks[st.block_index].normal_W for st in plan.steps]
+    mu = r.friction_coefficient
+    for i in range(len(s)):
+        for k, f in zip(s.contacts[i], s.forces_W[i], strict=True):
+            foot = plan.steps[k].foot_W
+            leg = float(np.linalg.norm(s.com_W[i] - foot))
+            if not r.leg_length_min_m - 1e-9 <= leg <= r.leg_length_max_m + 1e-9:
+                raise InfeasiblePlanError(
+                    f"leg length {leg:.3f} m at t = {s.t_s[i]:.3f} s is outside "
+                    f"[{r.leg_length_min_m}, {r.leg_length_max_m}] m",
+                    constraint="leg_length",
+                    step=k,
+                )
+            fn = float(f @ normals[k])
+            ft = float(np.linalg.norm(f - fn * normals[k]))
+            if fn < -1e-9 or ft > mu * fn + 1e-6:
+                raise InfeasiblePlanError(
+                    f"contact force {np.round(f, 2).tolist()} N at t = {s.t_s[i]:.3f} s leaves "
+                    f"the friction cone (mu = {mu})",
+                    constraint="friction_cone",
+                    step=k,
+                )
+        tq = float(np.max(np.abs(s.flywheel_torque_W[i])))
+        if tq > r.flywheel_torque_max_nm:
+            raise InfeasiblePlanError(
+                f"flywheel torque {tq:.2f} N m at t = {s.t_s[i]:.3f} s exceeds "
+                f"{r.flywheel_torque_max_nm} N m",
+                constraint="flywheel_torque",
+                step=s.contacts[i][0] if s.contacts[i] else None,
+            )

@@ -1,0 +1,185 @@
+"""Step transitions by phase-space intersection (paper Def. 5), in closed form.
+
+The current step's horizontal motion is ``p - f = A e^{wt} + B e^{-wt}`` (vectors).
+The next step's orbit, in its own sagittal axis ``e'`` with foot coordinate ``s_f'``
+and slope ``w'``, is the level set ``s'^2 - w'^2 (s - s_f')^2 = E'`` of its orbital
+energy (``E' = v_apex'^2``, ``0`` for a stop, ``-(w' d)^2`` for a turnaround). With
+``u = e^{wt}`` the guard becomes the quartic polynomial
+
+    w^2 (alpha u^2 - beta)^2 - w'^2 (alpha u^2 + delta u + beta)^2 - E' u^2 = 0,
+
+``alpha = e'.A``, ``beta = e'.B``, ``delta = e'.f - s_f'``, whose positive roots are
+the candidate transition times ``t = ln(u) / w``. When both steps share the heading
+and ``w = w'`` it degenerates to the quadratic in ``x`` of DESIGN.md. The guard also
+requires the CoM to move away from the current foot and towards the next one
+(this selects the right branch for forward, backward and turnaround steps). Roots
+are polished by Newton steps on the exact guard; a bracketing fallback
+(:func:`find_transition_numerical`) covers the cases where the polynomial is
+ill-conditioned.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import brentq
+
+from psp_opt.errors import InfeasiblePlanError
+from psp_opt.planning.arc import SingleSupportArc
+
+MAX_STEP_TIME_S = 5.0
+"""Transitions later than this after the arc's start are rejected (s)."""
+
+
+@dataclass(frozen=True)
+class NextOrbit:
+    """The orbit of the next step, seen in its own sagittal axis.
+
+    Attributes:
+        heading_rad: heading of the next step (rad).
+        foot_sagittal_m: ``e' . foot'`` (m), the next foot's sagittal coordinate.
+        omega: the next step's slope (1/s).
+        energy: the keyed orbital energy ``E'`` ((m/s)^2).
+    """
+
+    heading_rad: float
+    foot_sagittal_m: float
+    omega: float
+    energy: float
+
+    @property
+    def axis(self) -> np.ndarray:
+        return np.array([math.cos(self.heading_rad), math.sin(self.heading_rad)])
+
+
+def guard_value(arc: SingleSupportArc, nxt: NextOrbit, t_local) -> np.ndarray:
+    """Guard ``s'^2 - w'^2 (s - s_f')^2 - E'`` along the arc at local times (s); zero on the guard."""
+    p, v, _ = arc.state(t_local)
+    e = nxt.axis
+    s = p[:, :2] @ e - nxt.foot_sagittal_m
+    sd = v[:, :2] @ e
+    return sd**2 - nxt.omega**2 * s**2 - nxt.energy
+
+
+def _branch_ok(arc: SingleSupportArc, nxt: NextOrbit, heading_rad: float, t: float) -> bool:
+    p, v, _ = arc.state_at(t)
+    ek = np.array([math.cos(heading_rad), math.sin(heading_rad)])
+    away = float((p[:2] - arc.foot_W[:2]) @ ek) * float(v[:2] @ ek) > 0.0
+    e = nxt.axis
+    toward = (float(p[:2] @ e) - nxt.foot_sagittal_m) * float(v[:2] @ e) < 0.0
+    return away and toward
+
+
+def guard_polynomial(arc: SingleSupportArc, nxt: NextOrbit) -> np.ndarray:
+    """Coefficients (highest first, (5,)) of the guard quartic in ``u = e^{w t}``."""
+    A, B = arc.coefficients()
+    e = nxt.axis
+    al, be = float(e @ A), float(e @ B)
+    de = float(e @ arc.foot_W[:2]) - nxt.foot_sagittal_m
+    w2, v2 = arc.omega**2, nxt.omega**2
+    return np.array(
+        [
+            (w2 - v2) * al * al,
+            -2.0 * v2 * al * de,
+            -2.0 * w2 * al * be - v2 * (de * de + 2.0 * al * be) - nxt.energy,
+            -2.0 * v2 * de * be,
+            (w2 - v2) * be * be,
+        ]
+    )
+
+
+def find_transition(
+    arc: SingleSupportArc, nxt: NextOrbit, heading_rad: float, step: int | None = None
+) -> float:
+    """Local time (s) of the first valid transition from ``arc`` onto ``nxt`` (closed form).
+
+    Args:
+        arc: the current step's single-support arc.
+        nxt: the next step's orbit.
+        heading_rad: the current step's heading (rad), to test "moving away from the foot".
+        step: index of the next step, for error messages.
+
+    Raises:
+        InfeasiblePlanError: the two orbits never meet on a valid branch.
+    """
+    coeffs = guard_polynomial(arc, nxt)
+    scale = np.max(np.abs(coeffs))
+    if scale == 0.0:
+        raise InfeasiblePlanError("degenerate orbits", constraint="orbit_intersection", step=step)
+    c = coeffs / scale
+    # drop numerically-zero leading coefficients
+    while c.size > 1 and abs(c[0]) < 1e-13:
+        c = c[1:]
+    candidates = []
+    if c.size > 1:
+        for r in np.roots(c):
+            if abs(r.imag) <= 1e-7 * max(1.0, abs(r.real)) and r.real > 0.0:
+                t = math.log(r.real) / arc.omega
+                if 0.0 < t <= MAX_STEP_TIME_S:
+                    candidates.append(_polish(arc, nxt, t))
+    for t in sorted(candidates):
+        if t > 0.0 and _branch_ok(arc, nxt, heading_rad, t):
+            return t
+    return find_transition_numerical(arc, nxt, heading_rad, step)
+
+
+def _polish(arc: SingleSupportArc, nxt: NextOrbit, t: float) -> float:
+    for _ in range(3):
+        g = float(guard_value(arc, nxt, [t])[0])
+        h = 1e-7
+        dg = (
+            float(guard_value(arc, nxt, [t + h])[0]) - float(guard_value(arc, nxt, [t - h])[0])
+        ) / (2 * h)
+        if dg == 0.0:
+            break
+        step = g / dg
+        t -= step
+        if abs(step) < 1e-13:
+            break
+    return t
+
+
+def find_transition_numerical(
+    arc: SingleSupportArc,
+    nxt: NextOrbit,
+    heading_rad: float,
+    step: int | None = None,
+    n_scan: int = 2000,
+) -> float:
+    """Fallback: scan the exact guard on a grid and bracket its first valid root (brentq)."""
+    ts = np.linspace(1e-6, MAX_STEP_TIME_S, n_scan)
+    g = guard_value(arc, nxt, ts)
+    for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) <= 0.0)[0]:
+        t = brentq(lambda tt: float(guard_value(arc, nxt, [tt])[0]), ts[i], ts[i + 1], xtol=1e-14)
+        if _branch_ok(arc, nxt, heading_rad, t):
+            return t
+    raise InfeasiblePlanError(
+        "the current orbit never meets the next step's orbit (apex velocities and footholds "
+        "cannot be joined)",
+        constraint="orbit_intersection",
+        step=step,
+    )
+
+
+def time_to_apex(s0: float, sd0: float, omega: float, energy: float) -> float:
+    """Time (s) from sagittal state (s0 relative to the foot, sd0) to the orbit's apex.
+
+    For ``energy > 0`` the apex is where the CoM passes over the foot; for a
+    turnaround (``energy < 0``) it is where the velocity vanishes; for a stop
+    (``energy == 0``) it is never reached (``inf``).
+    """
+    a = 0.5 * (s0 + sd0 / omega)
+    b = 0.5 * (s0 - sd0 / omega)
+    if energy > 1e-12:
+        # a u^2 + b = 0
+        if a == 0.0 or -b / a <= 0.0:
+            return math.inf
+        return max(0.0, 0.5 * math.log(-b / a) / omega)
+    if energy < -1e-12:
+        # a u - b / u = 0 -> u^2 = b / a
+        if a == 0.0 or b / a <= 0.0:
+            return math.inf
+        return max(0.0, 0.5 * math.log(b / a) / omega)
+    return math.inf

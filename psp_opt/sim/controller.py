@@ -1,0 +1,426 @@
+"""Whole-body QP controller for the point-foot biped (a Drake ``LeafSystem``).
+
+At every control tick (default 500 Hz) one QP is solved with ``MathematicalProgram`` + OSQP over
+``x = [vdot (nv), u (nu), f_1 .. f_k (3 each)]`` (``f_i`` the world-frame force on the robot at
+stance contact ``i``):
+
+* equality: floating-base + joint dynamics ``M vdot + C v = tau_g + B u + sum J_i^T f_i``;
+  stance contacts do not accelerate, ``J_i vdot + Jdot_i v = -k_d v_i``;
+* inequality: friction pyramid ``|f.t_j| <= mu_eff f.n``, ``f_min <= f.n <= f_max``;
+  effort limits ``|u| <= u_max`` (wheel torque limit = ``flywheel_torque_max_nm``);
+* costs (``Add2NormSquaredCost``, weights in :class:`ControllerGains`): CoM acceleration
+  ``a_ref + Kp (p_ref - p) + Kd (v_ref - v)``, torso orientation (upright, yaw = heading),
+  swing-foot acceleration along a :class:`~psp_opt.sim.swing.SwingTrajectory`, wheel speed
+  damping, and small regularisation. The moment about the CoM that the point feet cannot make is
+  thus taken by the reaction wheels (and, when they saturate, by the torso).
+
+Contact modes are switched by detected touchdown: a swing foot becomes a stance foot when its
+normal contact force exceeds ``touchdown_force_n`` (past half of its swing), and a stance foot
+lifts off at its planned liftoff time only if the other foot is then in stance. Per-foot modes
+and the touchdown log live in the system's abstract state (:class:`ControllerMemory`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.multibody.plant import ContactResults
+from pydrake.multibody.tree import JacobianWrtVariable
+from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
+from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
+
+from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES
+from psp_opt.sim.reference import SampledReference
+from psp_opt.sim.swing import SwingTrajectory, swing_apex_z
+
+
+@dataclass(frozen=True)
+class ControllerGains:
+    """Gains and weights of the whole-body QP (SI units; weights dimensionless).
+
+    Attributes:
+        period_s: control period (s).
+        com_kp, com_kd: CoM PD gains (1/s^2, 1/s).
+        ori_kp, ori_kd: torso orientation PD gains (1/s^2, 1/s).
+        swing_kp, swing_kd: swing-foot PD gains (1/s^2, 1/s).
+        w_com, w_ori, w_swing, w_wheel: task weights.
+        w_vdot, w_u, w_f: regularisation weights on vdot, u, f.
+        wheel_kd: wheel speed damping (1/s) in the wheel task ``wdot = -kd w``.
+        stance_kd: contact velocity damping (1/s) in the stance constraint.
+        mu_margin: fraction of the friction coefficient used by the pyramid (inner, < 1/sqrt 2).
+        f_normal_min_n, f_normal_max_n: normal force bounds of a stance foot (N).
+        touchdown_force_n: normal force that marks a touchdown (N).
+        swing_clearance_m: swing apex above the highest obstacle (m).
+        min_swing_time_s: shortest swing (s).
+    """
+
+    period_s: float = 0.002
+    com_kp: float = 60.0
+    com_kd: float = 16.0
+    ori_kp: float = 150.0
+    ori_kd: float = 25.0
+    swing_kp: float = 600.0
+    swing_kd: float = 50.0
+    w_com: float = 10.0
+    w_ori: float = 1.0
+    w_swing: float = 5.0
+    w_wheel: float = 0.002
+    w_vdot: float = 1e-4
+    w_u: float = 1e-6
+    w_f: float = 1e-6
+    wheel_kd: float = 1.0
+    stance_kd: float = 10.0
+    mu_margin: float = 0.65
+    f_normal_min_n: float = 5.0
+    f_normal_max_n: float = 1500.0
+    touchdown_force_n: float = 15.0
+    swing_clearance_m: float = 0.08
+    min_swing_time_s: float = 0.15
+
+
+@dataclass(frozen=True)
+class FootMode:
+    """Mode of one foot.
+
+    Attributes:
+        foot: ``"left"``/``"right"``.
+        in_stance: True in stance.
+        interval_index: index in ``reference.intervals_of(foot)`` of the current stance (stance)
+            or of the targeted next stance (swing); -1 if none.
+        contact_W: (3,) contact point in stance (m), or None.
+        normal_W: (3,) contact normal in stance.
+        swing: the swing trajectory (swing), or None.
+    """
+
+    foot: str
+    in_stance: bool
+    interval_index: int
+    contact_W: np.ndarray | None = None
+    normal_W: np.ndarray | None = None
+    swing: SwingTrajectory | None = None
+
+
+@dataclass(frozen=True)
+class TouchdownRecord:
+    """One detected touchdown: plan step, foot, time (s), planned and actual contact points (m)."""
+
+    step: int
+    foot: str
+    t_s: float
+    planned_W: np.ndarray
+    actual_W: np.ndarray
+
+
+@dataclass(frozen=True)
+class ControllerMemory:
+    """The controller's abstract state."""
+
+    feet: tuple[FootMode, ...]
+    touchdowns: tuple[TouchdownRecord, ...] = ()
+    qp_failures: int = 0
+
+    def mode(self, foot: str) -> FootMode:
+        return next(m for m in self.feet if m.foot == foot)
+
+
+@dataclass
+class ControllerStats:
+    """Timing statistics (mutable, diagnostics only): wall time per QP tick (s)."""
+
+    tick_wall_s: list = field(default_factory=list)
+
+
+def foot_contact_forces_W(plant, contact_results, foot_bodies: dict) -> dict:
+    """Net contact force (3,) on each foot body, world frame (N), from ``ContactResults``.
+
+    ``PointPairContactInfo.contact_force()`` acts on body B; it is negated when the foot is A.
+    """
+    out = {foot: np.zeros(3) for foot in foot_bodies}
+    index_to_foot = {body.index(): foot for foot, body in foot_bodies.items()}
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        if info.bodyB_index() in index_to_foot:
+            out[index_to_foot[info.bodyB_index()]] += info.contact_force()
+        elif info.bodyA_index() in index_to_foot:
+            out[index_to_foot[info.bodyA_index()]] -= info.contact_force()
+    return out
+
+
+class WholeBodyController(LeafSystem):
+    """Whole-body QP tracking a :class:`SampledReference` (see module docstring).
+
+    Ports: input ``state`` (plant state), input ``contact_results`` (``ContactResults``),
+    output ``actuation`` (nu), held between ticks.
+    """
+
+    def __init__(self, plant, reference: SampledReference, terrain=None, gains=None):
+        super().__init__()
+        self._plant = plant
+        self._ctx = plant.CreateDefaultContext()
+        self._ref = reference
+        self._terrain = terrain
+        self._gains = gains or ControllerGains()
+        self._robot = reference.robot
+        self.stats = ControllerStats()
+        self._world = plant.world_frame()
+        self._torso = plant.GetBodyByName("torso")
+        self._feet = {s: plant.GetBodyByName(f"{s}_shin") for s in SIDES}
+        self._nv, self._nu = plant.num_velocities(), plant.num_actuators()
+        self._B = plant.MakeActuationMatrix()
+        self._u_max = np.array(
+            [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()]
+        )
+        self._wheel_v = [
+            plant.GetJointByName(n).velocity_start() for n in ("pitch_wheel", "roll_wheel")
+        ]
+        self._solver = OsqpSolver()
+        self._options = SolverOptions()
+        for k, v in (("eps_abs", 1e-5), ("eps_rel", 1e-5), ("max_iter", 4000)):
+            self._options.SetOption(OsqpSolver.id(), k, v)
+        self._x_guess = None
+
+        self._state_port = self.DeclareVectorInputPort(
+            "state", plant.num_positions() + plant.num_velocities()
+        )
+        self._contact_port = self.DeclareAbstractInputPort(
+            "contact_results", AbstractValue.Make(ContactResults())
+        )
+        self._u_index = self.DeclareDiscreteState(self._nu)
+        self._mem_index = self.DeclareAbstractState(AbstractValue.Make(self.initial_memory()))
+        self.DeclareVectorOutputPort("actuation", BasicVector(self._nu), self._calc_actuation)
+        self.DeclarePeriodicUnrestrictedUpdateEvent(self._gains.period_s, 0.0, self._update)
+
+    # ---- modes -----------------------------------------------------------------------------
+
+    def initial_memory(self) -> ControllerMemory:
+        """Modes at t = 0 from the reference's schedule and initial foot positions."""
+        feet = []
+        for foot in SIDES:
+            ivs = self._ref.intervals_of(foot)
+            idx = next(
+                (i for i, iv in enumerate(ivs) if iv.touchdown_time_s <= 0.0 < iv.liftoff_time_s),
+                None,
+            )
+            if idx is not None:
+                feet.append(
+                    FootMode(foot, True, idx, self._ref.initial_foot_W(foot), ivs[idx].normal_W)
+                )
+            else:
+                nxt = next((i for i, iv in enumerate(ivs) if iv.touchdown_time_s > 0.0), -1)
+                start = self._ref.initial_foot_W(foot) + np.array([0, 0, FOOT_RADIUS_M])
+                feet.append(FootMode(foot, False, nxt, swing=self._make_swing(foot, nxt, start, 0)))
+        return ControllerMemory(tuple(feet))
+
+    def _make_swing(self, foot, idx, start_W, t_s) -> SwingTrajectory | None:
+        ivs = self._ref.intervals_of(foot)
+        if idx < 0 or idx >= len(ivs):
+            return None
+        iv = ivs[idx]
+        target = np.asarray(iv.foothold_W) + FOOT_RADIUS_M * np.asarray(iv.normal_W)
+        g = self._gains
+        t1 = max(iv.touchdown_time_s, t_s + g.min_swing_time_s)
+        apex = swing_apex_z(self._terrain, start_W, target, g.swing_clearance_m, FOOT_RADIUS_M)
+        return SwingTrajectory(np.array(start_W), target, t_s, t1, apex)
+
+    def _update_modes(self, t, mem: ControllerMemory, forces_W, foot_pos_W) -> ControllerMemory:
+        g = self._gains
+        feet = {m.foot: m for m in mem.feet}
+        touchdowns = list(mem.touchdowns)
+        # Touchdowns first.
+        for foot, m in feet.items():
+            if m.in_stance or m.swing is None:
+                continue
+            ivs = self._ref.intervals_of(foot)
+            iv = ivs[m.interval_index]
+            n = np.asarray(iv.normal_W)
+            progress = (t - m.swing.t0_s) / (m.swing.t1_s - m.swing.t0_s)
+            if progress > 0.5 and float(forces_W[foot] @ n) > g.touchdown_force_n:
+                actual = foot_pos_W[foot] - FOOT_RADIUS_M * n
+                feet[foot] = FootMode(foot, True, m.interval_index, actual, n)
+                touchdowns.append(
+                    TouchdownRecord(iv.step, foot, t, np.asarray(iv.foothold_W), actual)
+                )
+        # Then liftoffs.
+        for foot, m in feet.items():
+            other = feet["right" if foot == "left" else "left"]
+            if not m.in_stance or not other.in_stance:
+                continue
+            ivs = self._ref.intervals_of(foot)
+            if t >= ivs[m.interval_index].liftoff_time_s:
+                nxt = m.interval_index + 1
+                start = foot_pos_W[foot]
+                feet[foot] = FootMode(foot, False, nxt, swing=self._make_swing(foot, nxt, start, t))
+        return replace(mem, feet=tuple(feet[s] for s in SIDES), touchdowns=tuple(touchdowns))
+
+    # ---- Drake callbacks ---------------------------------------------------------------------
+
+    def _calc_actuation(self, context, output):
+        output.SetFromVector(context.get_discrete_state(self._u_index).get_value())
+
+    def _update(self, context, state):
+        t0 = time.perf_counter()
+        t = context.get_time()
+        x = self._state_port.Eval(context)
+        self._plant.SetPositionsAndVelocities(self._ctx, x)
+        contact = self._contact_port.Eval(context)
+        forces = foot_contact_forces_W(self._plant, contact, self._feet)
+        foot_pos = {
+            f: self._plant.EvalBodyPoseInWorld(self._ctx, b).translation()
+            for f, b in self._feet.items()
+        }
+        mem = context.get_abstract_state(self._mem_index).get_value()
+        mem = self._update_modes(t, mem, forces, foot_pos)
+        u, ok = self._solve_qp(t, mem)
+        if not ok:
+            mem = replace(mem, qp_failures=mem.qp_failures + 1)
+            u = context.get_discrete_state(self._u_index).get_value().copy()
+        state.get_mutable_discrete_state().get_mutable_vector(self._u_index).SetFromVector(u)
+        state.get_mutable_abstract_state(self._mem_index).set_value(mem)
+        self.stats.tick_wall_s.append(time.perf_counter() - t0)
+        return EventStatus.Succeeded()
+
+    # ---- the QP ------------------------------------------------------------------------------
+
+    def _point_jacobian(self, body, p_W):
+        """Translational Jacobian (3, nv) and bias acceleration (3,) of the body point at p_W."""
+        plant, ctx, W = self._plant, self._ctx, self._world
+        X_WB = plant.EvalBodyPoseInWorld(ctx, body)
+        p_B = X_WB.inverse().multiply(p_W)
+        F = body.body_frame()
+        J = plant.CalcJacobianTranslationalVelocity(ctx, JacobianWrtVariable.kV, F, p_B, W, W)
+        b = plant.CalcBiasTranslationalAcceleration(ctx, JacobianWrtVariable.kV, F, p_B, W, W)
+        return J, b.reshape(3)
+
+    def _solve_qp(self, t, mem: ControllerMemory):
+        plant, ctx, W, g = self._plant, self._ctx, self._world, self._gains
+        nv, nu = self._nv, self._nu
+        v = plant.GetVelocities(ctx)
+        stance = [m for m in mem.feet if m.in_stance]
+        nf = 3 * len(stance)
+        nx = nv + nu + nf
+        iv_, iu_, if_ = slice(0, nv), slice(nv, nv + nu), slice(nv + nu, nx)
+        prog = MathematicalProgram()
+        X = prog.NewContinuousVariables(nx, "x")
+
+        M = plant.CalcMassMatrix(ctx)
+        Cv = plant.CalcBiasTerm(ctx)
+        tau_g = plant.CalcGravityGeneralizedForces(ctx)
+        A_dyn = np.zeros((nv, nx))
+        A_dyn[:, iv_] = M
+        A_dyn[:, iu_] = -self._B
+
+        mu = g.mu_margin * self._robot.friction_coefficient
+        A_fric, lb_fric, ub_fric = [], [], []
+        for k, m in enumerate(stance):
+            body = self._feet[m.foot]
+            p_foot = plant.EvalBodyPoseInWorld(ctx, body).translation()
+            n = np.asarray(m.normal_W, float)
+            Jc, bc = self._point_jacobian(body, p_foot - FOOT_RADIUS_M * n)
+            cols = slice(nv + nu + 3 * k, nv + nu + 3 * k + 3)
+            A_dyn[:, cols] = -Jc.T
+            A_st = np.zeros((3, nx))
+            A_st[:, iv_] = Jc
+            prog.AddLinearEqualityConstraint(A_st, -bc - g.stance_kd * (Jc @ v), X)
+            t1 = np.cross(n, [0.0, 1.0, 0.0])
+            if np.linalg.norm(t1) < 1e-6:
+                t1 = np.cross(n, [1.0, 0.0, 0.0])
+            t1 /= np.linalg.norm(t1)
+            t2 = np.cross(n, t1)
+            for tj in (t1, t2):
+                for sgn in (1.0, -1.0):
+                    row = np.zeros(nx)
+                    row[cols] = mu * n - sgn * tj
+                    A_fric.append(row)
+                    lb_fric.append(0.0)
+                    ub_fric.append(np.inf)
+            row = np.zeros(nx)
+            row[cols] = n
+            A_fric.append(row)
+            lb_fric.append(g.f_normal_min_n)
+            ub_fric.append(g.f_normal_max_n)
+        prog.AddLinearEqualityConstraint(A_dyn, tau_g - Cv, X)
+        if A_fric:
+            prog.AddLinearConstraint(np.array(A_fric), np.array(lb_fric), np.array(ub_fric), X)
+        lb = np.full(nx, -np.inf)
+        ub = np.full(nx, np.inf)
+        lb[iu_], ub[iu_] = -self._u_max, self._u_max
+        prog.AddBoundingBoxConstraint(lb, ub, X)
+
+        def task(J, b_des, weight):
+            A = np.zeros((J.shape[0], nx))
+            A[:, iv_] = J
+            s = math.sqrt(weight)
+            prog.Add2NormSquaredCost(s * A, s * b_des, X)
+
+        ref = self._ref.sample(t)
+        # CoM.
+        p_com = plant.CalcCenterOfMassPositionInWorld(ctx)
+        J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(
+            ctx, JacobianWrtVariable.kV, W, W
+        )
+        b_com = plant.CalcBiasCenterOfMassTranslationalAcceleration(
+            ctx, JacobianWrtVariable.kV, W, W
+        )
+        v_com = J_com @ v
+        a_com = (
+            ref.com_acceleration_W
+            + g.com_kp * (ref.com_W - p_com)
+            + g.com_kd * (ref.com_velocity_W - v_com)
+        )
+        task(J_com, a_com - b_com, g.w_com)
+        # Torso orientation.
+        X_WT = plant.EvalBodyPoseInWorld(ctx, self._torso)
+        R_des = RotationMatrix.MakeZRotation(ref.heading_rad)
+        aa = R_des.multiply(X_WT.rotation().inverse()).ToAngleAxis()
+        err_W = aa.axis() * aa.angle()
+        J_t = plant.CalcJacobianSpatialVelocity(
+            ctx, JacobianWrtVariable.kV, self._torso.body_frame(), np.zeros(3), W, W
+        )[:3]
+        b_t = plant.CalcBiasSpatialAcceleration(
+            ctx, JacobianWrtVariable.kV, self._torso.body_frame(), np.zeros(3), W, W
+        ).rotational()
+        alpha = g.ori_kp * err_W - g.ori_kd * (J_t @ v)
+        task(J_t, alpha - b_t, g.w_ori)
+        # Swing feet.
+        for m in mem.feet:
+            if m.in_stance or m.swing is None:
+                continue
+            body = self._feet[m.foot]
+            p_foot = plant.EvalBodyPoseInWorld(ctx, body).translation()
+            Jf, bf = self._point_jacobian(body, p_foot)
+            pd, vd, ad = m.swing.evaluate(t)
+            a_des = ad + g.swing_kp * (pd - p_foot) + g.swing_kd * (vd - Jf @ v)
+            task(Jf, a_des - bf, g.w_swing)
+        # Wheels back towards rest; regularisation.
+        Jw = np.zeros((2, nv))
+        for r, i in enumerate(self._wheel_v):
+            Jw[r, i] = 1.0
+        task(Jw, -g.wheel_kd * v[self._wheel_v], g.w_wheel)
+        reg = np.zeros(nx)
+        reg[iv_], reg[iu_], reg[if_] = g.w_vdot, g.w_u, g.w_f
+        prog.Add2NormSquaredCost(np.diag(np.sqrt(reg)), np.zeros(nx), X)
+
+        guess = self._x_guess if self._x_guess is not None and len(self._x_guess) == nx else None
+        result = self._solver.Solve(prog, guess, self._options)
+        if not result.is_success():
+            return np.zeros(nu), False
+        sol = result.GetSolution(X)
+        self._x_guess = sol
+        return np.clip(sol[iu_], -self._u_max, self._u_max), True
+
+    # ---- accessors ---------------------------------------------------------------------------
+
+    def memory(self, context) -> ControllerMemory:
+        """The controller's memory in (its own sub-)context."""
+        return context.get_abstract_state(self._mem_index).get_value()
+
+
+def torso_rpy(plant, plant_context) -> np.ndarray:
+    """Torso roll, pitch, yaw (3,) (rad)."""
+    X_WT: RigidTransform = plant.EvalBodyPoseInWorld(plant_context, plant.GetBodyByName("torso"))
+    return RollPitchYaw(X_WT.rotation()).vector()

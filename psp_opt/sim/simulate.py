@@ -1,0 +1,415 @@
+"""Run the biped in Drake on a terrain under the whole-body QP, and log a psp-sim/1 record.
+
+The diagram: ``MultibodyPlant`` (point contact, SAP, 1 ms) + ``SceneGraph``, the biped and the
+terrain blocks, the :class:`~psp_opt.sim.controller.WholeBodyController`, a :class:`PushSource`
+applying force pulses to the torso, and optionally a ``MeshcatVisualizer`` (recorded to a
+self-contained HTML replay).
+
+psp-sim/1 (JSON)::
+
+    {"format": "psp-sim/1", "mass": kg,
+     "samples": {"t": [s], "com": [[x,y,z]], "com_velocity": [[..]], "torso_rpy": [[r,p,y]],
+                 "contact_forces": {"left": [[fx,fy,fz]], "right": [..]}},
+     "touchdowns": [{"step", "foot", "t", "planned": [x,y,z], "actual": [x,y,z]}],
+     "pushes": [{"t", "force": [fx,fy,fz], "duration"}],
+     "fell": bool, "sim_seconds": s, "wall_seconds": s}
+
+``contact_forces`` are the net forces of the ground on each foot, world frame (N).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import MeshcatVisualizer, MeshcatVisualizerParams, Role
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.math import SpatialForce
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    ExternallyAppliedSpatialForce,
+    MultibodyPlantConfig,
+)
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+
+from psp_opt.errors import InvalidParameterError
+from psp_opt.robot import RobotDescription
+from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES, TORSO_COM_Z_M, biped_urdf
+from psp_opt.sim.controller import (
+    ControllerGains,
+    WholeBodyController,
+    foot_contact_forces_W,
+    torso_rpy,
+)
+from psp_opt.sim.reference import SampledReference
+from psp_opt.sim.terrain_geometry import register_terrain
+from psp_opt.terrain.blocks import Terrain, box_block
+
+SIM_FORMAT = "psp-sim/1"
+
+
+@dataclass(frozen=True)
+class Push:
+    """A force pulse on the torso's centre of mass.
+
+    Attributes:
+        t_s: start time (s).
+        force_W: (3,) constant force in the world frame during the pulse (N).
+        duration_s: pulse length (s).
+    """
+
+    t_s: float
+    force_W: np.ndarray
+    duration_s: float
+
+    def to_dict(self) -> dict:
+        return {
+            "t": self.t_s,
+            "force": np.asarray(self.force_W).tolist(),
+            "duration": self.duration_s,
+        }
+
+
+@dataclass(frozen=True)
+class SimulationConfig:
+    """Simulation settings.
+
+    Attributes:
+        time_step_s: plant step (s).
+        duration_s: simulated time (s); None = reference duration + ``settle_s``.
+        settle_s: extra time after the reference ends (s).
+        log_period_s: sample period of the log (s).
+        gains: controller gains.
+        fall_height_m: the run counts as a fall when the CoM is less than this above the lowest
+            stance contact (m) ...
+        fall_tilt_rad: ... or the torso roll or pitch exceeds this (rad). The run stops there.
+        realtime_rate: 0 = as fast as possible.
+    """
+
+    time_step_s: float = 1e-3
+    duration_s: float | None = None
+    settle_s: float = 0.5
+    log_period_s: float = 0.01
+    gains: ControllerGains = field(default_factory=ControllerGains)
+    fall_height_m: float = 0.5
+    fall_tilt_rad: float = 0.8
+    realtime_rate: float = 0.0
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """A run: time samples (N,), (N, 3) arrays, touchdowns, pushes (see module docstring)."""
+
+    mass_kg: float
+    t_s: np.ndarray
+    com_W: np.ndarray
+    com_velocity_W: np.ndarray
+    torso_rpy: np.ndarray
+    contact_forces_W: dict
+    touchdowns: tuple
+    pushes: tuple
+    fell: bool
+    sim_seconds: float
+    wall_seconds: float
+    qp_tick_wall_s: np.ndarray = field(compare=False, default_factory=lambda: np.zeros(0))
+    qp_failures: int = 0
+
+    def to_dict(self) -> dict:
+        """The psp-sim/1 document."""
+        return {
+            "format": SIM_FORMAT,
+            "mass": self.mass_kg,
+            "samples": {
+                "t": self.t_s.tolist(),
+                "com": self.com_W.tolist(),
+                "com_velocity": self.com_velocity_W.tolist(),
+                "torso_rpy": self.torso_rpy.tolist(),
+                "contact_forces": {f: self.contact_forces_W[f].tolist() for f in SIDES},
+            },
+            "touchdowns": [
+                {
+                    "step": int(td.step),
+                    "foot": td.foot,
+                    "t": float(td.t_s),
+                    "planned": np.asarray(td.planned_W).tolist(),
+                    "actual": np.asarray(td.actual_W).tolist(),
+                }
+                for td in self.touchdowns
+            ],
+            "pushes": [p.to_dict() for p in self.pushes],
+            "fell": bool(self.fell),
+            "sim_seconds": float(self.sim_seconds),
+            "wall_seconds": float(self.wall_seconds),
+        }
+
+    def write_json(self, path) -> Path:
+        p = Path(path)
+        p.write_text(json.dumps(self.to_dict()))
+        return p
+
+    @property
+    def real_time_factor(self) -> float:
+        """Simulated seconds per wall-clock second."""
+        return self.sim_seconds / max(self.wall_seconds, 1e-9)
+
+
+class PushSource(LeafSystem):
+    """Outputs the active pushes as ``ExternallyAppliedSpatialForce`` on the torso's CoM."""
+
+    def __init__(self, plant, pushes):
+        super().__init__()
+        self._pushes = tuple(pushes)
+        torso = plant.GetBodyByName("torso")
+        self._body_index = torso.index()
+        self._p_BoBcm_B = np.array([0.0, 0.0, TORSO_COM_Z_M])
+        self.DeclareAbstractOutputPort(
+            "spatial_forces",
+            lambda: AbstractValue.Make([ExternallyAppliedSpatialForce()]),
+            self._calc,
+        )
+
+    def _calc(self, context, output):
+        t = context.get_time()
+        force = np.zeros(3)
+        for p in self._pushes:
+            if p.t_s <= t < p.t_s + p.duration_s:
+                force = force + np.asarray(p.force_W, float)
+        f = ExternallyAppliedSpatialForce()
+        f.body_index = self._body_index
+        f.p_BoBq_B = self._p_BoBcm_B
+        f.F_Bq_W = SpatialForce(np.zeros(3), force)
+        output.set_value([f])
+
+
+def flat_terrain(size_m: float = 20.0) -> Terrain:
+    """One large level block with its top at z = 0."""
+    return Terrain((box_block((size_m / 4, 0.0), size_m, size_m, 0.0),), kind="flat")
+
+
+def add_biped(plant, robot: RobotDescription | None = None):
+    """Parse the biped generated for ``robot`` into ``plant``; returns its model instance."""
+    text = biped_urdf(robot) if robot is not None else biped_urdf()
+    (instance,) = Parser(plant).AddModelsFromString(text, "urdf")
+    return instance
+
+
+def leg_ik(p_hip_W, R_WT: np.ndarray, p_foot_center_W) -> tuple[float, float, float]:
+    """Hip roll, hip pitch (rad) and leg length (m) putting the foot centre at a point.
+
+    The foot in the hip frame is ``Rx(roll) Ry(pitch) (0, 0, -L)``.
+    """
+    d = R_WT.T @ (np.asarray(p_foot_center_W) - np.asarray(p_hip_W))
+    L = float(np.linalg.norm(d))
+    pitch = math.asin(float(np.clip(-d[0] / L, -1, 1)))
+    roll = math.atan2(float(d[1]), float(-d[2]))
+    return roll, pitch, L
+
+
+def set_initial_state(plant, plant_context, reference: SampledReference, robot) -> None:
+    """Upright torso with the CoM at the reference's, stance feet on their contact points.
+
+    The CoM velocity equals the reference's (base velocity set so, legs solved so that the
+    stance feet do not move; swing legs move with the torso).
+    """
+    ref = reference.sample(0.0)
+    R_WT = RotationMatrix.MakeZRotation(ref.heading_rad)
+    torso = plant.GetBodyByName("torso")
+    half_w = 0.5 * robot.hip_width_m
+    feet = {}
+    for foot in SIDES:
+        p = reference.initial_foot_W(foot) + np.array([0.0, 0.0, FOOT_RADIUS_M])
+        feet[foot] = p
+    p_torso = ref.com_W.copy()
+    for _ in range(8):
+        plant.SetFreeBodyPose(plant_context, torso, RigidTransform(R_WT, p_torso))
+        for foot in SIDES:
+            y = half_w if foot == "left" else -half_w
+            p_hip = p_torso + R_WT.matrix() @ np.array([0.0, y, 0.0])
+            roll, pitch, L = leg_ik(p_hip, R_WT.matrix(), feet[foot])
+            L = float(np.clip(L, robot.leg_length_min_m, robot.leg_length_max_m))
+            plant.GetJointByName(f"{foot}_hip_roll").set_angle(plant_context, roll)
+            plant.GetJointByName(f"{foot}_hip_pitch").set_angle(plant_context, pitch)
+            plant.GetJointByName(f"{foot}_leg_length").set_translation(plant_context, L)
+        p_torso = p_torso + (ref.com_W - plant.CalcCenterOfMassPositionInWorld(plant_context))
+    # Velocities: base translates with the reference CoM velocity; stance legs keep feet still.
+    from pydrake.multibody.tree import JacobianWrtVariable
+
+    nv = plant.num_velocities()
+    W = plant.world_frame()
+    v = np.zeros(nv)
+    v[3:6] = ref.com_velocity_W
+    stance = [f for f in SIDES if reference.planned_in_contact(f, 0.0)]
+    for _ in range(3):
+        plant.SetVelocities(plant_context, v)
+        for foot in stance:
+            body = plant.GetBodyByName(f"{foot}_shin")
+            J = plant.CalcJacobianTranslationalVelocity(
+                plant_context, JacobianWrtVariable.kV, body.body_frame(), np.zeros(3), W, W
+            )
+            cols = [
+                plant.GetJointByName(f"{foot}_{j}").velocity_start()
+                for j in ("hip_roll", "hip_pitch", "leg_length")
+            ]
+            rest = [i for i in range(nv) if i not in cols]
+            v[cols] = np.linalg.solve(J[:, cols], -J[:, rest] @ v[rest])
+        plant.SetVelocities(plant_context, v)
+        J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(
+            plant_context, JacobianWrtVariable.kV, W, W
+        )
+        v[3:6] += ref.com_velocity_W - J_com @ v
+
+
+@dataclass
+class BuiltDiagram:
+    """Handles into a built simulation diagram."""
+
+    diagram: object
+    plant: object
+    scene_graph: object
+    controller: WholeBodyController
+    visualizer: object | None
+
+
+def build_diagram(
+    reference: SampledReference,
+    terrain: Terrain | None = None,
+    pushes=(),
+    config: SimulationConfig | None = None,
+    meshcat=None,
+) -> BuiltDiagram:
+    """Plant + scene graph + biped + terrain + controller + pushes (+ meshcat)."""
+    config = config or SimulationConfig()
+    robot = reference.robot
+    terrain = terrain if terrain is not None else flat_terrain()
+    builder = DiagramBuilder()
+    plant_config = MultibodyPlantConfig(
+        time_step=config.time_step_s, contact_model="point", discrete_contact_approximation="sap"
+    )
+    plant, scene_graph = AddMultibodyPlant(plant_config, builder)
+    add_biped(plant, robot)
+    register_terrain(plant, terrain, robot)
+    plant.Finalize()
+    controller = builder.AddSystem(WholeBodyController(plant, reference, terrain, config.gains))
+    builder.Connect(plant.get_state_output_port(), controller.get_input_port(0))
+    builder.Connect(plant.get_contact_results_output_port(), controller.get_input_port(1))
+    builder.Connect(controller.get_output_port(0), plant.get_actuation_input_port())
+    push = builder.AddSystem(PushSource(plant, pushes))
+    builder.Connect(push.get_output_port(0), plant.get_applied_spatial_force_input_port())
+    visualizer = None
+    if meshcat is not None:
+        params = MeshcatVisualizerParams()
+        params.role = Role.kIllustration
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
+    diagram = builder.Build()
+    return BuiltDiagram(diagram, plant, scene_graph, controller, visualizer)
+
+
+def simulate(
+    reference: SampledReference,
+    terrain: Terrain | None = None,
+    pushes=(),
+    config: SimulationConfig | None = None,
+    meshcat=None,
+    record_html: str | Path | None = None,
+) -> SimulationResult:
+    """Simulate the biped executing ``reference`` on ``terrain``.
+
+    Args:
+        reference: CoM reference and contact schedule (see :mod:`psp_opt.sim.reference`).
+        terrain: the blocks (default: flat ground at z = 0).
+        pushes: :class:`Push` pulses on the torso.
+        config: settings.
+        meshcat: a ``pydrake.geometry.Meshcat`` to draw into, or None. With ``record_html`` and
+            no meshcat one is created on a free port.
+        record_html: write a self-contained StaticHtml replay here.
+
+    Returns:
+        The :class:`SimulationResult`; the run stops early at a fall.
+    """
+    config = config or SimulationConfig()
+    if record_html is not None and meshcat is None:
+        from pydrake.geometry import Meshcat, MeshcatParams
+
+        params = MeshcatParams()
+        params.port = 0
+        meshcat = Meshcat(params)
+    built = build_diagram(reference, terrain, pushes, config, meshcat)
+    plant, controller = built.plant, built.controller
+    simulator = Simulator(built.diagram)
+    root = simulator.get_mutable_context()
+    plant_ctx = plant.GetMyMutableContextFromRoot(root)
+    set_initial_state(plant, plant_ctx, reference, reference.robot)
+    simulator.set_target_realtime_rate(config.realtime_rate)
+    simulator.Initialize()
+    duration = config.duration_s
+    if duration is None:
+        duration = reference.duration_s + config.settle_s
+    if duration <= 0:
+        raise InvalidParameterError(f"simulation duration must be > 0, got {duration}")
+    if built.visualizer is not None:
+        built.visualizer.StartRecording()
+    feet_bodies = {f: plant.GetBodyByName(f"{f}_shin") for f in SIDES}
+    log_t, log_com, log_vcom, log_rpy = [], [], [], []
+    log_f = {f: [] for f in SIDES}
+    fell = False
+    wall0 = time.perf_counter()
+    n_log = int(math.floor(duration / config.log_period_s + 1e-9))
+    ctrl_ctx = controller.GetMyContextFromRoot(root)
+    for k in range(n_log + 1):
+        t = k * config.log_period_s
+        if t > root.get_time():
+            simulator.AdvanceTo(t)
+        com = plant.CalcCenterOfMassPositionInWorld(plant_ctx)
+        vcom = plant.CalcCenterOfMassTranslationalVelocityInWorld(plant_ctx)
+        rpy = torso_rpy(plant, plant_ctx)
+        forces = foot_contact_forces_W(
+            plant, plant.get_contact_results_output_port().Eval(plant_ctx), feet_bodies
+        )
+        log_t.append(root.get_time())
+        log_com.append(com)
+        log_vcom.append(vcom)
+        log_rpy.append(rpy)
+        for f in SIDES:
+            log_f[f].append(forces[f])
+        mem = controller.memory(ctrl_ctx)
+        ground = min(
+            (m.contact_W[2] for m in mem.feet if m.in_stance and m.contact_W is not None),
+            default=min(
+                plant.EvalBodyPoseInWorld(plant_ctx, b).translation()[2]
+                for b in feet_bodies.values()
+            ),
+        )
+        if com[2] - ground < config.fall_height_m or max(abs(rpy[0]), abs(rpy[1])) > (
+            config.fall_tilt_rad
+        ):
+            fell = True
+            break
+    wall = time.perf_counter() - wall0
+    if built.visualizer is not None:
+        built.visualizer.StopRecording()
+        built.visualizer.PublishRecording()
+        if record_html is not None:
+            Path(record_html).write_text(meshcat.StaticHtml())
+    mem = controller.memory(ctrl_ctx)
+    return SimulationResult(
+        mass_kg=float(plant.CalcTotalMass(plant_ctx)),
+        t_s=np.array(log_t),
+        com_W=np.array(log_com),
+        com_velocity_W=np.array(log_vcom),
+        torso_rpy=np.array(log_rpy),
+        contact_forces_W={f: np.array(log_f[f]).reshape(-1, 3) for f in SIDES},
+        touchdowns=mem.touchdowns,
+        pushes=tuple(pushes),
+        fell=fell,
+        sim_seconds=float(root.get_time()),
+        wall_seconds=wall,
+        qp_tick_wall_s=np.array(controller.stats.tick_wall_s),
+        qp_failures=mem.qp_failures,
+    )
