@@ -69,7 +69,7 @@ class ControllerGains:
     w_com: float = 10.0
     w_ori: float = 1.0
     w_swing: float = 5.0
-    w_wheel: float = 0.002
+    w_wheel: float = 1e-5
     w_vdot: float = 1e-4
     w_u: float = 1e-6
     w_f: float = 1e-6

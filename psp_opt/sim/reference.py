@@ -98,7 +98,10 @@ class SampledReference:
                 raise InvalidParameterError(f"{name} must have shape ({n}, 3)")
         for foot in FEET:
             ivs = self.intervals_of(foot)
-            if any(b.touchdown_time_s < a.liftoff_time_s for a, b in zip(ivs, ivs[1:])):
+            if any(
+                b.touchdown_time_s < a.liftoff_time_s
+                for a, b in zip(ivs[:-1], ivs[1:], strict=True)
+            ):
                 raise InvalidParameterError(f"{foot} contact intervals overlap")
 
     @property
