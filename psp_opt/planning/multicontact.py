@@ -41,6 +41,43 @@ def quintic_coefficients(x0, v0, a0, x1, v1, a1, duration_s: float) -> np.ndarra
     return np.vstack([c0, c1, c2, c345])
 
 
+def quintic_coefficients_batch(x0, v0, a0, x1, v1, a1, durations_s) -> np.ndarray:
+    """Batched :func:`quintic_coefficients`: (M,) durations -> coefficients (M, 6, D)."""
+    T = np.asarray(durations_s, dtype=float)[:, None, None]
+    x0, v0, a0, x1, v1, a1 = (np.asarray(q, dtype=float)[None, :] for q in (x0, v0, a0, x1, v1, a1))
+    Tm = T[:, 0, 0]
+    M = np.empty((Tm.size, 3, 3))
+    M[:, 0] = np.stack([Tm**3, Tm**4, Tm**5], axis=1)
+    M[:, 1] = np.stack([3 * Tm**2, 4 * Tm**3, 5 * Tm**4], axis=1)
+    M[:, 2] = np.stack([6 * Tm, 12 * Tm**2, 20 * Tm**3], axis=1)
+    Tc = Tm[:, None]
+    rhs = np.stack(
+        [
+            x1 - (x0 + v0 * Tc + 0.5 * a0 * Tc**2),
+            v1 - (v0 + a0 * Tc),
+            np.broadcast_to(a1 - a0, (Tm.size, x0.shape[1])),
+        ],
+        axis=1,
+    )  # (M, 3, D)
+    c345 = np.linalg.solve(M, rhs)
+    head = np.broadcast_to(np.stack([x0[0], v0[0], 0.5 * a0[0]])[None], (Tm.size, 3, x0.shape[1]))
+    return np.concatenate([head, c345], axis=1)
+
+
+def cross3(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Row-wise cross product of (N, 3) arrays (or (3,) broadcast), without np.cross overhead."""
+    u = np.asarray(u)
+    v = np.asarray(v)
+    return np.stack(
+        [
+            u[..., 1] * v[..., 2] - u[..., 2] * v[..., 1],
+            u[..., 2] * v[..., 0] - u[..., 0] * v[..., 2],
+            u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0],
+        ],
+        axis=-1,
+    )
+
+
 def quintic_eval(coeffs: np.ndarray, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Position, velocity, acceleration (each (N, D)) of a quintic at times ``t`` (N,)."""
     t = np.atleast_1d(np.asarray(t, dtype=float))[:, None]
@@ -76,8 +113,8 @@ def split_contact_forces(
         lam: (N,) share of the total force carried by the leading foot.
     """
     F = mass_kg * (com_acc_W + np.array([0.0, 0.0, gravity_mps2]))
-    A = np.cross(foot1_W - com_W, F)
-    B = np.cross(foot2_W - foot1_W, F)
+    A = cross3(foot1_W - com_W, F)
+    B = cross3(foot2_W - foot1_W, F)
     lam = np.clip(-np.einsum("ij,ij->i", A, B) / np.einsum("ij,ij->i", B, B), 0.0, 1.0)
     d = (foot2_W - foot1_W) / np.linalg.norm(foot2_W - foot1_W)
 
@@ -94,5 +131,5 @@ def split_contact_forces(
     f1 = (1.0 - lam)[:, None] * F + s[:, None] * d
     f2 = lam[:, None] * F - s[:, None] * d
     forces = np.stack([f1, f2], axis=1)
-    moment = np.cross(foot1_W - com_W, f1) + np.cross(foot2_W - com_W, f2)
+    moment = cross3(foot1_W - com_W, f1) + cross3(foot2_W - com_W, f2)
     return forces, -moment, lam

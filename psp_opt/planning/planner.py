@@ -40,7 +40,12 @@ from psp_opt.planning.keyframes import (
     heuristic_keyframes,
 )
 from psp_opt.planning.lateral import lateral_apex_offset, lateral_foot
-from psp_opt.planning.multicontact import quintic_coefficients, quintic_eval, split_contact_forces
+from psp_opt.planning.multicontact import (
+    quintic_coefficients,
+    quintic_coefficients_batch,
+    quintic_eval,
+    split_contact_forces,
+)
 from psp_opt.planning.transition import NextOrbit, find_transition, time_to_apex
 from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
 from psp_opt.terrain.blocks import Terrain
@@ -300,25 +305,35 @@ DS_STRETCH_CANDIDATES = np.linspace(-0.5, 1.5, 41)
 """Candidate stretches of a dual-support phase, in units of its half duration."""
 
 
-def _ds_residual(
+def _ds_residuals(
     d0: _StepDesign,
     d1: _StepDesign,
     half: float,
-    stretch: float,
+    stretches: np.ndarray,
     n0: np.ndarray,
     n1: np.ndarray,
     m: float,
     g: float,
     n_pts: int = 16,
-) -> float:
-    ta = d0.switch_local_s - half
-    dur = 2 * half + stretch
-    pa, va, aa = d0.arc.state_at(ta)
+) -> np.ndarray:
+    """Largest flywheel moment (N m) each candidate stretch (s) of the phase needs, (M,)."""
+    pa, va, aa = d0.arc.state_at(d0.switch_local_s - half)
     pb, vb, ab = d1.arc.state_at(half)
-    c = quintic_coefficients(pa, va, aa, pb, vb, ab, dur)
-    p, _, a = quintic_eval(c, np.linspace(0.0, dur, n_pts))
-    _, tq, _ = split_contact_forces(p, a, d0.foot_W, d1.foot_W, n0, n1, m, g)
-    return float(np.max(np.abs(tq)))
+    durations = 2 * half + stretches
+    c = quintic_coefficients_batch(pa, va, aa, pb, vb, ab, durations)  # (M, 6, 3)
+    tau = np.linspace(0.0, 1.0, n_pts)[None, :, None] * durations[:, None, None]  # (M, P, 1)
+    p = c[:, None, 0] + tau * (
+        c[:, None, 1]
+        + tau
+        * (c[:, None, 2] + tau * (c[:, None, 3] + tau * (c[:, None, 4] + tau * c[:, None, 5])))
+    )
+    a = 2 * c[:, None, 2] + tau * (
+        6 * c[:, None, 3] + tau * (12 * c[:, None, 4] + tau * 20 * c[:, None, 5])
+    )
+    _, tq, _ = split_contact_forces(
+        p.reshape(-1, 3), a.reshape(-1, 3), d0.foot_W, d1.foot_W, n0, n1, m, g
+    )
+    return np.abs(tq).reshape(len(stretches), n_pts * 3).max(axis=1)
 
 
 def _retime_dual_support(
@@ -337,10 +352,9 @@ def _retime_dual_support(
         prev = out[-1]
         cur = designs[k]
         base = replace(cur, arc=replace(cur.arc, t0_s=prev.arc.t0_s + prev.switch_local_s))
-        costs = [
-            _ds_residual(prev, base, half, c * half, normals[k - 1], normals[k], m, g)
-            for c in DS_STRETCH_CANDIDATES
-        ]
+        costs = _ds_residuals(
+            prev, base, half, DS_STRETCH_CANDIDATES * half, normals[k - 1], normals[k], m, g
+        )
         stretch = float(DS_STRETCH_CANDIDATES[int(np.argmin(costs))]) * half
         out.append(replace(base, arc=replace(base.arc, t0_s=base.arc.t0_s + stretch)))
         shift += stretch
@@ -528,31 +542,40 @@ def check_plan_limits(plan: Plan, normals: list[np.ndarray] | None = None) -> No
     if normals is None:
         normals = [plan.terrain.blocks[st.block_index].normal_W for st in plan.steps]
     mu = r.friction_coefficient
-    for i in range(len(s)):
-        for k, f in zip(s.contacts[i], s.forces_W[i], strict=True):
-            foot = plan.steps[k].foot_W
-            leg = float(np.linalg.norm(s.com_W[i] - foot))
-            if not r.leg_length_min_m - 1e-9 <= leg <= r.leg_length_max_m + 1e-9:
-                raise InfeasiblePlanError(
-                    f"leg length {leg:.3f} m at t = {s.t_s[i]:.3f} s is outside "
-                    f"[{r.leg_length_min_m}, {r.leg_length_max_m}] m",
-                    constraint="leg_length",
-                    step=k,
-                )
-            fn = float(f @ normals[k])
-            ft = float(np.linalg.norm(f - fn * normals[k]))
-            if fn < -1e-9 or ft > mu * fn + 1e-6:
-                raise InfeasiblePlanError(
-                    f"contact force {np.round(f, 2).tolist()} N at t = {s.t_s[i]:.3f} s leaves "
-                    f"the friction cone (mu = {mu})",
-                    constraint="friction_cone",
-                    step=k,
-                )
-        tq = float(np.max(np.abs(s.flywheel_torque_W[i])))
-        if tq > r.flywheel_torque_max_nm:
-            raise InfeasiblePlanError(
-                f"flywheel torque {tq:.2f} N m at t = {s.t_s[i]:.3f} s exceeds "
-                f"{r.flywheel_torque_max_nm} N m",
-                constraint="flywheel_torque",
-                step=s.contacts[i][0] if s.contacts[i] else None,
-            )
+    rows = [(i, k) for i, c in enumerate(s.contacts) for k in c]
+    si = np.array([i for i, _ in rows])
+    ki = np.array([k for _, k in rows])
+    f = np.concatenate(s.forces_W, axis=0)
+    feet = np.array([st.foot_W for st in plan.steps])
+    nrm = np.array(normals)
+    leg = np.linalg.norm(s.com_W[si] - feet[ki], axis=1)
+    bad = np.nonzero((leg < r.leg_length_min_m - 1e-9) | (leg > r.leg_length_max_m + 1e-9))[0]
+    if bad.size:
+        j = bad[0]
+        raise InfeasiblePlanError(
+            f"leg length {leg[j]:.3f} m at t = {s.t_s[si[j]]:.3f} s is outside "
+            f"[{r.leg_length_min_m}, {r.leg_length_max_m}] m",
+            constraint="leg_length",
+            step=int(ki[j]),
+        )
+    fn = np.einsum("ij,ij->i", f, nrm[ki])
+    ft = np.linalg.norm(f - fn[:, None] * nrm[ki], axis=1)
+    bad = np.nonzero((fn < -1e-9) | (ft > mu * fn + 1e-6))[0]
+    if bad.size:
+        j = bad[0]
+        raise InfeasiblePlanError(
+            f"contact force {np.round(f[j], 2).tolist()} N at t = {s.t_s[si[j]]:.3f} s leaves "
+            f"the friction cone (mu = {mu})",
+            constraint="friction_cone",
+            step=int(ki[j]),
+        )
+    tq = np.max(np.abs(s.flywheel_torque_W), axis=1)
+    bad = np.nonzero(tq > r.flywheel_torque_max_nm)[0]
+    if bad.size:
+        i = bad[0]
+        raise InfeasiblePlanError(
+            f"flywheel torque {tq[i]:.2f} N m at t = {s.t_s[i]:.3f} s exceeds "
+            f"{r.flywheel_torque_max_nm} N m",
+            constraint="flywheel_torque",
+            step=s.contacts[i][0] if s.contacts[i] else None,
+        )

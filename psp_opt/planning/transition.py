@@ -116,29 +116,31 @@ def find_transition(
     if c.size > 1:
         for r in np.roots(c):
             if abs(r.imag) <= 1e-7 * max(1.0, abs(r.real)) and r.real > 0.0:
-                t = math.log(r.real) / arc.omega
+                u = _polish_root(coeffs, r.real)
+                t = math.log(u) / arc.omega
                 if 0.0 < t <= MAX_STEP_TIME_S:
-                    candidates.append(_polish(arc, nxt, t))
+                    candidates.append(t)
     for t in sorted(candidates):
-        if t > 0.0 and _branch_ok(arc, nxt, heading_rad, t):
+        if _branch_ok(arc, nxt, heading_rad, t):
             return t
     return find_transition_numerical(arc, nxt, heading_rad, step)
 
 
-def _polish(arc: SingleSupportArc, nxt: NextOrbit, t: float) -> float:
+def _polish_root(coeffs: np.ndarray, u: float) -> float:
+    """Newton steps on the guard quartic (exactly the guard times u^2) from root ``u``."""
+    d = np.polyder(coeffs)
     for _ in range(3):
-        g = float(guard_value(arc, nxt, [t])[0])
-        h = 1e-7
-        dg = (
-            float(guard_value(arc, nxt, [t + h])[0]) - float(guard_value(arc, nxt, [t - h])[0])
-        ) / (2 * h)
-        if dg == 0.0:
+        f = np.polyval(coeffs, u)
+        df = np.polyval(d, u)
+        if df == 0.0:
             break
-        step = g / dg
-        t -= step
-        if abs(step) < 1e-13:
+        step = f / df
+        if not math.isfinite(step) or abs(step) > 0.5 * u:
             break
-    return t
+        u -= step
+        if abs(step) < 1e-15 * u:
+            break
+    return u
 
 
 def find_transition_numerical(

@@ -21,6 +21,10 @@ from psp_opt.validation import finite_array
 PLANARITY_TOL_M = 1e-6
 
 
+def _cross2(u: np.ndarray, v: np.ndarray) -> float:
+    return float(u[0] * v[1] - u[1] * v[0])
+
+
 @dataclass(frozen=True)
 class Block:
     """One block. ``corners_W``: (4, 3) top-face corners (m), counter-clockwise from above."""
@@ -34,7 +38,7 @@ class Block:
         object.__setattr__(self, "corners_W", c)
         xy = c[:, :2]
         cross = [
-            np.cross(xy[(i + 1) % 4] - xy[i], xy[(i + 2) % 4] - xy[(i + 1) % 4]) for i in range(4)
+            _cross2(xy[(i + 1) % 4] - xy[i], xy[(i + 2) % 4] - xy[(i + 1) % 4]) for i in range(4)
         ]
         if not all(z > 1e-12 for z in cross):
             raise TerrainError(
@@ -52,6 +56,18 @@ class Block:
             raise TerrainError(
                 f"block bottom {self.bottom_z_m} m is not below its top face {c[:, 2].min()} m"
             )
+        # cached geometry: plane, inward edge normals (for CCW faces) and offsets
+        edges = np.roll(xy, -1, axis=0) - xy
+        inward = np.stack([-edges[:, 1], edges[:, 0]], axis=1)
+        inward /= np.linalg.norm(inward, axis=1)[:, None]
+        object.__setattr__(self, "_normal", n)
+        a, b = -n[0] / n[2], -n[1] / n[2]
+        object.__setattr__(
+            self, "_plane", (float(a), float(b), float(c[0, 2] - a * c[0, 0] - b * c[0, 1]))
+        )
+        object.__setattr__(self, "_inward", inward)
+        object.__setattr__(self, "_offset", np.einsum("ij,ij->i", inward, xy))
+        object.__setattr__(self, "_bbox", (xy.min(axis=0), xy.max(axis=0)))
 
     @staticmethod
     def _plane_normal(c: np.ndarray) -> np.ndarray:
@@ -61,34 +77,27 @@ class Block:
     @property
     def normal_W(self) -> np.ndarray:
         """Unit upward normal of the top face (3,)."""
-        return self._plane_normal(self.corners_W)
+        return self._normal.copy()
 
     @property
     def plane(self) -> tuple[float, float, float]:
         """Top-face plane as ``(a, b, c)`` with ``z = a x + b y + c``."""
-        n = self.normal_W
-        a, b = -n[0] / n[2], -n[1] / n[2]
-        c0 = self.corners_W[0]
-        return float(a), float(b), float(c0[2] - a * c0[0] - b * c0[1])
+        return self._plane
 
     def height_at(self, x: float, y: float) -> float:
         """Top-face height (m) at horizontal position (x, y) (on the face's plane)."""
-        a, b, c = self.plane
+        a, b, c = self._plane
         return a * x + b * y + c
 
     def signed_margin(self, x: float, y: float) -> float:
         """Horizontal distance (m) from (x, y) to the face's boundary: > 0 inside, < 0 outside."""
-        xy = self.corners_W[:, :2]
-        p = np.array([x, y])
-        dists = []
-        for i in range(4):
-            e = xy[(i + 1) % 4] - xy[i]
-            nrm = np.array([-e[1], e[0]]) / np.linalg.norm(e)  # inward for CCW
-            dists.append(float(nrm @ (p - xy[i])))
-        return min(dists)
+        return float(np.min(self._inward[:, 0] * x + self._inward[:, 1] * y - self._offset))
 
     def contains(self, x: float, y: float, margin_m: float = 0.0) -> bool:
         """True if (x, y) lies on the top face at least ``margin_m`` (m) from its edges."""
+        lo, hi = self._bbox
+        if x < lo[0] - 1e-9 or x > hi[0] + 1e-9 or y < lo[1] - 1e-9 or y > hi[1] + 1e-9:
+            return False
         return self.signed_margin(x, y) >= margin_m - 1e-12
 
     def to_dict(self) -> dict:
