@@ -121,7 +121,7 @@ def pendulum_acceleration(
 def moment_balance_residual(
     p_W, pdd_W, foot_W, tau, mass_kg: float, gravity_mps2: float = GRAVITY_MPS2
 ) -> np.ndarray:
-    """``(p - p_f) x f + tau`` (N m, shape (3,)) with ``f = m (p'' + g e_z)``: zero when balanced."""
+    """``(p - p_f) x f + tau`` (N m, (3,)) with ``f = m (p'' + g e_z)``: zero when balanced."""
     p = np.asarray(p_W, dtype=float)
     force = mass_kg * (np.asarray(pdd_W, dtype=float) + np.array([0.0, 0.0, gravity_mps2]))
     return np.cross(p - np.asarray(foot_W, dtype=float), force) + np.asarray(tau, dtype=float)

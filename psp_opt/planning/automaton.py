@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from enum import Enum
+from enum import StrEnum
 
 import numpy as np
 
@@ -24,7 +24,7 @@ from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.transition import NextOrbit
 
 
-class Mode(str, Enum):
+class Mode(StrEnum):
     """Discrete modes q_l, q_r and q_d."""
 
     LEFT = "left"

@@ -55,7 +55,7 @@ class NextOrbit:
 
 
 def guard_value(arc: SingleSupportArc, nxt: NextOrbit, t_local) -> np.ndarray:
-    """Guard ``s'^2 - w'^2 (s - s_f')^2 - E'`` along the arc at local times (s); zero on the guard."""
+    """Guard ``s'^2 - w'^2 (s - s_f')^2 - E'`` along the arc at local times (s); 0 on it."""
     p, v, _ = arc.state(t_local)
     e = nxt.axis
     s = p[:, :2] @ e - nxt.foot_sagittal_m
