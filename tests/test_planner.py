@@ -1,0 +1,165 @@
+"""Planner scenarios: forward, backward, turnaround, stop, steering, explicit keyframes, errors."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from plan_checks import check_plan_document
+
+from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.model import orbital_energy
+from psp_opt.plan import Plan
+from psp_opt.planning import (
+    Keyframe,
+    footholds_from_terrain,
+    load_keyframes,
+    plan_walk,
+    turnaround_scenario,
+)
+from psp_opt.planning.automaton import Guard, reset_map
+from psp_opt.planning.keyframes import heading_unit
+from psp_opt.planning.transition import NextOrbit
+from psp_opt.terrain.generators import make_terrain
+
+
+def _sagittal_state(plan, k, i):
+    st = plan.steps[k]
+    e, _ = heading_unit(st.heading_rad)
+    p, v = plan.samples.com_W[i], plan.samples.com_velocity_W[i]
+    return float(e @ (p[:2] - st.foot_W[:2])), float(e @ v[:2])
+
+
+def test_single_support_keeps_the_keyed_orbital_energy():
+    plan = plan_walk(make_terrain("convex", 12, 4), 12)
+    for i, c in enumerate(plan.samples.contacts):
+        if len(c) == 1 and c[0] > 0:
+            st = plan.steps[c[0]]
+            s, sd = _sagittal_state(plan, c[0], i)
+            assert abs(orbital_energy(s, sd, 0.0, st.omega) - st.orbital_energy) < 1e-9
+
+
+def test_lateral_velocity_vanishes_at_each_sagittal_apex_on_straight_walking():
+    plan = plan_walk(make_terrain("stairs", 10, 0), 10, stop_at_end=False)
+    t = plan.samples.t_s
+    for st in plan.steps[1:-1]:
+        # apex: sagittal position over the foot
+        s = plan.samples.com_W[:, 0] - st.foot_W[0]
+        sel = [i for i, c in enumerate(plan.samples.contacts) if c == (st.index,)]
+        i = sel[int(np.argmin(np.abs(s[sel])))]
+        assert abs(s[i]) < 0.01
+        # |y'| at apex is at most what a 5 ms sampling offset explains
+        assert abs(plan.samples.com_velocity_W[i, 1]) < 0.01, (st.index, t[i])
+
+
+def test_backward_walking():
+    t = make_terrain("flat", 8, 0)
+    hints = footholds_from_terrain(t, 8, list(range(7, -1, -1)))
+    plan = plan_walk(t, hints=hints, backward=True)
+    assert np.all(np.diff([s.foot_W[0] for s in plan.steps]) < 0)
+    mid = plan.samples.com_velocity_W[len(plan.samples) // 2, 0]
+    assert mid < -0.3
+    check_plan_document(json.loads(json.dumps(plan.to_dict())))
+
+
+def test_forward_to_backward_turnaround():
+    t = make_terrain("flat", 8, 0)
+    hints, kfs = turnaround_scenario(t, 4, 4)
+    plan = plan_walk(t, hints=hints, keyframes=kfs)
+    vx = plan.samples.com_velocity_W[:, 0]
+    assert vx.max() > 0.4 and vx.min() < -0.4
+    turn = plan.steps[4]
+    assert turn.turnaround
+    # during the turnaround step the CoM never passes over its foot
+    sel = [i for i, c in enumerate(plan.samples.contacts) if c == (4,)]
+    assert np.all(plan.samples.com_W[sel, 0] < turn.foot_W[0])
+    check_plan_document(json.loads(json.dumps(plan.to_dict())))
+
+
+def test_stop_at_end_brings_the_com_to_rest_over_the_foot():
+    plan = plan_walk(make_terrain("flat", 6, 0), 6)
+    v_end = np.linalg.norm(plan.samples.com_velocity_W[-1])
+    assert v_end < 0.1
+    last = plan.steps[-1]
+    assert np.linalg.norm(plan.samples.com_W[-1, :2] - last.foot_W[:2]) < 0.03
+
+
+def test_circular_walking_turns_and_is_consistent():
+    plan = plan_walk(make_terrain("circular", 25, 2), 25)
+    headings = [s.heading_rad for s in plan.steps]
+    assert headings[-1] - headings[0] > math.radians(150)
+    check_plan_document(json.loads(json.dumps(plan.to_dict())))
+
+
+def test_explicit_keyframes_file(tmp_path):
+    t = make_terrain("flat", 5, 0)
+    f = tmp_path / "k.toml"
+    rows = "".join(
+        f"[[keyframes]]\napex_velocity = {v}\napex_height = 1.0\nheading = 0.0\n\n"
+        for v in (0.5, 0.6, 0.7, 0.6, 0.0)
+    )
+    f.write_text(rows)
+    kfs = load_keyframes(f)
+    plan = plan_walk(t, keyframes=kfs)
+    assert [s.apex_velocity_mps for s in plan.steps] == [0.5, 0.6, 0.7, 0.6, 0.0]
+
+
+def test_unjoinable_keyframes_name_the_step():
+    t = make_terrain("flat", 5, 0)
+    kfs = [
+        Keyframe(0.6, 1.0, 0.0),
+        Keyframe(0.6, 1.0, 0.0),
+        Keyframe(3.5, 1.0, 0.0),
+        Keyframe(0.6, 1.0, 0.0),
+        Keyframe(0.0, 1.0, 0.0),
+    ]
+    with pytest.raises(InfeasiblePlanError, match="step 2"):
+        plan_walk(t, keyframes=kfs)
+
+
+def test_infeasible_limits_are_reported():
+    from psp_opt.robot import RobotDescription
+
+    weak = RobotDescription(flywheel_torque_max_nm=0.5)
+    with pytest.raises(InfeasiblePlanError, match="flywheel_torque"):
+        plan_walk(make_terrain("convex", 10, 0), 10, robot=weak)
+    short = RobotDescription(leg_length_max_m=1.05)
+    with pytest.raises(InfeasiblePlanError, match="leg_length"):
+        plan_walk(make_terrain("convex", 10, 0), 10, robot=short)
+
+
+def test_bad_arguments():
+    t = make_terrain("flat", 5, 0)
+    with pytest.raises(InvalidParameterError, match="n_steps"):
+        plan_walk(t, -1)
+    with pytest.raises(InvalidParameterError, match="speed_mps"):
+        plan_walk(t, 5, speed_mps=float("nan"))
+    with pytest.raises(InvalidParameterError, match="keyframe 0"):
+        plan_walk(t, keyframes=[Keyframe(0.0, 1.0, 0.0)] * 5)
+
+
+def test_guard_and_reset_map_of_the_automaton():
+    plan = plan_walk(make_terrain("inclined", 6, 1), 6)
+    for k in range(5):
+        st, nx = plan.steps[k], plan.steps[k + 1]
+        e, _ = heading_unit(nx.heading_rad)
+        g = Guard(
+            st.foot_W,
+            st.heading_rad,
+            NextOrbit(nx.heading_rad, float(e @ nx.foot_W[:2]), nx.omega, nx.orbital_energy),
+        )
+        p, v = st.transition_com_W, st.transition_com_velocity_W
+        assert g.contains(p, v, tol=1e-8)
+        p2, v2 = reset_map(p, v, nx.surface)
+        assert abs(p2[2] - nx.surface.height(p2[0], p2[1])) < 1e-9
+        assert abs(v2[2] - (nx.surface.a * v2[0] + nx.surface.b * v2[1])) < 1e-12
+
+
+def test_plan_json_roundtrip(tmp_path):
+    plan = plan_walk(make_terrain("stairs", 4, 0), 4)
+    path = tmp_path / "p.json"
+    plan.to_json(path)
+    back = Plan.from_json(path)
+    assert len(back.steps) == 4
+    np.testing.assert_allclose(back.samples.com_W, plan.samples.com_W)
+    assert back.steps[2].stance == plan.steps[2].stance
