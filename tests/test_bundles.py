@@ -25,7 +25,7 @@ def test_sigma0_max_is_the_papers_formula(bundles, policy):
     ref = sigma0_max(bundles.stages_m, 1.5, p.epsilon, 0.6, 3.0, 1.0)
     np.testing.assert_allclose(bundles.sigma0_max, ref, rtol=1e-12)
     # by hand at x0 = 1.1: eps + 2 v^2 |tau| (x_T - x0) / (m g)
-    assert ref[20] == pytest.approx(1e-4 + 2 * 0.36 * 3.0 * 0.4 / 9.81, rel=1e-12)
+    assert ref[20] == pytest.approx(2e-4 + 2 * 0.36 * 3.0 * 0.4 / 9.81, rel=1e-12)
 
 
 def test_recoverable_states_agree_with_scalar_closed_loop(policy, bundles):

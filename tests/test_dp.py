@@ -250,7 +250,7 @@ def test_closed_loop_cost_converges_to_dp_value():
 def test_table_one_recovers_into_bundle_before_transition(table_one):
     r = simulate_closed_loop(table_one, 1.1, 0.7)
     eps = table_one.parameters.epsilon
-    assert abs(r.sigma[0]) > 10 * eps
+    assert abs(r.sigma[0]) > 5 * eps
     assert r.completed and r.recovered
     assert r.entry_index is not None and r.entry_index < len(r.x_m) - 1
     assert np.all(np.abs(r.sigma[r.entry_index :]) <= eps)
@@ -466,3 +466,44 @@ def test_invalid_initial_state(table_one):
         simulate_closed_loop(table_one, 1.1, float("nan"))
     with pytest.raises(InvalidParameterError, match="initial position"):
         simulate_closed_loop(table_one, float("nan"), 0.7)
+
+
+def test_fig5_both_impulses_end_inside_the_bundle(tmp_path):
+    from psp_opt.viz.recovery import fig5_recoveries
+
+    fig, (pos, neg) = fig5_recoveries(tmp_path / "f5.png")
+    assert pos.sigma[0] > 0 > neg.sigma[0]
+    assert pos.recovered and neg.recovered
+    assert abs(pos.sigma[-1]) < 0.1 * pos.sigma[0] and abs(neg.sigma[-1]) < 0.1 * -neg.sigma[0]
+    assert (tmp_path / "f5.png").stat().st_size > 10_000
+
+
+def test_cli_commands_policy_and_recover(tmp_path, capsys):
+    import argparse
+    import json
+
+    from psp_opt.control.cli_commands import add_commands
+
+    ap = argparse.ArgumentParser()
+    add_commands(ap.add_subparsers(required=True))
+    cfg = tmp_path / "dp.toml"
+    cfg.write_text("[dp]\ncontrol_resolution = [11, 11]\nstage_stop_m = 1.4\n")
+    pol = tmp_path / "p.npz"
+    args = ap.parse_args(["policy", "--config", str(cfg), "--out", str(pol)])
+    assert args.func(args) == 0
+    assert "stages" in capsys.readouterr().out
+    out = tmp_path / "rec.json"
+    args = ap.parse_args(
+        ["recover", "--initial", "1.1", "0.7", "--policy", str(pol), "--out", str(out)]
+    )
+    assert args.func(args) == 0
+    doc = json.loads(out.read_text())
+    assert doc["format"] == "psp-recovery/1" and doc["initial"] == [1.1, 0.7]
+    tr = doc["trajectory"]
+    assert len(tr["x"]) == len(tr["xdot"]) == len(tr["sigma"]) == len(tr["omega"]) + 1
+    assert tr["x"][-1] == pytest.approx(1.4) and doc["parameters"]["stages"] == [0.9, 1.4, 0.01]
+    assert set(doc["parameters"]["weights"]) == {"alpha", "beta", "gamma1", "gamma2"}
+    cfg.write_text("control_resolution = [0, 11]\n")
+    args = ap.parse_args(["policy", "--config", str(cfg), "--out", str(pol)])
+    with pytest.raises(InvalidParameterError, match="control_resolution"):
+        args.func(args)

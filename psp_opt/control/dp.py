@@ -55,9 +55,12 @@ Choices the paper leaves open (documented defaults of :class:`DPParameters`):
 mass 1 kg for the Table I reproduction (the flywheel's effect on the motion is the
 pivot shift ``tau / (m g)``, so it scales with ``1/m``; see :func:`scaled_to_robot`),
 discount ``eta = 1`` (a finite horizon needs none), boundary-layer width
-``epsilon = 1e-4 m^4/s^2`` (about 9 % of the Table I disturbance,
-``sigma(1.1, 0.7) = 1.17e-3``; on the nominal orbit at ``x = 1.5`` it is a speed error
-of about 3 mm/s).
+``epsilon = 2e-4 m^4/s^2``: half the sigma width of one 0.01 m/s state cell at the apex
+speed (``c 2 v_apex dv = 4.4e-4``), i.e. what the state grid resolves, and 17 % of the
+Table I disturbance ``sigma(1.1, 0.7) = 1.18e-3``. With Table I's weights the optimum
+leaves ``|sigma|`` of order 1e-4 at the transition (driving it further costs more
+``Gamma1 tau^2`` than ``beta sigma^2`` saves), so a much smaller epsilon would call
+optimal trajectories "not recovered".
 """
 
 from __future__ import annotations
@@ -155,7 +158,7 @@ class DPParameters:
     gamma1: float = 5.0
     gamma2: float = 5.0
     discount: float = 1.0
-    epsilon: float = 1.0e-4
+    epsilon: float = 2.0e-4
     quadrature_points: int = 3
 
     def __post_init__(self) -> None:
@@ -330,7 +333,7 @@ class DPParameters:
 
 
 def table_one_parameters(**overrides) -> DPParameters:
-    """Table I of the paper (sagittal, m = 1 kg, eta = 1, epsilon = 1e-4), with overrides."""
+    """Table I of the paper (sagittal, m = 1 kg, eta = 1, epsilon = 2e-4), with overrides."""
     return replace(DPParameters(), **overrides)
 
 
