@@ -81,6 +81,8 @@ Axis = Literal["sagittal", "lateral"]
 _BIG = 1e250
 """Stand-in for +inf inside the vectorised interpolation (see solve_dp_tables)."""
 _INADMISSIBLE = 1e200
+_BLOCK_ELEMENTS = 32768
+"""Size of the (states x controls) work block of the vectorised DP (cache-sized)."""
 """Totals at or above this count as inadmissible."""
 
 
@@ -497,11 +499,14 @@ def solve_dp_tables(params: DPParameters) -> DPTables:
     tau_tab = np.empty((n_stage, n_state))
     adm_tab = np.empty((n_stage, n_state), dtype=bool)
     value[n_stage] = terminal_cost(params, v) / eta**n_stage
-    rows = np.arange(n_state)
-    # work arrays (S, C), reused across stages
-    nxt = np.empty((n_state, len(w_c)))
-    frac = np.empty_like(nxt)
-    idx = np.empty(nxt.shape, dtype=np.intp)
+    # work arrays (block, C), reused across stages; state blocks keep them cache-sized
+    n_ctrl = len(w_c)
+    block = int(max(1, min(n_state, _BLOCK_ELEMENTS // n_ctrl)))
+    nxt_w = np.empty((block, n_ctrl))
+    frac_w = np.empty_like(nxt_w)
+    idx_w = np.empty(nxt_w.shape, dtype=np.intp)
+    lo_w = np.empty_like(nxt_w)
+    tot_w = np.empty_like(nxt_w)
     padded = np.empty(n_state + 2)
     for n in range(n_stage - 1, -1, -1):
         q0, q1 = q[n], q[n + 1]
@@ -515,6 +520,9 @@ def solve_dp_tables(params: DPParameters) -> DPTables:
         b_c = (2.0 * h * params.beta * scale2) * p1  # coefficient of v^2
         e_c = h * (params.beta * scale2 * p2 + ctrl_cost)  # control-only part
         a_s = h * params.beta * scale2 * v4  # (S,) state-only part, added after argmin
+        # turnaround inside the stage: only controls whose pivot lies strictly inside it
+        inner = np.flatnonzero((s_c > min(q0, q1)) & (s_c < max(q0, q1)))
+        dmin = -w2_c[inner] * d0[inner]
 
         # cost-to-go of stage n+1, scaled by eta, padded with _BIG outside the grid and
         # where infinite: any positive interpolation weight on such a slot marks the
@@ -523,34 +531,40 @@ def solve_dp_tables(params: DPParameters) -> DPTables:
         padded[0] = padded[-1] = _BIG
         padded[1:-1] = np.where(np.isfinite(vn), eta * vn, _BIG)
 
-        np.add(v2[:, None], dnext[None, :], out=nxt)  # next squared speed
-        np.maximum(nxt, 0.0, out=nxt)
-        np.sqrt(nxt, out=nxt)
-        nxt *= inv_dv
-        nxt += 1.0 - v_lo * inv_dv  # padded fractional index
-        np.clip(nxt, 0.0, n_state + 1.0, out=nxt)
-        np.floor(nxt, out=frac)
-        idx[...] = frac
-        np.minimum(idx, n_state, out=idx)
-        np.subtract(nxt, idx, out=frac)
-        lo_v = padded[idx]
-        idx += 1
-        total = padded[idx]
-        total -= lo_v
-        total *= frac
-        total += lo_v
-        total += b_c[None, :] * v2[:, None]
-        total += e_c[None, :]
-        # turnaround inside the stage: only controls whose pivot lies strictly inside it
-        inner = np.flatnonzero((s_c > min(q0, q1)) & (s_c < max(q0, q1)))
-        if inner.size:
-            dmin = -w2_c[inner] * d0[inner]
-            turns = v2[:, None] + dmin[None, :] <= 0.0
-            sub = total[:, inner]
-            sub[turns] = np.inf
-            total[:, inner] = sub
-        best = np.argmin(total, axis=1)
-        best_val = total[rows, best]
+        best = np.empty(n_state, dtype=np.intp)
+        best_val = np.empty(n_state)
+        for r0 in range(0, n_state, block):
+            r1 = min(r0 + block, n_state)
+            m = r1 - r0
+            nxt, frac, idx = nxt_w[:m], frac_w[:m], idx_w[:m]
+            lo_v, total = lo_w[:m], tot_w[:m]
+            v2b = v2[r0:r1, None]
+            np.add(v2b, dnext[None, :], out=nxt)  # next squared speed
+            np.maximum(nxt, 0.0, out=nxt)
+            np.sqrt(nxt, out=nxt)
+            nxt *= inv_dv
+            nxt += 1.0 - v_lo * inv_dv  # padded fractional index
+            np.clip(nxt, 0.0, n_state + 1.0, out=nxt)
+            idx[...] = nxt  # truncation = floor (nxt >= 0)
+            np.minimum(idx, n_state, out=idx)
+            np.subtract(nxt, idx, out=frac)
+            np.take(padded, idx, out=lo_v)
+            idx += 1
+            np.take(padded, idx, out=total)
+            total -= lo_v
+            total *= frac
+            total += lo_v
+            np.multiply(b_c[None, :], v2b, out=nxt)
+            total += nxt
+            total += e_c[None, :]
+            if inner.size:
+                turns = v2b + dmin[None, :] <= 0.0
+                sub = total[:, inner]
+                sub[turns] = np.inf
+                total[:, inner] = sub
+            bb = np.argmin(total, axis=1)
+            best[r0:r1] = bb
+            best_val[r0:r1] = total[np.arange(m), bb]
         adm = best_val < _INADMISSIBLE
         value[n] = np.where(adm, best_val + a_s, np.inf)
         omega_tab[n] = np.where(adm, w_c[best], params.omega_ref)
