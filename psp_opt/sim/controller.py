@@ -15,7 +15,8 @@ stance contact ``i``):
   thus taken by the reaction wheels (and, when they saturate, by the torso).
 
 Contact modes are switched by detected touchdown: a swing foot becomes a stance foot when its
-normal contact force exceeds ``touchdown_force_n`` (past half of its swing), and a stance foot
+normal contact force exceeds ``touchdown_force_n``, or when it touches with its centre within
+``touchdown_height_m`` of the target (past half of its swing), and a stance foot
 lifts off at its planned liftoff time only if the other foot is then in stance. Per-foot modes
 and the touchdown log live in the system's abstract state (:class:`ControllerMemory`).
 """
@@ -54,9 +55,17 @@ class ControllerGains:
         stance_kd: contact velocity damping (1/s) in the stance constraint.
         mu_margin: fraction of the friction coefficient used by the pyramid (inner, < 1/sqrt 2).
         f_normal_min_n, f_normal_max_n: normal force bounds of a stance foot (N).
-        touchdown_force_n: normal force that marks a touchdown (N).
+        touchdown_force_n: normal force that marks a touchdown (N) ...
+        touchdown_height_m: ... or any contact force (> 1 N) with the foot centre less than
+            this above its target (m).
         swing_clearance_m: swing apex above the highest obstacle (m).
         min_swing_time_s: shortest swing (s).
+        step_adjust_gain: fraction of the predicted capture-point (DCM) error at touchdown
+            added to the swing foot's target (0 = land exactly on the planned foothold).
+        step_adjust_max_m: bound on that horizontal adjustment (m).
+        step_adjust_deadband_m: predicted errors smaller than this are ignored (the QP's CoM
+            tracking handles them); larger ones are corrected beyond it (m).
+        foothold_margin_m: adjusted footholds stay this far inside the planned block (m).
     """
 
     period_s: float = 0.002
@@ -79,8 +88,13 @@ class ControllerGains:
     f_normal_min_n: float = 5.0
     f_normal_max_n: float = 1500.0
     touchdown_force_n: float = 15.0
-    swing_clearance_m: float = 0.08
+    touchdown_height_m: float = 0.003
+    swing_clearance_m: float = 0.06
     min_swing_time_s: float = 0.15
+    step_adjust_gain: float = 1.0
+    step_adjust_max_m: float = 0.25
+    step_adjust_deadband_m: float = 0.08
+    foothold_margin_m: float = 0.03
 
 
 @dataclass(frozen=True)
@@ -118,11 +132,17 @@ class TouchdownRecord:
 
 @dataclass(frozen=True)
 class ControllerMemory:
-    """The controller's abstract state."""
+    """The controller's abstract state.
+
+    ``offset_W`` (3,) is the horizontal translation of the plan being executed: after a foot
+    lands off its planned foothold (step adjustment), the rest of the plan (CoM reference and
+    later footholds) is executed translated by the landing error.
+    """
 
     feet: tuple[FootMode, ...]
     touchdowns: tuple[TouchdownRecord, ...] = ()
     qp_failures: int = 0
+    offset_W: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     def mode(self, foot: str) -> FootMode:
         return next(m for m in self.feet if m.foot == foot)
@@ -216,18 +236,42 @@ class WholeBodyController(LeafSystem):
                 feet.append(FootMode(foot, False, nxt, swing=self._make_swing(foot, nxt, start, 0)))
         return ControllerMemory(tuple(feet))
 
-    def _make_swing(self, foot, idx, start_W, t_s) -> SwingTrajectory | None:
+    def _foothold(self, iv, shift_W) -> np.ndarray:
+        """Planned foothold of ``iv`` moved horizontally by ``shift_W``, kept on its block."""
+        p = np.asarray(iv.foothold_W, float)
+        d = np.array([shift_W[0], shift_W[1], 0.0])
+        n = np.linalg.norm(d)
+        if n > self._gains.step_adjust_max_m:
+            d *= self._gains.step_adjust_max_m / n
+        if self._terrain is None:
+            return p + d
+        i = self._terrain.block_index_at(p[0], p[1])
+        if i is None:
+            return p
+        block = self._terrain.blocks[i]
+        for _ in range(12):
+            q = p + d
+            if block.contains(q[0], q[1], self._gains.foothold_margin_m):
+                return np.array([q[0], q[1], block.height_at(q[0], q[1])])
+            d *= 0.6
+        return p
+
+    def _make_swing(self, foot, idx, start_W, t_s, offset_W=None) -> SwingTrajectory | None:
         ivs = self._ref.intervals_of(foot)
         if idx < 0 or idx >= len(ivs):
             return None
         iv = ivs[idx]
-        target = np.asarray(iv.foothold_W) + FOOT_RADIUS_M * np.asarray(iv.normal_W)
+        offset_W = np.zeros(3) if offset_W is None else offset_W
+        target = self._foothold(iv, offset_W) + FOOT_RADIUS_M * np.asarray(iv.normal_W)
         g = self._gains
         t1 = max(iv.touchdown_time_s, t_s + g.min_swing_time_s)
         apex = swing_apex_z(self._terrain, start_W, target, g.swing_clearance_m, FOOT_RADIUS_M)
         return SwingTrajectory(np.array(start_W), target, t_s, t1, apex)
 
-    def _update_modes(self, t, mem: ControllerMemory, forces_W, foot_pos_W) -> ControllerMemory:
+    def _update_modes(
+        self, t, mem: ControllerMemory, forces_W, foot_pos_W, com=None
+    ) -> ControllerMemory:
+        """Touchdowns, liftoffs and swing retargeting; ``com`` = (p, v) of the CoM or None."""
         g = self._gains
         feet = {m.foot: m for m in mem.feet}
         touchdowns = list(mem.touchdowns)
@@ -239,12 +283,17 @@ class WholeBodyController(LeafSystem):
             iv = ivs[m.interval_index]
             n = np.asarray(iv.normal_W)
             progress = (t - m.swing.t0_s) / (m.swing.t1_s - m.swing.t0_s)
-            if progress > 0.5 and float(forces_W[foot] @ n) > g.touchdown_force_n:
+            fn = float(forces_W[foot] @ n)
+            height = float((foot_pos_W[foot] - m.swing.target_W) @ n)
+            touching = fn > g.touchdown_force_n or (fn > 1.0 and height < g.touchdown_height_m)
+            if progress > 0.5 and touching:
                 actual = foot_pos_W[foot] - FOOT_RADIUS_M * n
                 feet[foot] = FootMode(foot, True, m.interval_index, actual, n)
                 touchdowns.append(
                     TouchdownRecord(iv.step, foot, t, np.asarray(iv.foothold_W), actual)
                 )
+                off = actual - np.asarray(iv.foothold_W)
+                mem = replace(mem, offset_W=np.array([off[0], off[1], 0.0]))
         # Then liftoffs.
         for foot, m in feet.items():
             other = feet["right" if foot == "left" else "left"]
@@ -254,7 +303,27 @@ class WholeBodyController(LeafSystem):
             if t >= ivs[m.interval_index].liftoff_time_s:
                 nxt = m.interval_index + 1
                 start = foot_pos_W[foot]
-                feet[foot] = FootMode(foot, False, nxt, swing=self._make_swing(foot, nxt, start, t))
+                feet[foot] = FootMode(
+                    foot, False, nxt, swing=self._make_swing(foot, nxt, start, t, mem.offset_W)
+                )
+        # Step adjustment: retarget swing feet by the predicted capture-point error.
+        if self._gains.step_adjust_gain > 0 and com is not None:
+            for foot, m in feet.items():
+                if m.in_stance or m.swing is None:
+                    continue
+                iv = self._ref.intervals_of(foot)[m.interval_index]
+                ref = self._ref.sample(t)
+                om = self._robot.omega_nominal
+                xi = com[0] + com[1] / om
+                xi_ref = ref.com_W + mem.offset_W + ref.com_velocity_W / om
+                err = (xi - xi_ref) * math.exp(om * max(m.swing.t1_s - t, 0.0))
+                err[2] = 0.0
+                size = float(np.linalg.norm(err))
+                dead = self._gains.step_adjust_deadband_m
+                err = err * (max(size - dead, 0.0) / size) if size > 0 else err
+                shift = mem.offset_W + self._gains.step_adjust_gain * err
+                target = self._foothold(iv, shift) + FOOT_RADIUS_M * np.asarray(iv.normal_W)
+                feet[foot] = replace(m, swing=replace(m.swing, target_W=target))
         return replace(mem, feet=tuple(feet[s] for s in SIDES), touchdowns=tuple(touchdowns))
 
     # ---- Drake callbacks ---------------------------------------------------------------------
@@ -274,7 +343,9 @@ class WholeBodyController(LeafSystem):
             for f, b in self._feet.items()
         }
         mem = context.get_abstract_state(self._mem_index).get_value()
-        mem = self._update_modes(t, mem, forces, foot_pos)
+        p_com = self._plant.CalcCenterOfMassPositionInWorld(self._ctx)
+        v_com = self._plant.CalcCenterOfMassTranslationalVelocityInWorld(self._ctx)
+        mem = self._update_modes(t, mem, forces, foot_pos, (p_com, v_com))
         u, ok = self._solve_qp(t, mem)
         if not ok:
             mem = replace(mem, qp_failures=mem.qp_failures + 1)
@@ -369,7 +440,7 @@ class WholeBodyController(LeafSystem):
         v_com = J_com @ v
         a_com = (
             ref.com_acceleration_W
-            + g.com_kp * (ref.com_W - p_com)
+            + g.com_kp * (ref.com_W + mem.offset_W - p_com)
             + g.com_kd * (ref.com_velocity_W - v_com)
         )
         task(J_com, a_com - b_com, g.w_com)
