@@ -88,6 +88,11 @@ def cmd_plan(args) -> int:
         f"planned {len(plan.steps)} steps over {plan.duration_s:.2f} s in "
         f"{seconds * 1e3:.1f} ms -> {args.out}"
     )
+    m = plan.margins()
+    print(f"flywheel moment <= {m['max_flywheel_torque_nm']:.2f} N m "
+          f"(limit {plan.robot.flywheel_torque_max_nm}), friction angle <= "
+          f"{m['max_friction_angle_deg']:.1f} deg, legs {m['leg_length_min_m']:.3f}.."
+          f"{m['leg_length_max_m']:.3f} m")
     for w in plan.warnings:
         print(f"warning: {w}")
     if args.plot:

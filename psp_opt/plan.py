@@ -204,6 +204,30 @@ class Plan:
         """Time of the last sample (s)."""
         return float(self.samples.t_s[-1])
 
+    def margins(self) -> dict[str, float]:
+        """How close the plan comes to the robot's limits.
+
+        Returns ``max_flywheel_torque_nm`` (largest |component| of the flywheel moment the
+        dual-support phases need), ``max_friction_angle_deg`` (largest angle of a contact
+        force from its block's normal), ``leg_length_min_m`` and ``leg_length_max_m``.
+        """
+        s = self.samples
+        feet = np.array([st.foot_W for st in self.steps])
+        normals = np.array([self.terrain.blocks[st.block_index].normal_W for st in self.steps])
+        si = np.array([i for i, c in enumerate(s.contacts) for _ in c])
+        ki = np.array([k for c in s.contacts for k in c])
+        f = np.concatenate(s.forces_W, axis=0)
+        fn = np.einsum("ij,ij->i", f, normals[ki])
+        ft = np.linalg.norm(f - fn[:, None] * normals[ki], axis=1)
+        loaded = fn > 1e-6 * self.robot.weight_n
+        legs = np.linalg.norm(s.com_W[si] - feet[ki], axis=1)
+        return {
+            "max_flywheel_torque_nm": float(np.max(np.abs(s.flywheel_torque_W))),
+            "max_friction_angle_deg": float(np.degrees(np.max(np.arctan2(ft[loaded], fn[loaded])))),
+            "leg_length_min_m": float(legs.min()),
+            "leg_length_max_m": float(legs.max()),
+        }
+
     def to_dict(self) -> dict:
         """The psp-plan/1 JSON object."""
         d = {
