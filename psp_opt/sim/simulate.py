@@ -266,6 +266,18 @@ def set_initial_state(plant, plant_context, reference: SampledReference, robot) 
         v[3:6] += ref.com_velocity_W - J_com @ v
 
 
+def draw_reference(meshcat, reference: SampledReference, prefix: str = "/reference") -> None:
+    """Draw the reference CoM path (line) and the planned footholds (spheres) in meshcat."""
+    from pydrake.geometry import Rgba, Sphere
+
+    meshcat.SetLine(f"{prefix}/com", np.asarray(reference.com_W).T, 2.0, Rgba(0.1, 0.7, 0.2, 1))
+    for k, iv in enumerate(reference.intervals):
+        path = f"{prefix}/footholds/{k}"
+        color = Rgba(0.9, 0.2, 0.2, 0.8) if iv.foot == "right" else Rgba(0.2, 0.2, 0.9, 0.8)
+        meshcat.SetObject(path, Sphere(0.025), color)
+        meshcat.SetTransform(path, RigidTransform(np.asarray(iv.foothold_W, float)))
+
+
 @dataclass
 class BuiltDiagram:
     """Handles into a built simulation diagram."""
@@ -341,6 +353,8 @@ def simulate(
         params.port = 0
         meshcat = Meshcat(params)
     built = build_diagram(reference, terrain, pushes, config, meshcat)
+    if meshcat is not None:
+        draw_reference(meshcat, reference)
     plant, controller = built.plant, built.controller
     simulator = Simulator(built.diagram)
     root = simulator.get_mutable_context()
