@@ -4,7 +4,8 @@ Modules: :mod:`~psp_opt.control.dp` (Eq. 13 on a grid, exact stage transitions),
 :mod:`~psp_opt.control.policy` (tables, lookup, ``.npz`` files),
 :mod:`~psp_opt.control.boundary_layer` (Eq. 14), :mod:`~psp_opt.control.closed_loop_1d`
 (reduced-order closed loop of one step), :mod:`~psp_opt.control.bundles` (B, R and the
-Theorem's estimate), :mod:`~psp_opt.control.steps` (policies for a list of steps).
+Theorem's estimate), :mod:`~psp_opt.control.steps` (policies for a list of steps),
+:mod:`~psp_opt.control.replacement` (Eq. 16 foot re-placement, capturability limit).
 """
 
 from psp_opt.control.boundary_layer import BoundaryLayerController, boundary_layer_control
@@ -22,9 +23,25 @@ from psp_opt.control.dp import (
     terminal_cost,
 )
 from psp_opt.control.policy import POLICY_FORMAT, Policy, build_policy, load_policy
+from psp_opt.control.replacement import (
+    capturability_limit_infinite,
+    capturability_limits,
+    capture_point,
+    foot_replacement,
+    n_step_replacement,
+)
+from psp_opt.control.steps import StepSpec, build_step_policies, step_parameters
 
 __all__ = [
     "POLICY_FORMAT",
+    "StepSpec",
+    "build_step_policies",
+    "capturability_limit_infinite",
+    "capturability_limits",
+    "capture_point",
+    "foot_replacement",
+    "n_step_replacement",
+    "step_parameters",
     "BoundaryLayerController",
     "BundleResult",
     "ClosedLoopResult",
