@@ -1,0 +1,89 @@
+"""``psp simulate`` and ``psp playback``: argument parsing only, calling :mod:`psp_opt.sim`.
+
+``psp_opt.cli`` calls :func:`add_commands` on its subparsers. Drake is imported only when a
+command runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+TERRAIN_KINDS = ("flat", "stairs", "convex", "concave", "inclined", "circular")
+
+
+def add_commands(subparsers) -> None:
+    """Add the ``simulate`` and ``playback`` sub-commands to an argparse ``subparsers``."""
+    sim = subparsers.add_parser(
+        "simulate",
+        help="execute a plan on the Drake biped (whole-body QP, real contact)",
+        description="Plan a walk (or read --plan) and execute it in Drake; writes psp-sim/1.",
+    )
+    sim.add_argument("--terrain", choices=TERRAIN_KINDS, default="flat")
+    sim.add_argument("--steps", type=int, default=6, help="number of steps to plan")
+    sim.add_argument("--seed", type=int, default=0)
+    sim.add_argument("--plan", help="psp-plan/1 JSON to execute instead of planning")
+    sim.add_argument(
+        "--push",
+        action="append",
+        default=[],
+        help='force pulse "step=K,force=F,direction=sagittal|lateral,duration=D" (repeatable)',
+    )
+    sim.add_argument("--record", help="write a self-contained meshcat replay (HTML)")
+    sim.add_argument("--out", required=True, help="psp-sim/1 JSON output")
+    sim.add_argument("--plot", help="write a figure of the run (PNG)")
+    sim.set_defaults(func=_simulate)
+
+    play = subparsers.add_parser(
+        "playback",
+        help="kinematic replay of a plan on the biped (IK from CoM and feet, no dynamics)",
+    )
+    play.add_argument("plan", help="psp-plan/1 JSON")
+    play.add_argument("--record", help="write a self-contained meshcat replay (HTML)")
+    play.set_defaults(func=_playback)
+
+
+def _load_or_plan(args):
+    from psp_opt.plan import Plan
+
+    if args.plan:
+        return Plan.from_json(args.plan)
+    from psp_opt.planning import plan_walk
+    from psp_opt.terrain.generators import make_terrain
+
+    terrain = make_terrain(args.terrain, args.steps, args.seed)
+    return plan_walk(terrain, args.steps)
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    from psp_opt.sim.plan_adapter import parse_push, reference_from_plan
+    from psp_opt.sim.simulate import simulate
+
+    plan = _load_or_plan(args)
+    pushes = [parse_push(spec, plan) for spec in args.push]
+    result = simulate(reference_from_plan(plan), plan.terrain, pushes, record_html=args.record)
+    result.write_json(args.out)
+    if args.plot:
+        from psp_opt.sim.plots import plot_simulation
+
+        plot_simulation(result, plan, args.plot)
+    ticks = result.qp_tick_wall_s
+    print(
+        f"{'FELL' if result.fell else 'ok'}: {len(result.touchdowns)} touchdowns, "
+        f"{result.sim_seconds:.2f} s simulated in {result.wall_seconds:.2f} s "
+        f"(real-time factor {result.real_time_factor:.2f}, "
+        f"QP tick {1e3 * (ticks.mean() if ticks.size else 0):.2f} ms) -> {args.out}"
+    )
+    return 1 if result.fell else 0
+
+
+def _playback(args: argparse.Namespace) -> int:
+    from psp_opt.plan import Plan
+    from psp_opt.sim.playback import playback
+
+    plan = Plan.from_json(args.plan)
+    err = playback(plan, record_html=args.record)
+    print(
+        f"posed {err.size} frames, CoM pose error max {1e3 * err.max():.2f} mm"
+        + (f" -> {args.record}" if args.record else "")
+    )
+    return 0

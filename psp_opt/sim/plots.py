@@ -1,0 +1,44 @@
+"""Matplotlib figure of a simulated run against its plan (no Drake)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def plot_simulation(result, plan=None, path: str | Path | None = None):
+    """CoM x, y, z (simulated vs planned), torso roll/pitch and vertical foot forces vs time.
+
+    Returns the matplotlib figure; saved to ``path`` if given.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    for j, name in enumerate("xyz"):
+        ax = axes[min(j, 1)] if j < 2 else axes[1]
+        ax = axes[0] if j == 0 else (axes[1] if j == 1 else axes[2])
+        ax.plot(result.t_s, result.com_W[:, j], label=f"sim {name}")
+        if plan is not None:
+            ax.plot(plan.samples.t_s, plan.samples.com_W[:, j], "--", label=f"plan {name}")
+        ax.set_ylabel(f"CoM {name} (m)")
+        ax.legend(loc="best", fontsize=7)
+    for td in result.touchdowns:
+        axes[0].axvline(td.t_s, color="0.8", lw=0.8)
+    ax = axes[3]
+    for foot in ("left", "right"):
+        ax.plot(result.t_s, result.contact_forces_W[foot][:, 2], label=f"{foot} f_z")
+    ax.plot(result.t_s, np.degrees(result.torso_rpy[:, 1]) * 10, ":", label="pitch x10 (deg)")
+    for p in result.pushes:
+        ax.axvspan(p.t_s, p.t_s + p.duration_s, color="red", alpha=0.2)
+    ax.set_ylabel("force (N)")
+    ax.set_xlabel("t (s)")
+    ax.legend(loc="best", fontsize=7)
+    axes[0].set_title("fell" if result.fell else "psp-sim run")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=100)
+    return fig
