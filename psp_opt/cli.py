@@ -89,10 +89,12 @@ def cmd_plan(args) -> int:
         f"{seconds * 1e3:.1f} ms -> {args.out}"
     )
     m = plan.margins()
-    print(f"flywheel moment <= {m['max_flywheel_torque_nm']:.2f} N m "
-          f"(limit {plan.robot.flywheel_torque_max_nm}), friction angle <= "
-          f"{m['max_friction_angle_deg']:.1f} deg, legs {m['leg_length_min_m']:.3f}.."
-          f"{m['leg_length_max_m']:.3f} m")
+    print(
+        f"flywheel moment <= {m['max_flywheel_torque_nm']:.2f} N m "
+        f"(limit {plan.robot.flywheel_torque_max_nm}), friction angle <= "
+        f"{m['max_friction_angle_deg']:.1f} deg, legs {m['leg_length_min_m']:.3f}.."
+        f"{m['leg_length_max_m']:.3f} m"
+    )
     for w in plan.warnings:
         print(f"warning: {w}")
     if args.plot:
@@ -169,7 +171,7 @@ def build_parser() -> argparse.ArgumentParser:
         try:
             mod = __import__(module, fromlist=["add_commands"])
         except ModuleNotFoundError as exc:
-            if exc.name != module:
+            if exc.name is None or not module.startswith(exc.name):
                 raise
             continue
         mod.add_commands(sub)

@@ -163,3 +163,27 @@ def test_plan_json_roundtrip(tmp_path):
     assert len(back.steps) == 4
     np.testing.assert_allclose(back.samples.com_W, plan.samples.com_W)
     assert back.steps[2].stance == plan.steps[2].stance
+
+
+@pytest.mark.parametrize("kind", ["inclined", "circular"])
+def test_plan_from_designed_steps_reproduces_the_plan(kind):
+    from psp_opt.planning import plan_from_steps, plan_to_specs
+
+    t = make_terrain(kind, 25, 1)
+    plan = plan_walk(t, 25)
+    again = plan_from_steps(t, plan_to_specs(plan), start_com_W=plan.samples.com_W[0])
+    np.testing.assert_allclose(again.samples.com_W, plan.samples.com_W, atol=1e-9)
+
+
+def test_designed_steps_with_a_height_gap_are_rejected():
+    from dataclasses import replace
+
+    from psp_opt.model import CoMSurface
+    from psp_opt.planning import plan_from_steps, plan_to_specs
+
+    t = make_terrain("convex", 6, 0)
+    specs = plan_to_specs(plan_walk(t, 6))
+    s = specs[3].surface
+    specs[3] = replace(specs[3], surface=CoMSurface(s.a, s.b, s.c + 0.01))
+    with pytest.raises(InfeasiblePlanError, match="com_height_continuity at step 3"):
+        plan_from_steps(t, specs)

@@ -8,13 +8,23 @@ from psp_opt.planning.keyframes import (
     load_keyframes,
     turnaround_scenario,
 )
-from psp_opt.planning.planner import PlannerOptions, check_plan_limits, plan_walk
+from psp_opt.planning.planner import (
+    PlannerOptions,
+    StepSpec,
+    check_plan_limits,
+    plan_from_steps,
+    plan_to_specs,
+    plan_walk,
+)
 
 __all__ = [
     "FootholdHint",
     "Keyframe",
     "PlannerOptions",
+    "StepSpec",
     "check_plan_limits",
+    "plan_from_steps",
+    "plan_to_specs",
     "footholds_from_terrain",
     "heuristic_keyframes",
     "load_keyframes",

@@ -181,6 +181,133 @@ def plan_walk(
     return _assemble(terrain, designs, robot, options, first_stance)
 
 
+@dataclass(frozen=True)
+class StepSpec:
+    """A fully designed step, as an optimiser produces it.
+
+    Attributes:
+        foot_W: (3,) foothold (m); must lie on ``block_index``'s top face.
+        block_index: terrain block under the foot.
+        surface: the step's CoM surface (must pass above the foot).
+        keyframe: the step's keyframe (apex velocity / turnaround; heading). Its apex height
+            is ignored: the surface fixes it.
+    """
+
+    foot_W: np.ndarray
+    block_index: int
+    surface: CoMSurface
+    keyframe: Keyframe
+
+
+def plan_from_steps(
+    terrain: Terrain,
+    specs: list[StepSpec],
+    *,
+    robot: RobotDescription = DEFAULT_ROBOT,
+    options: PlannerOptions = PlannerOptions(),
+    first_stance: str = "right",
+    height_tolerance_m: float = 1e-6,
+    start_com_W: np.ndarray | None = None,
+    lateral_rule: bool = True,
+) -> Plan:
+    """Build the :class:`Plan` of fully designed steps (footholds, surfaces, keyframes).
+
+    Step 0 starts at its apex (CoM above the foot sagittally, its lateral position given by
+    the surface passing over ``foot + lateral offset``: the CoM starts at the lateral offset
+    that the first step width implies, as in :func:`plan_walk`). Every transition is found
+    in closed form on the designed orbits; the CoM must be on both surfaces there (within
+    ``height_tolerance_m``), else :class:`InfeasiblePlanError` (``com_height_continuity``).
+    ``start_com_W`` (3,), if given, fixes the initial CoM's horizontal position instead.
+
+    With ``lateral_rule`` (default) the lateral coordinate of every foot after the first is
+    re-placed by the lateral rule at the actual transition state (the given one is only a
+    starting guess): the lateral pendulum is unstable, so feet fixed open loop amplify any
+    rounding of the design by ``e^{w T}`` per step. ``lateral_rule=False`` takes the feet
+    as given.
+    """
+    if not specs:
+        raise InvalidParameterError("give at least one step")
+    _check_keyframe_sequence([sp.keyframe for sp in specs])
+    g = robot.gravity_mps2
+    designs: list[_StepDesign] = []
+    sp0 = specs[0]
+    kf0 = sp0.keyframe
+    e0, n0 = heading_unit(kf0.heading_rad)
+    w0 = sp0.surface.omega(sp0.foot_W, g)
+    if len(specs) > 1:
+        L0 = float(np.linalg.norm(specs[1].foot_W[:2] - sp0.foot_W[:2]))
+        tau = math.asinh(0.5 * L0 * w0 / abs(kf0.apex_velocity_mps)) / w0
+        d0 = 0.5 * options.step_width_m / math.cosh(w0 * tau)
+    else:
+        d0 = 0.5 * options.step_width_m
+    side = 1.0 if first_stance == "right" else -1.0
+    xy = sp0.foot_W[:2] + side * d0 * n0
+    if start_com_W is not None:
+        xy = np.asarray(start_com_W, dtype=float)[:2]
+    p0 = np.array([xy[0], xy[1], float(sp0.surface.height(xy[0], xy[1]))])
+    v0 = np.array([kf0.apex_velocity_mps * e0[0], kf0.apex_velocity_mps * e0[1], 0.0])
+    v0[2] = sp0.surface.a * v0[0] + sp0.surface.b * v0[1]
+    hint0 = FootholdHint(float(xy[0]), float(xy[1]), kf0.heading_rad, sp0.block_index)
+    arc = SingleSupportArc(0.0, p0, v0, np.asarray(sp0.foot_W, float), sp0.surface, w0)
+    designs.append(_StepDesign(hint0, kf0, arc.foot_W, sp0.surface, w0, arc, ()))
+    for k in range(1, len(specs)):
+        prev, sp = designs[-1], specs[k]
+        kf = sp.keyframe
+        foot = np.asarray(sp.foot_W, float).copy()
+        block = terrain.blocks[sp.block_index]
+        stance = first_stance if k % 2 == 0 else other_foot(first_stance)
+        e, _ = heading_unit(kf.heading_rad)
+        binding: tuple[str, ...] = ()
+        for _it in range(options.max_iterations if lateral_rule else 1):
+            w = sp.surface.omega(foot, g)
+            nxt = NextOrbit(kf.heading_rad, float(e @ foot[:2]), w, kf.orbital_energy(w))
+            t_star = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
+            P, V, _ = prev.arc.state_at(t_star)
+            if not lateral_rule:
+                break
+            xy, binding = _place_lateral(
+                prev.foot_W, foot[:2], kf.heading_rad, P, V, w, nxt.energy, stance, robot
+            )
+            z = block.height_at(xy[0], xy[1])
+            moved = float(np.max(np.abs(np.array([xy[0], xy[1], z]) - foot)))
+            foot = np.array([xy[0], xy[1], z])
+            if moved < 1e-13:
+                break
+        if not block.contains(foot[0], foot[1]) or abs(block.height_at(*foot[:2]) - foot[2]) > 1e-6:
+            raise InfeasiblePlanError(
+                f"foothold {foot.tolist()} is not on the top face of block {sp.block_index}",
+                constraint="foothold_on_block",
+                step=k,
+            )
+        dz = float(sp.surface.height(P[0], P[1]) - P[2])
+        if abs(dz) > height_tolerance_m:
+            raise InfeasiblePlanError(
+                f"the CoM surfaces of steps {k - 1} and {k} are {dz:.4g} m apart at the transition",
+                constraint="com_height_continuity",
+                step=k,
+            )
+        designs[-1] = replace(prev, switch_local_s=t_star)
+        v_new = V.copy()
+        v_new[2] = sp.surface.a * V[0] + sp.surface.b * V[1]
+        hint = FootholdHint(float(foot[0]), float(foot[1]), kf.heading_rad, sp.block_index)
+        arc = SingleSupportArc(prev.arc.t0_s + t_star, P.copy(), v_new, foot, sp.surface, w)
+        designs.append(_StepDesign(hint, kf, foot, sp.surface, w, arc, binding))
+    return _assemble(terrain, designs, robot, options, first_stance)
+
+
+def plan_to_specs(plan: Plan) -> list[StepSpec]:
+    """The :class:`StepSpec` list of ``plan`` (with ``start_com_W=plan.samples.com_W[0]``,
+    :func:`plan_from_steps` reproduces it)."""
+    out = []
+    for st in plan.steps:
+        turn = None
+        if st.turnaround:
+            turn = math.sqrt(max(-st.orbital_energy, 0.0)) / st.omega
+        kf = Keyframe(st.apex_velocity_mps, st.apex_height_m, st.heading_rad, turn)
+        out.append(StepSpec(st.foot_W.copy(), st.block_index, st.surface, kf))
+    return out
+
+
 def _check_keyframe_sequence(kfs: list[Keyframe]) -> None:
     if kfs[0].turnaround_offset_m is not None or kfs[0].apex_velocity_mps == 0.0:
         raise InvalidParameterError(
@@ -204,6 +331,39 @@ def _surface_target(targets: np.ndarray, j: int) -> np.ndarray:
     if j + 1 < len(targets):
         return 0.5 * (targets[j] + targets[j + 1])
     return targets[j]
+
+
+def _place_lateral(
+    prev_foot_W: np.ndarray,
+    foot_xy: np.ndarray,
+    heading: float,
+    P: np.ndarray,
+    V: np.ndarray,
+    omega: float,
+    energy: float,
+    stance: str,
+    robot: RobotDescription,
+) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Lateral foot placement at the transition state (P, V) within the step-width limits.
+
+    ``foot_xy`` (2,) gives the foot's sagittal coordinate; returns the foot (2,) with its
+    lateral coordinate from :func:`lateral_foot`, and the limits that were binding.
+    """
+    e, nrm = heading_unit(heading)
+    s0 = float(e @ (P[:2] - foot_xy))
+    T = time_to_apex(s0, float(e @ V[:2]), omega, energy)
+    l_f = lateral_foot(float(nrm @ P[:2]), float(nrm @ V[:2]), omega, T)
+    binding = []
+    prev_l = float(nrm @ prev_foot_W[:2])
+    sign = 1.0 if stance == "left" else -1.0
+    width = sign * (l_f - prev_l)
+    if width < robot.step_width_min_m:
+        l_f = prev_l + sign * robot.step_width_min_m
+        binding.append("step_width_min")
+    elif width > robot.step_width_max_m:
+        l_f = prev_l + sign * robot.step_width_max_m
+        binding.append("step_width_max")
+    return foot_xy + (l_f - float(nrm @ foot_xy)) * nrm, tuple(binding)
 
 
 def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[_StepDesign]:
@@ -248,20 +408,9 @@ def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[_StepDe
             nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, energy)
             t_star = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
             P, V, _ = prev.arc.state_at(t_star)
-            s0 = float(e @ P[:2]) - nxt.foot_sagittal_m
-            T = time_to_apex(s0, float(e @ V[:2]), w, energy)
-            l_f = lateral_foot(float(nrm @ P[:2]), float(nrm @ V[:2]), w, T)
-            binding = []
-            prev_l = float(nrm @ prev.foot_W[:2])
-            sign = 1.0 if stance == "left" else -1.0
-            width = sign * (l_f - prev_l)
-            if width < robot.step_width_min_m:
-                l_f = prev_l + sign * robot.step_width_min_m
-                binding.append("step_width_min")
-            elif width > robot.step_width_max_m:
-                l_f = prev_l + sign * robot.step_width_max_m
-                binding.append("step_width_max")
-            foot_xy = hint_xy + (l_f - float(nrm @ hint_xy)) * nrm
+            foot_xy, binding = _place_lateral(
+                prev.foot_W, hint_xy, kf.heading_rad, P, V, w, energy, stance, robot
+            )
             z_f = _foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)
             foot = np.array([foot_xy[0], foot_xy[1], z_f])
             tgt = _surface_target(targets, k)
@@ -297,7 +446,7 @@ def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[_StepDe
         p_new, v_new = P.copy(), V.copy()
         v_new[2] = surf.a * V[0] + surf.b * V[1]
         arc = SingleSupportArc(prev.arc.t0_s + t_star, p_new, v_new, foot, surf, w)
-        designs.append(_StepDesign(hint, kf, foot, surf, w, arc, tuple(binding)))
+        designs.append(_StepDesign(hint, kf, foot, surf, w, arc, binding))
     return designs
 
 
