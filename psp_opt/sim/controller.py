@@ -387,6 +387,7 @@ class WholeBodyController(LeafSystem):
 
         mu = g.mu_margin * self._robot.friction_coefficient
         A_fric, lb_fric, ub_fric = [], [], []
+        A_eq, b_eq = [], []
         for k, m in enumerate(stance):
             body = self._feet[m.foot]
             p_foot = plant.EvalBodyPoseInWorld(ctx, body).translation()
@@ -396,7 +397,8 @@ class WholeBodyController(LeafSystem):
             A_dyn[:, cols] = -Jc.T
             A_st = np.zeros((3, nx))
             A_st[:, iv_] = Jc
-            prog.AddLinearEqualityConstraint(A_st, -bc - g.stance_kd * (Jc @ v), X)
+            A_eq.append(A_st)
+            b_eq.append(-bc - g.stance_kd * (Jc @ v))
             t1 = np.cross(n, [0.0, 1.0, 0.0])
             if np.linalg.norm(t1) < 1e-6:
                 t1 = np.cross(n, [1.0, 0.0, 0.0])
@@ -414,7 +416,9 @@ class WholeBodyController(LeafSystem):
             A_fric.append(row)
             lb_fric.append(g.f_normal_min_n)
             ub_fric.append(g.f_normal_max_n)
-        prog.AddLinearEqualityConstraint(A_dyn, tau_g - Cv, X)
+        A_eq.insert(0, A_dyn)
+        b_eq.insert(0, tau_g - Cv)
+        prog.AddLinearEqualityConstraint(np.vstack(A_eq), np.concatenate(b_eq), X)
         if A_fric:
             prog.AddLinearConstraint(np.array(A_fric), np.array(lb_fric), np.array(ub_fric), X)
         lb = np.full(nx, -np.inf)
