@@ -187,3 +187,33 @@ def test_designed_steps_with_a_height_gap_are_rejected():
     specs[3] = replace(specs[3], surface=CoMSurface(s.a, s.b, s.c + 0.01))
     with pytest.raises(InfeasiblePlanError, match="com_height_continuity at step 3"):
         plan_from_steps(t, specs)
+
+
+def test_binding_step_width_limit_is_reported():
+    from psp_opt.robot import RobotDescription
+
+    narrow = RobotDescription(step_width_max_m=0.24)
+    plan = plan_walk(make_terrain("convex", 12, 0), 12, robot=narrow)
+    bound = [s for s in plan.steps if "step_width_max" in s.binding]
+    assert bound, "expected the 0.24 m width limit to bind somewhere on convex steps"
+    assert any("step_width_max" in w for w in plan.warnings)
+    for s in bound:
+        prev = plan.steps[s.index - 1]
+        _, nrm = heading_unit(s.heading_rad)
+        assert abs(abs(nrm @ (s.foot_W[:2] - prev.foot_W[:2])) - 0.24) < 1e-9
+
+
+def test_contact_forces_are_smooth_across_dual_support():
+    plan = plan_walk(make_terrain("inclined", 10, 2), 10)
+    s = plan.samples
+    per_foot = {}
+    for i, (c, f) in enumerate(zip(s.contacts, s.forces_W, strict=True)):
+        for k, fk in zip(c, f, strict=True):
+            per_foot.setdefault(k, []).append((i, fk))
+    weight = plan.robot.weight_n
+    for k, rows in per_foot.items():
+        idx = np.array([i for i, _ in rows])
+        f = np.array([fk for _, fk in rows])
+        assert np.all(np.diff(idx) == 1), f"foot {k} contact is not one interval"
+        # no jumps: 5 ms apart the force changes by a few percent of the weight at most
+        assert np.abs(np.diff(f, axis=0)).max() < 0.1 * weight, k
