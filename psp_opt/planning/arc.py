@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -58,6 +59,19 @@ class SingleSupportArc:
         return p, v, acc3
 
     def state_at(self, t_local: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Single-time version of :meth:`state`: three (3,) arrays."""
-        p, v, a = self.state([t_local])
-        return p[0], v[0], a[0]
+        """Single-time version of :meth:`state`: three (3,) arrays (scalar fast path)."""
+        w = self.omega
+        ch, sh = math.cosh(w * t_local), math.sinh(w * t_local)
+        dx = float(self.p0_W[0] - self.foot_W[0])
+        dy = float(self.p0_W[1] - self.foot_W[1])
+        vx0, vy0 = float(self.v0_W[0]), float(self.v0_W[1])
+        rx, ry = dx * ch + vx0 / w * sh, dy * ch + vy0 / w * sh
+        vx, vy = w * dx * sh + vx0 * ch, w * dy * sh + vy0 * ch
+        a, b = self.surface.a, self.surface.b
+        x, y = rx + float(self.foot_W[0]), ry + float(self.foot_W[1])
+        w2 = w * w
+        return (
+            np.array([x, y, a * x + b * y + self.surface.c]),
+            np.array([vx, vy, a * vx + b * vy]),
+            np.array([w2 * rx, w2 * ry, w2 * (a * rx + b * ry)]),
+        )

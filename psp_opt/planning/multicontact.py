@@ -88,6 +88,10 @@ def quintic_eval(coeffs: np.ndarray, t) -> tuple[np.ndarray, np.ndarray, np.ndar
     return p, v, a
 
 
+def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return np.einsum("ij,ij->i", u, v)
+
+
 def split_contact_forces(
     com_W: np.ndarray,
     com_acc_W: np.ndarray,
@@ -102,8 +106,8 @@ def split_contact_forces(
 
     Args:
         com_W, com_acc_W: (N, 3) CoM positions (m) and accelerations (m/s^2).
-        foot1_W, foot2_W: (3,) trailing and leading foot positions (m).
-        normal1_W, normal2_W: (3,) unit surface normals under the feet.
+        foot1_W, foot2_W: (3,) or (N, 3) trailing and leading foot positions (m).
+        normal1_W, normal2_W: (3,) or (N, 3) unit surface normals under the feet.
         mass_kg, gravity_mps2: m (kg), g (m/s^2).
 
     Returns:
@@ -113,20 +117,22 @@ def split_contact_forces(
         lam: (N,) share of the total force carried by the leading foot.
     """
     F = mass_kg * (com_acc_W + np.array([0.0, 0.0, gravity_mps2]))
+    n1 = np.broadcast_to(normal1_W, F.shape)
+    n2 = np.broadcast_to(normal2_W, F.shape)
     A = cross3(foot1_W - com_W, F)
     B = cross3(foot2_W - foot1_W, F)
-    lam = np.clip(-np.einsum("ij,ij->i", A, B) / np.einsum("ij,ij->i", B, B), 0.0, 1.0)
-    d = (foot2_W - foot1_W) / np.linalg.norm(foot2_W - foot1_W)
-
-    t1F = F - np.outer(F @ normal1_W, normal1_W)
-    t2F = F - np.outer(F @ normal2_W, normal2_W)
-    t1d = d - (d @ normal1_W) * normal1_W
-    t2d = d - (d @ normal2_W) * normal2_W
+    lam = np.clip(-_dot(A, B) / _dot(B, B), 0.0, 1.0)
+    sep = np.broadcast_to(foot2_W - foot1_W, F.shape)
+    d = sep / np.sqrt(_dot(sep, sep))[:, None]
+    t1F = F - _dot(F, n1)[:, None] * n1
+    t2F = F - _dot(F, n2)[:, None] * n2
+    t1d = d - _dot(d, n1)[:, None] * n1
+    t2d = d - _dot(d, n2)[:, None] * n2
     # internal force s = lam (1 - lam) sigma: zero when one foot carries everything; sigma
     # minimises the load-normalised tangential forces |t1F + lam sigma t1d|^2 +
     # |t2F - (1 - lam) sigma t2d|^2 (closed form).
-    num = (1.0 - lam) * (t2F @ t2d) - lam * (t1F @ t1d)
-    den = lam**2 * (t1d @ t1d) + (1.0 - lam) ** 2 * (t2d @ t2d) + 1e-12
+    num = (1.0 - lam) * _dot(t2F, t2d) - lam * _dot(t1F, t1d)
+    den = lam**2 * _dot(t1d, t1d) + (1.0 - lam) ** 2 * _dot(t2d, t2d) + 1e-12
     s = lam * (1.0 - lam) * num / den
     f1 = (1.0 - lam)[:, None] * F + s[:, None] * d
     f2 = lam[:, None] * F - s[:, None] * d

@@ -42,7 +42,6 @@ from psp_opt.planning.keyframes import (
 from psp_opt.planning.lateral import lateral_apex_offset, lateral_foot
 from psp_opt.planning.multicontact import (
     quintic_coefficients,
-    quintic_coefficients_batch,
     quintic_eval,
     split_contact_forces,
 )
@@ -366,6 +365,68 @@ def _place_lateral(
     return foot_xy + (l_f - float(nrm @ foot_xy)) * nrm, tuple(binding)
 
 
+def _solve_step(
+    terrain,
+    prev: _StepDesign,
+    hint: FootholdHint,
+    kf: Keyframe,
+    targets,
+    k: int,
+    n: int,
+    stance: str,
+    robot: RobotDescription,
+    opt: PlannerOptions,
+    g: float,
+    use_guess: bool,
+):
+    """Transition, lateral foot and CoM surface of step k, solved together (fixed point)."""
+    e, _ = heading_unit(kf.heading_rad)
+    hint_xy = np.array([hint.x_m, hint.y_m])
+    w = math.sqrt(g / kf.apex_height_m)
+    t_guess = None
+    for _it in range(opt.max_iterations):
+        energy = kf.orbital_energy(w)
+        nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, energy)
+        t_star = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k, guess_s=t_guess)
+        t_guess = t_star if use_guess else None
+        P, V, _ = prev.arc.state_at(t_star)
+        foot_xy, binding = _place_lateral(
+            prev.foot_W, hint_xy, kf.heading_rad, P, V, w, energy, stance, robot
+        )
+        z_f = _foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)
+        foot = np.array([foot_xy[0], foot_xy[1], z_f])
+        tgt = _surface_target(targets, k)
+        ds = float(e @ (tgt[:2] - P[:2]))
+        apex_z_target = z_f + kf.apex_height_m
+        if k + 1 < n and abs(ds) > 1e-6:
+            slope_full = (tgt[2] - P[2]) / ds
+        else:
+            ds_f = float(e @ (foot_xy - P[:2]))
+            slope_full = (apex_z_target - P[2]) / ds_f if abs(ds_f) > 1e-6 else 0.0
+        slope = slope_full
+        surf = _surface_through(P, kf.heading_rad, slope)
+        h = surf.apex_height(foot)
+        if not robot.leg_length_min_m < h < robot.leg_length_max_m:
+            raise InfeasiblePlanError(
+                f"the CoM surface puts the apex {h:.3f} m above the foot, outside the leg "
+                f"range ({robot.leg_length_min_m}, {robot.leg_length_max_m}) m",
+                constraint="apex_height",
+                step=k,
+            )
+        w_new = math.sqrt(g / h)
+        if abs(w_new - w) < 1e-12:
+            w = w_new
+            break
+        w = w_new
+    else:
+        raise InfeasiblePlanError(
+            "transition and CoM surface did not converge",
+            constraint="surface_fixed_point",
+            step=k,
+        )
+    return t_star, P, V, foot, surf, w, binding
+
+
 def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[_StepDesign]:
     g = robot.gravity_mps2
     targets = _target_apex_points(terrain, hints, kfs)
@@ -402,11 +463,22 @@ def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[_StepDe
         e, nrm = heading_unit(kf.heading_rad)
         hint_xy = np.array([hint.x_m, hint.y_m])
         stance = first_stance if k % 2 == 0 else other_foot(first_stance)
-        w = math.sqrt(g / kf.apex_height_m)
-        for _it in range(opt.max_iterations):
+        for use_guess in (True, False):
+            t_star, P, V, foot, surf, w, binding = _solve_step(
+                terrain, prev, hint, kf, targets, k, n, stance, robot, opt, g, use_guess
+            )
+            # confirm that Newton from the previous iterate kept the first valid root
+            nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, kf.orbital_energy(w))
+            t_full = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
+            if abs(t_full - t_star) < 1e-9:
+                break
+
             energy = kf.orbital_energy(w)
             nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, energy)
-            t_star = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
+            t_star = find_transition(
+                prev.arc, nxt, prev.keyframe.heading_rad, step=k, guess_s=t_guess
+            )
+            t_guess = t_star
             P, V, _ = prev.arc.state_at(t_star)
             foot_xy, binding = _place_lateral(
                 prev.foot_W, hint_xy, kf.heading_rad, P, V, w, energy, stance, robot
@@ -450,39 +522,66 @@ def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[_StepDe
     return designs
 
 
-DS_STRETCH_CANDIDATES = np.linspace(-0.5, 1.5, 41)
-"""Candidate stretches of a dual-support phase, in units of its half duration."""
+DS_STRETCH_CANDIDATES = np.linspace(-0.5, 1.5, 11)
+"""Coarse candidate stretches of a dual-support phase, in units of its half duration; the
+search then refines around the best one on a grid 5 times finer."""
 
 
 def _ds_residuals(
-    d0: _StepDesign,
-    d1: _StepDesign,
+    designs: list[_StepDesign],
+    normals,
     half: float,
     stretches: np.ndarray,
-    n0: np.ndarray,
-    n1: np.ndarray,
     m: float,
     g: float,
-    n_pts: int = 16,
+    n_pts: int = 12,
 ) -> np.ndarray:
-    """Largest flywheel moment (N m) each candidate stretch (s) of the phase needs, (M,)."""
-    pa, va, aa = d0.arc.state_at(d0.switch_local_s - half)
-    pb, vb, ab = d1.arc.state_at(half)
-    durations = 2 * half + stretches
-    c = quintic_coefficients_batch(pa, va, aa, pb, vb, ab, durations)  # (M, 6, 3)
-    tau = np.linspace(0.0, 1.0, n_pts)[None, :, None] * durations[:, None, None]  # (M, P, 1)
-    p = c[:, None, 0] + tau * (
-        c[:, None, 1]
-        + tau
-        * (c[:, None, 2] + tau * (c[:, None, 3] + tau * (c[:, None, 4] + tau * c[:, None, 5])))
+    """Largest flywheel moment (N m) of every candidate stretch (s) of every phase, (K, M).
+
+    ``stretches``: (M,) candidates shared by all phases, or (K, M) per phase.
+
+    Phase k joins arc k at local time ``switch - half`` to arc k+1 at local time ``half``;
+    both are local times, so all phases are evaluated in one batch.
+    """
+    K = len(designs) - 1
+    stretches = np.broadcast_to(np.asarray(stretches, dtype=float), (K, np.shape(stretches)[-1]))
+    M = stretches.shape[1]
+    ends = []
+    for k in range(K):
+        pa, va, aa = designs[k].arc.state_at(designs[k].switch_local_s - half)
+        pb, vb, ab = designs[k + 1].arc.state_at(half)
+        ends.append((pa, va, aa, pb, vb, ab))
+    E = np.array(ends)  # (K, 6, 3)
+    dur = (2 * half + stretches).ravel()  # (K M,)
+    Eb = np.repeat(E, M, axis=0)  # (K M, 6, 3)
+    x0, v0, a0, x1, v1, a1 = (Eb[:, i] for i in range(6))
+    T = dur[:, None]
+    Mx = np.empty((K * M, 3, 3))
+    Mx[:, 0] = np.stack([dur**3, dur**4, dur**5], axis=1)
+    Mx[:, 1] = np.stack([3 * dur**2, 4 * dur**3, 5 * dur**4], axis=1)
+    Mx[:, 2] = np.stack([6 * dur, 12 * dur**2, 20 * dur**3], axis=1)
+    rhs = np.stack([x1 - (x0 + v0 * T + 0.5 * a0 * T**2), v1 - (v0 + a0 * T), a1 - a0], axis=1)
+    c345 = np.linalg.solve(Mx, rhs)  # (K M, 3, 3)
+    tau = np.linspace(0.0, 1.0, n_pts)[None, :, None] * dur[:, None, None]  # (K M, P, 1)
+    c3, c4, c5 = c345[:, None, 0], c345[:, None, 1], c345[:, None, 2]
+    p = x0[:, None] + tau * (
+        v0[:, None] + tau * (0.5 * a0[:, None] + tau * (c3 + tau * (c4 + tau * c5)))
     )
-    a = 2 * c[:, None, 2] + tau * (
-        6 * c[:, None, 3] + tau * (12 * c[:, None, 4] + tau * 20 * c[:, None, 5])
-    )
+    a = a0[:, None] + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
+    feet = np.array([d.foot_W for d in designs])
+    nrm = np.array(normals)
+    rows = np.repeat(np.arange(K), M * n_pts)
     _, tq, _ = split_contact_forces(
-        p.reshape(-1, 3), a.reshape(-1, 3), d0.foot_W, d1.foot_W, n0, n1, m, g
+        p.reshape(-1, 3),
+        a.reshape(-1, 3),
+        feet[rows],
+        feet[rows + 1],
+        nrm[rows],
+        nrm[rows + 1],
+        m,
+        g,
     )
-    return np.abs(tq).reshape(len(stretches), n_pts * 3).max(axis=1)
+    return np.abs(tq).reshape(K, M, n_pts * 3).max(axis=2)
 
 
 def _retime_dual_support(
@@ -495,18 +594,19 @@ def _retime_dual_support(
     arc, and everything after it, shifted by ``stretch``) removes most of that. The stretch
     is picked from :data:`DS_STRETCH_CANDIDATES` by the largest flywheel moment it needs.
     """
+    if len(designs) < 2:
+        return list(designs)
+    coarse = DS_STRETCH_CANDIDATES
+    best = coarse[np.argmin(_ds_residuals(designs, normals, half, coarse * half, m, g), axis=1)]
+    step = float(coarse[1] - coarse[0])
+    fine = best[:, None] + np.linspace(-step, step, 11)[None, :]  # refine around each optimum
+    costs = _ds_residuals(designs, normals, half, fine * half, m, g)
+    stretch = fine[np.arange(len(best)), np.argmin(costs, axis=1)] * half
     out = [designs[0]]
-    shift = 0.0
     for k in range(1, len(designs)):
         prev = out[-1]
-        cur = designs[k]
-        base = replace(cur, arc=replace(cur.arc, t0_s=prev.arc.t0_s + prev.switch_local_s))
-        costs = _ds_residuals(
-            prev, base, half, DS_STRETCH_CANDIDATES * half, normals[k - 1], normals[k], m, g
-        )
-        stretch = float(DS_STRETCH_CANDIDATES[int(np.argmin(costs))]) * half
-        out.append(replace(base, arc=replace(base.arc, t0_s=base.arc.t0_s + stretch)))
-        shift += stretch
+        t0 = prev.arc.t0_s + prev.switch_local_s + float(stretch[k - 1])
+        out.append(replace(designs[k], arc=replace(designs[k].arc, t0_s=t0)))
     return out
 
 

@@ -91,7 +91,11 @@ def guard_polynomial(arc: SingleSupportArc, nxt: NextOrbit) -> np.ndarray:
 
 
 def find_transition(
-    arc: SingleSupportArc, nxt: NextOrbit, heading_rad: float, step: int | None = None
+    arc: SingleSupportArc,
+    nxt: NextOrbit,
+    heading_rad: float,
+    step: int | None = None,
+    guess_s: float | None = None,
 ) -> float:
     """Local time (s) of the first valid transition from ``arc`` onto ``nxt`` (closed form).
 
@@ -100,11 +104,25 @@ def find_transition(
         nxt: the next step's orbit.
         heading_rad: the current step's heading (rad), to test "moving away from the foot".
         step: index of the next step, for error messages.
+        guess_s: a nearby root from a previous solve (e.g. inside a fixed-point iteration):
+            Newton steps on the quartic from it replace the eigenvalue solve when they
+            converge onto a valid branch. The caller must confirm the final root without a
+            guess, since Newton could land on a later root.
 
     Raises:
         InfeasiblePlanError: the two orbits never meet on a valid branch.
     """
     coeffs = guard_polynomial(arc, nxt)
+    if guess_s is not None:
+        u0 = math.exp(arc.omega * guess_s)
+        u = _polish_root(coeffs, u0, iterations=8)
+        c4, c3, c2, c1, c0 = (float(c) for c in coeffs)
+        res = (((c4 * u + c3) * u + c2) * u + c1) * u + c0
+        scale_u = max(abs(c4) * u**4, abs(c2) * u * u, abs(c0), 1e-300)
+        if u > 1.0 and abs(res) <= 1e-12 * scale_u:
+            t = math.log(u) / arc.omega
+            if abs(t - guess_s) < 0.05 and _branch_ok(arc, nxt, heading_rad, t):
+                return t
     scale = np.max(np.abs(coeffs))
     if scale == 0.0:
         raise InfeasiblePlanError("degenerate orbits", constraint="orbit_intersection", step=step)
@@ -126,12 +144,12 @@ def find_transition(
     return find_transition_numerical(arc, nxt, heading_rad, step)
 
 
-def _polish_root(coeffs: np.ndarray, u: float) -> float:
+def _polish_root(coeffs: np.ndarray, u: float, iterations: int = 3) -> float:
     """Newton steps on the guard quartic (exactly the guard times u^2) from root ``u``."""
-    d = np.polyder(coeffs)
-    for _ in range(3):
-        f = np.polyval(coeffs, u)
-        df = np.polyval(d, u)
+    c4, c3, c2, c1, c0 = (float(c) for c in coeffs)
+    for _ in range(iterations):
+        f = (((c4 * u + c3) * u + c2) * u + c1) * u + c0
+        df = ((4.0 * c4 * u + 3.0 * c3) * u + 2.0 * c2) * u + c1
         if df == 0.0:
             break
         step = f / df
