@@ -472,48 +472,6 @@ def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[_StepDe
             t_full = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
             if abs(t_full - t_star) < 1e-9:
                 break
-
-            energy = kf.orbital_energy(w)
-            nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, energy)
-            t_star = find_transition(
-                prev.arc, nxt, prev.keyframe.heading_rad, step=k, guess_s=t_guess
-            )
-            t_guess = t_star
-            P, V, _ = prev.arc.state_at(t_star)
-            foot_xy, binding = _place_lateral(
-                prev.foot_W, hint_xy, kf.heading_rad, P, V, w, energy, stance, robot
-            )
-            z_f = _foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)
-            foot = np.array([foot_xy[0], foot_xy[1], z_f])
-            tgt = _surface_target(targets, k)
-            ds = float(e @ (tgt[:2] - P[:2]))
-            apex_z_target = z_f + kf.apex_height_m
-            if k + 1 < n and abs(ds) > 1e-6:
-                slope_full = (tgt[2] - P[2]) / ds
-            else:
-                ds_f = float(e @ (foot_xy - P[:2]))
-                slope_full = (apex_z_target - P[2]) / ds_f if abs(ds_f) > 1e-6 else 0.0
-            slope = slope_full
-            surf = _surface_through(P, kf.heading_rad, slope)
-            h = surf.apex_height(foot)
-            if not robot.leg_length_min_m < h < robot.leg_length_max_m:
-                raise InfeasiblePlanError(
-                    f"the CoM surface puts the apex {h:.3f} m above the foot, outside the leg "
-                    f"range ({robot.leg_length_min_m}, {robot.leg_length_max_m}) m",
-                    constraint="apex_height",
-                    step=k,
-                )
-            w_new = math.sqrt(g / h)
-            if abs(w_new - w) < 1e-12:
-                w = w_new
-                break
-            w = w_new
-        else:
-            raise InfeasiblePlanError(
-                "transition and CoM surface did not converge",
-                constraint="surface_fixed_point",
-                step=k,
-            )
         designs[-1] = replace(prev, switch_local_s=t_star)
         p_new, v_new = P.copy(), V.copy()
         v_new[2] = surf.a * V[0] + surf.b * V[1]
