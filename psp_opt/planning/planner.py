@@ -488,7 +488,7 @@ search then refines around the best one on a grid 5 times finer."""
 def _ds_residuals(
     designs: list[_StepDesign],
     normals,
-    half: float,
+    half: np.ndarray,
     stretches: np.ndarray,
     m: float,
     g: float,
@@ -506,11 +506,11 @@ def _ds_residuals(
     M = stretches.shape[1]
     ends = []
     for k in range(K):
-        pa, va, aa = designs[k].arc.state_at(designs[k].switch_local_s - half)
-        pb, vb, ab = designs[k + 1].arc.state_at(half)
+        pa, va, aa = designs[k].arc.state_at(designs[k].switch_local_s - half[k])
+        pb, vb, ab = designs[k + 1].arc.state_at(half[k])
         ends.append((pa, va, aa, pb, vb, ab))
     E = np.array(ends)  # (K, 6, 3)
-    dur = (2 * half + stretches).ravel()  # (K M,)
+    dur = (2 * half[:, None] + stretches).ravel()  # (K M,)
     Eb = np.repeat(E, M, axis=0)  # (K M, 6, 3)
     x0, v0, a0, x1, v1, a1 = (Eb[:, i] for i in range(6))
     T = dur[:, None]
@@ -542,8 +542,35 @@ def _ds_residuals(
     return np.abs(tq).reshape(K, M, n_pts * 3).max(axis=2)
 
 
+MIN_DUAL_SUPPORT_HALF_S = 0.03
+"""Dual-support phases are not shortened below twice this (s) to make room for a swing."""
+
+
+def _dual_support_halves(
+    designs: list[_StepDesign], half_s: float, min_swing_s: float
+) -> np.ndarray:
+    """Half duration (s) of each dual-support phase, (K,).
+
+    ``half_s`` everywhere, except around steps too short for it: there both neighbouring
+    phases shrink (not below :data:`MIN_DUAL_SUPPORT_HALF_S`) so that the swing foot still
+    gets ``min_swing_s`` in the air. A step that is too short even then is reported by the
+    swing-time check.
+    """
+    sl = np.array([d.switch_local_s for d in designs[:-1]])
+    K = sl.size
+    half = np.full(K, half_s)
+    for k in range(K):
+        # the swing of step k's single support is sl[k] - half[k-1] - half[k]
+        if k > 0:
+            half[k] = min(half[k], 0.5 * (sl[k] - min_swing_s))
+        if k + 1 < K:
+            half[k] = min(half[k], 0.5 * (sl[k + 1] - min_swing_s))
+        half[k] = max(half[k], min(MIN_DUAL_SUPPORT_HALF_S, half_s))
+    return half
+
+
 def _retime_dual_support(
-    designs: list[_StepDesign], normals, half: float, m: float, g: float
+    designs: list[_StepDesign], normals, half: np.ndarray, m: float, g: float
 ) -> list[_StepDesign]:
     """Stretch or shrink each dual-support phase to minimise the flywheel moment it needs.
 
@@ -555,10 +582,11 @@ def _retime_dual_support(
     if len(designs) < 2:
         return list(designs)
     coarse = DS_STRETCH_CANDIDATES
-    best = coarse[np.argmin(_ds_residuals(designs, normals, half, coarse * half, m, g), axis=1)]
+    hk = half[:, None]
+    best = coarse[np.argmin(_ds_residuals(designs, normals, half, coarse * hk, m, g), axis=1)]
     step = float(coarse[1] - coarse[0])
     fine = best[:, None] + np.linspace(-step, step, 11)[None, :]  # refine around each optimum
-    costs = _ds_residuals(designs, normals, half, fine * half, m, g)
+    costs = _ds_residuals(designs, normals, half, fine * hk, m, g)
     stretch = fine[np.arange(len(best)), np.argmin(costs, axis=1)] * half
     out = [designs[0]]
     for k in range(1, len(designs)):
@@ -605,7 +633,7 @@ def _assemble(
 ) -> Plan:
     g, m = robot.gravity_mps2, robot.mass_kg
     n = len(designs)
-    half = opt.dual_support_half_s
+    half = _dual_support_halves(designs, opt.dual_support_half_s, robot.min_swing_time_s)
     normals = [terrain.blocks[d.hint.block_index].normal_W for d in designs]
     designs = _retime_dual_support(designs, normals, half, m, g)
     # each dual-support phase k spans [t_switch[k] - half, arc_{k+1}.t0 + half]
@@ -613,15 +641,15 @@ def _assemble(
     t_end = designs[-1].arc.t0_s + _last_duration(designs[-1], opt)
     # single-support durations and swing times
     for k in range(n):
-        start = 0.0 if k == 0 else designs[k].arc.t0_s + half
-        end = t_end if k == n - 1 else t_switch[k] - half
+        start = 0.0 if k == 0 else designs[k].arc.t0_s + half[k - 1]
+        end = t_end if k == n - 1 else t_switch[k] - half[k]
         if end - start < 0.0:
             raise InfeasiblePlanError(
                 f"single support lasts {end - start:.3f} s, shorter than the dual-support phases",
                 constraint="phase_timing",
                 step=k,
             )
-        if 0 < k < n - 1 and end - start < robot.min_swing_time_s:
+        if 0 < k < n - 1 and end - start < robot.min_swing_time_s - 1e-9:
             raise InfeasiblePlanError(
                 f"the swing foot would be in the air {end - start:.3f} s, less than the "
                 f"{robot.min_swing_time_s} s minimum swing time",
@@ -648,7 +676,7 @@ def _assemble(
     modes = []
     bounds = [0.0]
     for k, ts in enumerate(t_switch):
-        bounds += [ts - half, designs[k + 1].arc.t0_s + half]
+        bounds += [ts - half[k], designs[k + 1].arc.t0_s + half[k]]
     bounds.append(t_end)
     seg = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, len(bounds) - 2)
     for i in range(len(bounds) - 1):
@@ -690,8 +718,8 @@ def _assemble(
     warnings = []
     for k, d in enumerate(designs):
         stance = first_stance if k % 2 == 0 else other_foot(first_stance)
-        touchdown = 0.0 if k == 0 else t_switch[k - 1] - half
-        liftoff = t_end if k == n - 1 else designs[k + 1].arc.t0_s + half
+        touchdown = 0.0 if k == 0 else t_switch[k - 1] - half[k - 1]
+        liftoff = t_end if k == n - 1 else designs[k + 1].arc.t0_s + half[k]
         if k < n - 1:
             nxt = designs[k + 1].arc
             tt, tp, tv = t_switch[k], nxt.p0_W, d.arc.state_at(d.switch_local_s)[1]
