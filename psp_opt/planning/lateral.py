@@ -32,3 +32,21 @@ def lateral_apex_offset(
     d0 = l_t - foot_l
     ch, sh = math.cosh(omega * time_s), math.sinh(omega * time_s)
     return d0 * ch + ld_t / omega * sh, omega * d0 * sh + ld_t * ch
+
+
+def clamp_step_width(
+    foot_l: float, prev_foot_l: float, stance: str, width_min_m: float, width_max_m: float
+) -> tuple[float, tuple[str, ...]]:
+    """Keep the lateral distance to the previous foot within ``[width_min_m, width_max_m]``.
+
+    ``stance`` is the side of the new foot: a ``"left"`` foot must lie to the left
+    (+lateral) of the previous one. Returns the lateral foot coordinate (m) and the
+    names of the limits that were binding (``"step_width_min"``, ``"step_width_max"``).
+    """
+    sign = 1.0 if stance == "left" else -1.0
+    width = sign * (foot_l - prev_foot_l)
+    if width < width_min_m:
+        return prev_foot_l + sign * width_min_m, ("step_width_min",)
+    if width > width_max_m:
+        return prev_foot_l + sign * width_max_m, ("step_width_max",)
+    return foot_l, ()

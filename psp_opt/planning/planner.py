@@ -39,7 +39,7 @@ from psp_opt.planning.keyframes import (
     heading_unit,
     heuristic_keyframes,
 )
-from psp_opt.planning.lateral import lateral_apex_offset, lateral_foot
+from psp_opt.planning.lateral import clamp_step_width, lateral_apex_offset, lateral_foot
 from psp_opt.planning.multicontact import (
     quintic_coefficients,
     quintic_eval,
@@ -352,17 +352,10 @@ def _place_lateral(
     s0 = float(e @ (P[:2] - foot_xy))
     T = time_to_apex(s0, float(e @ V[:2]), omega, energy)
     l_f = lateral_foot(float(nrm @ P[:2]), float(nrm @ V[:2]), omega, T)
-    binding = []
-    prev_l = float(nrm @ prev_foot_W[:2])
-    sign = 1.0 if stance == "left" else -1.0
-    width = sign * (l_f - prev_l)
-    if width < robot.step_width_min_m:
-        l_f = prev_l + sign * robot.step_width_min_m
-        binding.append("step_width_min")
-    elif width > robot.step_width_max_m:
-        l_f = prev_l + sign * robot.step_width_max_m
-        binding.append("step_width_max")
-    return foot_xy + (l_f - float(nrm @ foot_xy)) * nrm, tuple(binding)
+    l_f, binding = clamp_step_width(
+        l_f, float(nrm @ prev_foot_W[:2]), stance, robot.step_width_min_m, robot.step_width_max_m
+    )
+    return foot_xy + (l_f - float(nrm @ foot_xy)) * nrm, binding
 
 
 def _solve_step(
