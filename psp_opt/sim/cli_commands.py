@@ -31,6 +31,13 @@ def add_commands(subparsers) -> None:
     sim.add_argument("--record", help="write a self-contained meshcat replay (HTML)")
     sim.add_argument("--out", required=True, help="psp-sim/1 JSON output")
     sim.add_argument("--plot", help="write a figure of the run (PNG)")
+    sim.add_argument(
+        "--controller",
+        choices=("robust", "track"),
+        default="robust",
+        help="robust: plan tracking + DP first stage + Eq. 16 re-placement (default); "
+        "track: plan tracking with the capture-point step adjustment only",
+    )
     sim.set_defaults(func=_simulate)
 
     play = subparsers.add_parser(
@@ -55,12 +62,17 @@ def _load_or_plan(args):
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from psp_opt.sim.plan_adapter import parse_push, reference_from_plan
-    from psp_opt.sim.simulate import simulate
+    from psp_opt.sim.controller import ControllerGains
+    from psp_opt.sim.plan_adapter import parse_push, simulate_plan
+    from psp_opt.sim.simulate import SimulationConfig
 
     plan = _load_or_plan(args)
     pushes = [parse_push(spec, plan) for spec in args.push]
-    result = simulate(reference_from_plan(plan), plan.terrain, pushes, record_html=args.record)
+    gains = ControllerGains()
+    if args.controller == "track":
+        gains = ControllerGains(robust_dp=False, replacement="dcm")
+    config = SimulationConfig(gains=gains)
+    result = simulate_plan(plan, pushes, config, record_html=args.record)
     result.write_json(args.out)
     if args.plot:
         from psp_opt.sim.plots import plot_simulation

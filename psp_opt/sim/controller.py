@@ -66,6 +66,18 @@ class ControllerGains:
         step_adjust_deadband_m: predicted errors smaller than this are ignored (the QP's CoM
             tracking handles them); larger ones are corrected beyond it (m).
         foothold_margin_m: adjusted footholds stay this far inside the planned block (m).
+        robust_dp: apply the first stage of the robust controller (DP policy through the
+            boundary layer, :mod:`psp_opt.sim.robust`) in single support, when the controller
+            was given a recovery plan.
+        replacement: ``"eq16"``: second stage of :mod:`psp_opt.sim.robust` (Eq. 16 when the
+            state leaves the recoverability bundle, lateral rule beyond
+            ``lateral_deadband_m``), falling back to the DCM rule on steps without a policy;
+            ``"dcm"``: the capture-point (DCM) rule above on every step; ``"none"``.
+        replacement_min_m: Eq. (16) shifts smaller than this are ignored (m).
+        lateral_deadband_m: lateral-rule shifts inside this band are ignored, larger ones are
+            applied beyond it (m).
+        retarget_until: swing progress (0..1) after which the swing target is frozen, so that
+            the foot does not land moving sideways.
     """
 
     period_s: float = 0.002
@@ -95,6 +107,11 @@ class ControllerGains:
     step_adjust_max_m: float = 0.25
     step_adjust_deadband_m: float = 0.08
     foothold_margin_m: float = 0.03
+    robust_dp: bool = True
+    replacement: str = "eq16"
+    replacement_min_m: float = 0.01
+    lateral_deadband_m: float = 0.08
+    retarget_until: float = 0.7
 
 
 @dataclass(frozen=True)
@@ -109,6 +126,7 @@ class FootMode:
         contact_W: (3,) contact point in stance (m), or None.
         normal_W: (3,) contact normal in stance.
         swing: the swing trajectory (swing), or None.
+        replaced: the swing target is a re-placed foothold (second stage or DCM rule).
     """
 
     foot: str
@@ -117,17 +135,25 @@ class FootMode:
     contact_W: np.ndarray | None = None
     normal_W: np.ndarray | None = None
     swing: SwingTrajectory | None = None
+    replaced: bool = False
 
 
 @dataclass(frozen=True)
 class TouchdownRecord:
-    """One detected touchdown: plan step, foot, time (s), planned and actual contact points (m)."""
+    """One detected touchdown: plan step, foot, time (s), contact points (3,) (m).
+
+    ``planned_W`` is the foothold in force when the foot landed (the swing's target, after any
+    re-placement); ``plan_W`` is the plan's original foothold of that step; ``replaced`` is
+    True if the swing target had been re-placed (beyond the plan's translation ``offset_W``).
+    """
 
     step: int
     foot: str
     t_s: float
     planned_W: np.ndarray
     actual_W: np.ndarray
+    plan_W: np.ndarray | None = None
+    replaced: bool = False
 
 
 @dataclass(frozen=True)
@@ -144,15 +170,22 @@ class ControllerMemory:
     qp_failures: int = 0
     offset_W: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
+    @property
+    def replacements(self) -> int:
+        """Number of touchdowns on a re-placed foothold."""
+        return sum(td.replaced for td in self.touchdowns)
+
     def mode(self, foot: str) -> FootMode:
         return next(m for m in self.feet if m.foot == foot)
 
 
 @dataclass
 class ControllerStats:
-    """Timing statistics (mutable, diagnostics only): wall time per QP tick (s)."""
+    """Diagnostics (mutable): wall time per QP tick (s) and the first stage's log."""
 
     tick_wall_s: list = field(default_factory=list)
+    robust: list = field(default_factory=list)
+    """First-stage log: ``(t, step, sigma, omega, tau_y, recoverable)`` per single-support tick."""
 
 
 def foot_contact_forces_W(plant, contact_results, foot_bodies: dict) -> dict:
@@ -178,8 +211,9 @@ class WholeBodyController(LeafSystem):
     output ``actuation`` (nu), held between ticks.
     """
 
-    def __init__(self, plant, reference: SampledReference, terrain=None, gains=None):
+    def __init__(self, plant, reference: SampledReference, terrain=None, gains=None, recovery=None):
         super().__init__()
+        self._recovery = dict(recovery or {})
         self._plant = plant
         self._ctx = plant.CreateDefaultContext()
         self._ref = reference
@@ -203,6 +237,7 @@ class WholeBodyController(LeafSystem):
         for k, v in (("eps_abs", 1e-5), ("eps_rel", 1e-5), ("max_iter", 4000)):
             self._options.SetOption(OsqpSolver.id(), k, v)
         self._x_guess = None
+        self._dp_accel = np.zeros(3)
 
         self._state_port = self.DeclareVectorInputPort(
             "state", plant.num_positions() + plant.num_velocities()
@@ -288,9 +323,18 @@ class WholeBodyController(LeafSystem):
             touching = fn > g.touchdown_force_n or (fn > 1.0 and height < g.touchdown_height_m)
             if progress > 0.5 and touching:
                 actual = foot_pos_W[foot] - FOOT_RADIUS_M * n
+                in_force = np.asarray(m.swing.target_W) - FOOT_RADIUS_M * n
                 feet[foot] = FootMode(foot, True, m.interval_index, actual, n)
                 touchdowns.append(
-                    TouchdownRecord(iv.step, foot, t, np.asarray(iv.foothold_W), actual)
+                    TouchdownRecord(
+                        iv.step,
+                        foot,
+                        t,
+                        in_force,
+                        actual,
+                        np.asarray(iv.foothold_W, float),
+                        m.replaced,
+                    )
                 )
                 off = actual - np.asarray(iv.foothold_W)
                 mem = replace(mem, offset_W=np.array([off[0], off[1], 0.0]))
@@ -306,25 +350,77 @@ class WholeBodyController(LeafSystem):
                 feet[foot] = FootMode(
                     foot, False, nxt, swing=self._make_swing(foot, nxt, start, t, mem.offset_W)
                 )
-        # Step adjustment: retarget swing feet by the predicted capture-point error.
-        if self._gains.step_adjust_gain > 0 and com is not None:
+        # Step adjustment (second stage): retarget swing feet.
+        if g.replacement != "none" and com is not None:
             for foot, m in feet.items():
                 if m.in_stance or m.swing is None:
                     continue
+                if (t - m.swing.t0_s) / (m.swing.t1_s - m.swing.t0_s) > g.retarget_until:
+                    continue
                 iv = self._ref.intervals_of(foot)[m.interval_index]
-                ref = self._ref.sample(t)
-                om = self._robot.omega_nominal
-                xi = com[0] + com[1] / om
-                xi_ref = ref.com_W + mem.offset_W + ref.com_velocity_W / om
-                err = (xi - xi_ref) * math.exp(om * max(m.swing.t1_s - t, 0.0))
-                err[2] = 0.0
-                size = float(np.linalg.norm(err))
-                dead = self._gains.step_adjust_deadband_m
-                err = err * (max(size - dead, 0.0) / size) if size > 0 else err
-                shift = mem.offset_W + self._gains.step_adjust_gain * err
+                other = feet["right" if foot == "left" else "left"]
+                rec = None
+                if g.replacement == "eq16" and other.in_stance:
+                    st_iv = self._ref.intervals_of(other.foot)[other.interval_index]
+                    rec = self._recovery.get(st_iv.step)
+                if rec is not None:
+                    err = self._replacement_eq16(rec, t, mem, com)
+                else:
+                    err = self._replacement_dcm(t, mem, com, m)
+                shift = mem.offset_W + err
                 target = self._foothold(iv, shift) + FOOT_RADIUS_M * np.asarray(iv.normal_W)
-                feet[foot] = replace(m, swing=replace(m.swing, target_W=target))
+                moved = bool(np.linalg.norm(err) > g.replacement_min_m)
+                feet[foot] = replace(m, swing=replace(m.swing, target_W=target), replaced=moved)
         return replace(mem, feet=tuple(feet[s] for s in SIDES), touchdowns=tuple(touchdowns))
+
+    def _replacement_dcm(self, t, mem, com, m) -> np.ndarray:
+        """Capture-point rule: predicted DCM error at touchdown beyond the dead band (3,)."""
+        g = self._gains
+        ref = self._ref.sample(t)
+        om = self._robot.omega_nominal
+        xi = com[0] + com[1] / om
+        xi_ref = ref.com_W + mem.offset_W + ref.com_velocity_W / om
+        err = (xi - xi_ref) * math.exp(om * max(m.swing.t1_s - t, 0.0))
+        err[2] = 0.0
+        size = float(np.linalg.norm(err))
+        dead = g.step_adjust_deadband_m
+        err = err * (max(size - dead, 0.0) / size) if size > 0 else err
+        return g.step_adjust_gain * err
+
+    def _replacement_eq16(self, rec, t, mem, com) -> np.ndarray:
+        """Second stage of :mod:`psp_opt.sim.robust`: Eq. (16) + lateral rule shift (3,)."""
+        g = self._gains
+        p, v = com[0] - mem.offset_W, com[1]
+        q, qd = rec.state(p, v)
+        out = np.zeros(3)
+        if not rec.is_recoverable(q, qd):
+            ds = rec.sagittal_replacement(q, qd, self._robot.step_length_max_m)
+            if abs(ds) > g.replacement_min_m:
+                out[:2] += ds * rec.e_W
+        ref = self._ref.sample(t)
+        dy = float(rec.n_W @ (p - ref.com_W)[:2])
+        dyd = float(rec.n_W @ (v - ref.com_velocity_W)[:2])
+        dl = rec.lateral_replacement(dy, dyd, t)
+        dl = math.copysign(max(abs(dl) - g.lateral_deadband_m, 0.0), dl)
+        out[:2] += dl * rec.n_W
+        return out
+
+    def _first_stage(self, t, mem, p_com, v_com) -> np.ndarray:
+        """First-stage CoM acceleration correction (3,) in single support, else zeros."""
+        stance = [m for m in mem.feet if m.in_stance]
+        if not self._gains.robust_dp or len(stance) != 1 or not self._recovery:
+            return np.zeros(3)
+        m = stance[0]
+        rec = self._recovery.get(self._ref.intervals_of(m.foot)[m.interval_index].step)
+        if rec is None:
+            return np.zeros(3)
+        q, qd = rec.state(p_com - mem.offset_W, v_com)
+        if not rec.in_stages(q) or rec.policy.direction * qd <= 0:
+            return np.zeros(3)
+        r = self._robot
+        da, om, tau, sig = rec.acceleration_correction_W(q, qd, r.mass_kg, r.gravity_mps2)
+        self.stats.robust.append((t, rec.step, sig, om, tau, float(rec.is_recoverable(q, qd))))
+        return da
 
     # ---- Drake callbacks ---------------------------------------------------------------------
 
@@ -346,6 +442,7 @@ class WholeBodyController(LeafSystem):
         p_com = self._plant.CalcCenterOfMassPositionInWorld(self._ctx)
         v_com = self._plant.CalcCenterOfMassTranslationalVelocityInWorld(self._ctx)
         mem = self._update_modes(t, mem, forces, foot_pos, (p_com, v_com))
+        self._dp_accel = self._first_stage(t, mem, p_com, v_com)
         u, ok = self._solve_qp(t, mem)
         if not ok:
             mem = replace(mem, qp_failures=mem.qp_failures + 1)
@@ -446,6 +543,7 @@ class WholeBodyController(LeafSystem):
             ref.com_acceleration_W
             + g.com_kp * (ref.com_W + mem.offset_W - p_com)
             + g.com_kd * (ref.com_velocity_W - v_com)
+            + self._dp_accel
         )
         task(J_com, a_com - b_com, g.w_com)
         # Torso orientation.

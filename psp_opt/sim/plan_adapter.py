@@ -18,7 +18,7 @@ import numpy as np
 
 from psp_opt.errors import InvalidParameterError
 from psp_opt.sim.reference import ContactInterval, SampledReference
-from psp_opt.sim.simulate import Push
+from psp_opt.sim.simulate import Push, SimulationConfig, simulate
 
 INITIAL_SWING_LIFT_M = 0.05
 """Height of the initially swinging foot above its stance foot's height at t = 0 (m)."""
@@ -167,3 +167,45 @@ def parse_push(spec: str, plan) -> Push:
         else _lateral(st.heading_rad)
     )
     return Push(float(t0), force * e, duration)
+
+
+def simulate_plan(
+    plan,
+    pushes=(),
+    config: SimulationConfig | None = None,
+    *,
+    record_html=None,
+    meshcat=None,
+    robust: bool | None = None,
+):
+    """Execute ``plan`` in Drake under the whole-body QP and the robust layer.
+
+    Args:
+        plan: a :class:`psp_opt.plan.Plan` (its terrain is simulated).
+        pushes: :class:`~psp_opt.sim.simulate.Push` pulses.
+        config: settings (gains ``robust_dp`` / ``replacement`` select the robust stages).
+        record_html, meshcat: see :func:`~psp_opt.sim.simulate.simulate`.
+        robust: build the DP policies and bundles (:func:`psp_opt.sim.robust.build_recovery`);
+            default: if the gains use either stage.
+
+    Returns:
+        The :class:`~psp_opt.sim.simulate.SimulationResult`.
+    """
+    config = config or SimulationConfig()
+    g = config.gains
+    if robust is None:
+        robust = g.robust_dp or g.replacement == "eq16"
+    recovery = None
+    if robust:
+        from psp_opt.sim.robust import build_recovery
+
+        recovery = build_recovery(plan)
+    return simulate(
+        reference_from_plan(plan),
+        plan.terrain,
+        pushes,
+        config,
+        meshcat=meshcat,
+        record_html=record_html,
+        recovery=recovery,
+    )

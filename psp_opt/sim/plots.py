@@ -42,3 +42,41 @@ def plot_simulation(result, plan=None, path: str | Path | None = None):
     if path is not None:
         fig.savefig(path, dpi=100)
     return fig
+
+
+def plot_first_stage(result, path: str | Path | None = None):
+    """The robust layer of a run: sigma (Eq. 12), the DP's omega and tau_y vs time.
+
+    Marks the ticks outside the recoverability bundle and the touchdowns on a re-placed
+    foothold (Eq. 16). Returns the figure; saved to ``path`` if given.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fs = np.asarray(result.first_stage).reshape(-1, 6)
+    fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
+    t = fs[:, 0]
+    out = fs[:, 5] < 0.5
+    axes[0].plot(t, fs[:, 2], ".", ms=1.5, label="sigma (single support)")
+    axes[0].plot(t[out], fs[out, 2], ".", ms=2.5, color="red", label="outside R(eps)")
+    axes[0].set_ylabel("sigma (m^4/s^2)")
+    axes[1].plot(t, fs[:, 3], ".", ms=1.5)
+    axes[1].set_ylabel("omega (1/s)")
+    axes[2].plot(t, fs[:, 4], ".", ms=1.5)
+    axes[2].set_ylabel("tau_y (N m)")
+    axes[2].set_xlabel("t (s)")
+    for td in result.touchdowns:
+        if getattr(td, "replaced", False):
+            for ax in axes:
+                ax.axvline(td.t_s, color="orange", lw=0.8)
+    for p in result.pushes:
+        for ax in axes:
+            ax.axvspan(p.t_s, p.t_s + p.duration_s, color="red", alpha=0.2)
+    axes[0].legend(loc="best", fontsize=7)
+    axes[0].set_title("first stage (DP + boundary layer); orange: re-placed footholds")
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=100)
+    return fig

@@ -9,12 +9,20 @@ psp-sim/1 (JSON)::
 
     {"format": "psp-sim/1", "mass": kg,
      "samples": {"t": [s], "com": [[x,y,z]], "com_velocity": [[..]], "torso_rpy": [[r,p,y]],
-                 "contact_forces": {"left": [[fx,fy,fz]], "right": [..]}},
-     "touchdowns": [{"step", "foot", "t", "planned": [x,y,z], "actual": [x,y,z]}],
+                 "contact_forces": {"left": [[fx,fy,fz]], "right": [..]},
+                 "friction_ratio": [r]},
+     "touchdowns": [{"step", "foot", "t", "planned": [x,y,z], "actual": [x,y,z],
+                     "plan_foothold": [x,y,z], "replaced": bool}],
      "pushes": [{"t", "force": [fx,fy,fz], "duration"}],
+     "first_stage": {"t", "step", "sigma", "omega", "tau_y", "recoverable"} (lists, 100 Hz),
      "fell": bool, "sim_seconds": s, "wall_seconds": s}
 
 ``contact_forces`` are the net forces of the ground on each foot, world frame (N).
+``friction_ratio`` is, per sample, the largest ``|f_t| / f_n`` over the feet's point contacts
+in Drake's ``ContactResults`` (normal and tangential parts along each contact's own normal;
+contacts with ``f_n`` below :data:`FRICTION_RATIO_MIN_NORMAL_N` ignored; 0 if none).
+``planned`` of a touchdown is the foothold in force when the foot landed: the plan's, or the
+re-placed one after a step adjustment (see :mod:`psp_opt.sim.controller`).
 """
 
 from __future__ import annotations
@@ -53,6 +61,26 @@ from psp_opt.sim.terrain_geometry import register_terrain
 from psp_opt.terrain.blocks import Terrain, box_block
 
 SIM_FORMAT = "psp-sim/1"
+
+FRICTION_RATIO_MIN_NORMAL_N = 5.0
+"""Contacts with a smaller normal force are left out of the friction ratio (N)."""
+
+
+def friction_ratio(plant, contact_results, foot_bodies: dict) -> float:
+    """Largest ``|f_t| / f_n`` over the feet's point contacts (0 if none carries load)."""
+    feet = {body.index() for body in foot_bodies.values()}
+    out = 0.0
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        if info.bodyA_index() not in feet and info.bodyB_index() not in feet:
+            continue
+        f = np.asarray(info.contact_force())
+        n = np.asarray(info.point_pair().nhat_BA_W)
+        fn = abs(float(f @ n))
+        if fn < FRICTION_RATIO_MIN_NORMAL_N:
+            continue
+        out = max(out, float(np.linalg.norm(f - (f @ n) * n)) / fn)
+    return out
 
 
 @dataclass(frozen=True)
@@ -120,6 +148,10 @@ class SimulationResult:
     wall_seconds: float
     qp_tick_wall_s: np.ndarray = field(compare=False, default_factory=lambda: np.zeros(0))
     qp_failures: int = 0
+    friction_ratio: np.ndarray = field(compare=False, default_factory=lambda: np.zeros(0))
+    replacements: int = 0
+    first_stage: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 6)))
+    """(M, 6) per single-support tick: t, step, sigma, omega, tau_y, recoverable (0/1)."""
 
     def to_dict(self) -> dict:
         """The psp-sim/1 document."""
@@ -132,6 +164,7 @@ class SimulationResult:
                 "com_velocity": self.com_velocity_W.tolist(),
                 "torso_rpy": self.torso_rpy.tolist(),
                 "contact_forces": {f: self.contact_forces_W[f].tolist() for f in SIDES},
+                "friction_ratio": np.asarray(self.friction_ratio).tolist(),
             },
             "touchdowns": [
                 {
@@ -140,10 +173,16 @@ class SimulationResult:
                     "t": float(td.t_s),
                     "planned": np.asarray(td.planned_W).tolist(),
                     "actual": np.asarray(td.actual_W).tolist(),
+                    "plan_foothold": None if td.plan_W is None else np.asarray(td.plan_W).tolist(),
+                    "replaced": bool(td.replaced),
                 }
                 for td in self.touchdowns
             ],
             "pushes": [p.to_dict() for p in self.pushes],
+            "first_stage": {
+                name: self.first_stage[::5, j].tolist()
+                for j, name in enumerate(("t", "step", "sigma", "omega", "tau_y", "recoverable"))
+            },
             "fell": bool(self.fell),
             "sim_seconds": float(self.sim_seconds),
             "wall_seconds": float(self.wall_seconds),
@@ -295,8 +334,13 @@ def build_diagram(
     pushes=(),
     config: SimulationConfig | None = None,
     meshcat=None,
+    recovery=None,
 ) -> BuiltDiagram:
-    """Plant + scene graph + biped + terrain + controller + pushes (+ meshcat)."""
+    """Plant + scene graph + biped + terrain + controller + pushes (+ meshcat).
+
+    ``recovery``: ``{step: StepRecovery}`` of :func:`psp_opt.sim.robust.build_recovery` for the
+    controller's two-stage robust layer, or None.
+    """
     config = config or SimulationConfig()
     robot = reference.robot
     terrain = terrain if terrain is not None else flat_terrain()
@@ -308,7 +352,9 @@ def build_diagram(
     add_biped(plant, robot)
     register_terrain(plant, terrain, robot)
     plant.Finalize()
-    controller = builder.AddSystem(WholeBodyController(plant, reference, terrain, config.gains))
+    controller = builder.AddSystem(
+        WholeBodyController(plant, reference, terrain, config.gains, recovery)
+    )
     builder.Connect(plant.get_state_output_port(), controller.get_input_port(0))
     builder.Connect(plant.get_contact_results_output_port(), controller.get_input_port(1))
     builder.Connect(controller.get_output_port(0), plant.get_actuation_input_port())
@@ -330,6 +376,7 @@ def simulate(
     config: SimulationConfig | None = None,
     meshcat=None,
     record_html: str | Path | None = None,
+    recovery=None,
 ) -> SimulationResult:
     """Simulate the biped executing ``reference`` on ``terrain``.
 
@@ -341,6 +388,8 @@ def simulate(
         meshcat: a ``pydrake.geometry.Meshcat`` to draw into, or None. With ``record_html`` and
             no meshcat one is created on a free port.
         record_html: write a self-contained StaticHtml replay here.
+        recovery: per-step DP policies and bundles (:func:`psp_opt.sim.robust.build_recovery`)
+            for the robust layer; None = plan tracking with the DCM step adjustment only.
 
     Returns:
         The :class:`SimulationResult`; the run stops early at a fall.
@@ -352,7 +401,7 @@ def simulate(
         params = MeshcatParams()
         params.port = 0
         meshcat = Meshcat(params)
-    built = build_diagram(reference, terrain, pushes, config, meshcat)
+    built = build_diagram(reference, terrain, pushes, config, meshcat, recovery)
     if meshcat is not None:
         draw_reference(meshcat, reference)
     plant, controller = built.plant, built.controller
@@ -372,6 +421,7 @@ def simulate(
     feet_bodies = {f: plant.GetBodyByName(f"{f}_shin") for f in SIDES}
     log_t, log_com, log_vcom, log_rpy = [], [], [], []
     log_f = {f: [] for f in SIDES}
+    log_ratio = []
     fell = False
     wall0 = time.perf_counter()
     n_log = int(math.floor(duration / config.log_period_s + 1e-9))
@@ -383,9 +433,9 @@ def simulate(
         com = plant.CalcCenterOfMassPositionInWorld(plant_ctx)
         vcom = plant.CalcCenterOfMassTranslationalVelocityInWorld(plant_ctx)
         rpy = torso_rpy(plant, plant_ctx)
-        forces = foot_contact_forces_W(
-            plant, plant.get_contact_results_output_port().Eval(plant_ctx), feet_bodies
-        )
+        contact = plant.get_contact_results_output_port().Eval(plant_ctx)
+        forces = foot_contact_forces_W(plant, contact, feet_bodies)
+        log_ratio.append(friction_ratio(plant, contact, feet_bodies))
         log_t.append(root.get_time())
         log_com.append(com)
         log_vcom.append(vcom)
@@ -426,4 +476,7 @@ def simulate(
         wall_seconds=wall,
         qp_tick_wall_s=np.array(controller.stats.tick_wall_s),
         qp_failures=mem.qp_failures,
+        friction_ratio=np.array(log_ratio),
+        replacements=mem.replacements,
+        first_stage=np.array(controller.stats.robust, dtype=float).reshape(-1, 6),
     )

@@ -1,0 +1,76 @@
+"""The simulation part of ``psp demo``: 25 steps on rough circular terrain with one push.
+
+:func:`run_sim_demo` plans the walk (:func:`psp_opt.planning.plan_walk` on
+``make_terrain("circular", 25, seed)``), executes it in Drake under the whole-body QP with the
+two-stage robust layer (:func:`psp_opt.sim.plan_adapter.simulate_plan`), with one sagittal push
+(:data:`DEMO_PUSH`), and writes into ``out_dir``:
+
+* ``sim.json``: the psp-sim/1 record;
+* ``sim.html``: a self-contained meshcat replay;
+* ``sim.png``: CoM vs plan, torso attitude, foot forces; ``sim_first_stage.png``: sigma,
+  omega, tau_y of the first stage and the re-placed touchdowns.
+
+Errors of the planner (``InfeasiblePlanError``, a ``PspError``) propagate to the caller.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+DEMO_STEPS = 25
+DEMO_PUSH = "step=8,force=150,direction=sagittal,duration=0.1"
+"""The demo's push: 15 N s along the heading at mid-stance of step 8."""
+
+
+def run_sim_demo(out_dir: Path, seed: int) -> dict:
+    """Plan, simulate with one sagittal push, write the record, replay and plots.
+
+    Args:
+        out_dir: output directory (created if missing).
+        seed: terrain seed.
+
+    Returns:
+        ``{"fell": bool, "touchdowns": int, "touchdown_errors_m": [..],
+        "max_touchdown_error_m": float, "replaced_steps": [..], "max_friction_ratio": float,
+        "real_time_factor": float, "sim_seconds": float, "wall_seconds": float,
+        "push": {...}, "files": {name: path}}``.
+    """
+    from psp_opt.planning import plan_walk
+    from psp_opt.sim.plan_adapter import parse_push, simulate_plan
+    from psp_opt.sim.plots import plot_first_stage, plot_simulation
+    from psp_opt.terrain.generators import make_terrain
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plan = plan_walk(make_terrain("circular", DEMO_STEPS, seed), DEMO_STEPS)
+    push = parse_push(DEMO_PUSH, plan)
+    files = {
+        "sim_json": out / "sim.json",
+        "replay_html": out / "sim.html",
+        "plot": out / "sim.png",
+        "first_stage_plot": out / "sim_first_stage.png",
+    }
+    result = simulate_plan(plan, [push], record_html=files["replay_html"])
+    result.write_json(files["sim_json"])
+    import matplotlib.pyplot as plt
+
+    plt.close(plot_simulation(result, plan, files["plot"]))
+    plt.close(plot_first_stage(result, files["first_stage_plot"]))
+    errors = [float(np.linalg.norm(td.actual_W - td.planned_W)) for td in result.touchdowns]
+    return {
+        "fell": bool(result.fell),
+        "touchdowns": len(result.touchdowns),
+        "touchdown_errors_m": errors,
+        "max_touchdown_error_m": max(errors) if errors else float("nan"),
+        "replaced_steps": [int(td.step) for td in result.touchdowns if td.replaced],
+        "max_friction_ratio": float(result.friction_ratio.max())
+        if result.friction_ratio.size
+        else 0.0,
+        "real_time_factor": float(result.real_time_factor),
+        "sim_seconds": float(result.sim_seconds),
+        "wall_seconds": float(result.wall_seconds),
+        "push": push.to_dict(),
+        "files": {k: str(v) for k, v in files.items()},
+    }
