@@ -103,7 +103,7 @@ from psp_opt.planning.keyframes import (
     footholds_from_terrain,
     heading_unit,
 )
-from psp_opt.planning.lateral import lateral_foot
+from psp_opt.planning.lateral import clamp_step_width, lateral_foot
 from psp_opt.planning.planner import (
     PlannerOptions,
     StepSpec,
@@ -599,7 +599,12 @@ class KeyframeNlp:
         self._sigma = sig
         opti.solver(
             "ipopt",
-            {"expand": True, "print_time": False, "error_on_fail": False},
+            {
+                "expand": True,
+                "print_time": False,
+                "error_on_fail": False,
+                "detect_simple_bounds": True,
+            },
             {
                 "print_level": 0,
                 "sb": "yes",
@@ -874,11 +879,17 @@ def design_from_plan(
     return KeyframeDesign(v, h, slope, shift, D, sp, sm)
 
 
-def _plan_stretches(plan: Plan, half: float) -> np.ndarray:
+def _plan_stretches(plan: Plan) -> np.ndarray:
+    """Dual-support retiming (s) the planner applied before each step, (N,).
+
+    Phase k spans ``[t_switch_k - half_k, t_switch_k + stretch_{k+1} + half_k]``, so
+    ``stretch_{k+1} = liftoff_k + touchdown_{k+1} - 2 t_switch_k``.
+    """
     st = plan.steps
     out = np.full(len(st), 0.005)
     for k in range(1, len(st)):
-        out[k] = st[k - 1].liftoff_time_s - half - st[k - 1].transition_time_s
+        t = st[k - 1].transition_time_s
+        out[k] = st[k - 1].liftoff_time_s + st[k].touchdown_time_s - 2.0 * t
     return out
 
 
@@ -972,10 +983,12 @@ def make_exact(
             P, V, _ = arc.state_at(t)
             T = time_to_apex(float(e @ (P[:2] - foot[:2])), float(e @ V[:2]), w, nxt.energy)
             l_f = lateral_foot(float(n @ P[:2]), float(n @ V[:2]), w, T)
-            prev_l = float(n @ prev_foot[:2])
-            sign = 1.0 if stance == "left" else -1.0
-            l_f = prev_l + sign * float(
-                np.clip(sign * (l_f - prev_l), robot.step_width_min_m, robot.step_width_max_m)
+            l_f, _ = clamp_step_width(
+                l_f,
+                float(n @ prev_foot[:2]),
+                stance,
+                robot.step_width_min_m,
+                robot.step_width_max_m,
             )
             foot_xy = foot[:2] + (l_f - float(n @ foot[:2])) * n
             c_new = float(P[2] - slope * float(e @ P[:2]))
@@ -1089,9 +1102,7 @@ def optimize_plan_details(
         )
     except InfeasiblePlanError:
         heuristic = None
-    stretch = (
-        _plan_stretches(heuristic, options.dual_support_half_s) if heuristic is not None else None
-    )
+    stretch = _plan_stretches(heuristic) if heuristic is not None else None
     data = nlp.problem_data(
         terrain,
         list(hints),
