@@ -313,7 +313,10 @@ class CollocationNlp:
             opti.set_initial(X[k], val)
         opti.set_initial(opti.lam_g, 0)
         t0 = time.perf_counter()
-        sol = opti.solve_limited()
+        try:
+            value = opti.solve_limited().value
+        except RuntimeError:  # IPOPT gave up (e.g. infeasible): inspect the last iterate
+            value = opti.debug.value
         seconds = time.perf_counter() - t0
         stats = opti.stats()
         return CollocationResult(
@@ -321,11 +324,11 @@ class CollocationNlp:
             success=bool(stats.get("success", False)),
             solve_seconds=seconds,
             iterations=int(stats.get("iter_count", -1)),
-            objective=float(sol.value(self._J)),
-            durations_s=np.asarray(sol.value(X["T"]), float).ravel(),
-            apex_velocity_mps=np.append(np.asarray(sol.value(X["v"]), float).ravel(), 0.0),
-            foot_path_m=s_hint + np.asarray(sol.value(X["u"]), float).ravel(),
-            max_defect=float(np.max(np.abs(np.asarray(sol.value(self._defects), float)))),
+            objective=float(value(self._J)),
+            durations_s=np.asarray(value(X["T"]), float).ravel(),
+            apex_velocity_mps=np.append(np.asarray(value(X["v"]), float).ravel(), 0.0),
+            foot_path_m=s_hint + np.asarray(value(X["u"]), float).ravel(),
+            max_defect=float(np.max(np.abs(np.asarray(value(self._defects), float)))),
         )
 
 

@@ -778,11 +778,14 @@ class KeyframeNlp:
             opti.set_initial(self.X[name], val)
         opti.set_initial(opti.lam_g, 0)
         t0 = time.perf_counter()
-        sol = opti.solve_limited()
+        try:
+            value = opti.solve_limited().value
+        except RuntimeError:  # IPOPT gave up (e.g. infeasible): inspect the last iterate
+            value = opti.debug.value
         seconds = time.perf_counter() - t0
         stats = opti.stats()
         vals = {
-            name: np.atleast_1d(np.asarray(sol.value(self.X[name]), float)).ravel()
+            name: np.atleast_1d(np.asarray(value(self.X[name]), float)).ravel()
             for name in self._var_names
         }
         N = self.n_steps
