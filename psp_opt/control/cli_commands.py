@@ -1,4 +1,4 @@
-"""CLI sub-commands of the recovery controller: ``policy`` and ``recover``.
+"""CLI sub-commands of the recovery controller: ``policy``, ``recover`` and ``push``.
 
 The main CLI calls :func:`add_commands` on its sub-parser collection; every command
 sets ``func(args) -> int`` and raises :class:`psp_opt.errors.PspError` subclasses on
@@ -12,6 +12,15 @@ bad input (the main CLI prints them on one line and exits 2).
 ``psp recover --initial X XDOT [--policy policy.npz] --out rec.json [--plot rec.png]``
     Closed-loop recovery of one step from (X m, XDOT m/s) with the policy (built with
     Table I defaults if none is given), written as ``psp-recovery/1`` JSON.
+
+``psp push --terrain KIND --steps N [--seed S] --push-step K --delta-v DV
+--direction {sagittal,lateral} --out push.json [--plot push.png]``
+    Plan a walk, push the robot at mid-stance of step K by DV m/s and run the two-stage
+    robust controller in closed loop
+    (:func:`psp_opt.control.closed_loop.simulate_plan_closed_loop`); writes the run as
+    psp-plan/1 with ``disturbances`` (and ``recovery``, ``controls``,
+    ``nominal_footholds``). A push that no recovery within the limits absorbs is an
+    :class:`~psp_opt.errors.InfeasiblePlanError` naming the limit (exit 2).
 """
 
 from __future__ import annotations
@@ -113,8 +122,53 @@ def _cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_number(name: str, text: str, kind=float):
+    try:
+        v = kind(text)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"{name} must be a number, got {text!r}") from exc
+    if not math.isfinite(v):
+        raise InvalidParameterError(f"{name} must be finite, got {text!r}")
+    return v
+
+
+def _cmd_push(args: argparse.Namespace) -> int:
+    from psp_opt.control.closed_loop import Disturbance, simulate_plan_closed_loop
+    from psp_opt.planning import plan_walk
+    from psp_opt.terrain.generators import make_terrain
+
+    n = _parse_number("--steps", args.steps, int)
+    if n < 2:
+        raise InvalidParameterError(f"--steps must be an integer >= 2, got {args.steps!r}")
+    k = _parse_number("--push-step", args.push_step, int)
+    if not 0 <= k <= n - 2:
+        raise InvalidParameterError(
+            f"--push-step {k} out of range: a {n}-step walk can be pushed at steps 0..{n - 2}"
+        )
+    dv = _parse_number("--delta-v", args.delta_v)
+    seed = _parse_number("--seed", args.seed, int)
+    plan = plan_walk(make_terrain(args.terrain, n, seed), n)
+    t0 = time.perf_counter()
+    result = simulate_plan_closed_loop(plan, [Disturbance(dv, args.direction, step=k)])
+    dt = time.perf_counter() - t0
+    result.plan.to_json(args.out)
+    if args.plot:
+        from psp_opt.viz.push import plot_push
+
+        plot_push(result, path=args.plot)
+    moved = ", ".join(str(i) for i in result.replaced_steps) or "none"
+    print(
+        f"recovered from a {dv:+.3f} m/s {args.direction} push at step {k} in {dt:.2f} s; "
+        f"re-placed steps: {moved}; max flywheel moment {result.max_flywheel_torque_nm:.1f} N m; "
+        f"wrote {args.out}"
+    )
+    return 0
+
+
 def add_commands(subparsers) -> None:
-    """Add ``policy`` and ``recover`` to an ``argparse`` sub-parser collection."""
+    """Add ``policy``, ``recover`` and ``push`` to an ``argparse`` sub-parser collection."""
+    from psp_opt.terrain.generators import TERRAIN_KINDS
+
     p = subparsers.add_parser("policy", help="build a DP recovery policy (Eq. 13) to .npz")
     p.add_argument("--config", metavar="F", help="TOML file with DPParameters fields")
     p.add_argument("--out", required=True, metavar="policy.npz", help="output file")
@@ -133,3 +187,16 @@ def add_commands(subparsers) -> None:
     r.add_argument("--out", required=True, metavar="rec.json", help="output JSON")
     r.add_argument("--plot", metavar="rec.png", help="optional figure")
     r.set_defaults(func=_cmd_recover)
+
+    u = subparsers.add_parser(
+        "push", help="closed-loop walk with a mid-stance push (psp-plan/1 + disturbances)"
+    )
+    u.add_argument("--terrain", choices=TERRAIN_KINDS, required=True, help="terrain kind")
+    u.add_argument("--steps", required=True, metavar="N", help="number of steps (>= 2)")
+    u.add_argument("--seed", default="0", metavar="S", help="terrain seed (default 0)")
+    u.add_argument("--push-step", required=True, metavar="K", help="step pushed at mid-stance")
+    u.add_argument("--delta-v", required=True, metavar="DV", help="velocity change, m/s")
+    u.add_argument("--direction", choices=("sagittal", "lateral"), default="sagittal")
+    u.add_argument("--out", required=True, metavar="push.json", help="output JSON")
+    u.add_argument("--plot", metavar="push.png", help="optional figure")
+    u.set_defaults(func=_cmd_push)

@@ -144,6 +144,8 @@ class ClosedLoopOptions:
             clipped by a limit before the push counts as unrecoverable.
         blend_s: duration of the height blend after a switch between sloped surfaces (s).
         stop_distance_m: the final stop ends this close to its foot (m).
+        stop_speed_tolerance_mps: the run fails (``final_stop``) if the CoM arrives there
+            faster than its capture orbit ``w |s - s_f|`` by more than this (m/s).
         base: DP parameters moved to each step (default: Table I).
     """
 
@@ -156,6 +158,7 @@ class ClosedLoopOptions:
     max_recovery_steps: int = 3
     blend_s: float = 0.2
     stop_distance_m: float = 0.02
+    stop_speed_tolerance_mps: float = 0.1
     base: DPParameters | None = None
 
     def __post_init__(self) -> None:
@@ -173,6 +176,10 @@ class ClosedLoopOptions:
         positive("stop_distance_m", self.stop_distance_m)
         if int(self.max_recovery_steps) != self.max_recovery_steps or self.max_recovery_steps < 1:
             raise InvalidParameterError("max_recovery_steps must be an integer >= 1")
+
+
+DEFAULT_OPTIONS = ClosedLoopOptions()
+"""The default :class:`ClosedLoopOptions`."""
 
 
 @dataclass
@@ -635,6 +642,15 @@ class _Runner:
                 self.record(t, p, v, a, k)  # left limit of the event
                 if ev == "end":
                     st.t_end = t
+                    s_end, sd_end = self.frame_state(st, p, v)[:2]
+                    excess = sd_end - st.omega * abs(s_end - st.s_f)
+                    if excess > self.opt.stop_speed_tolerance_mps:
+                        raise InfeasiblePlanError(
+                            f"the final stop is not captured: the CoM reaches the last foot "
+                            f"{excess:.3f} m/s faster than its capture orbit",
+                            constraint="final_stop",
+                            step=k,
+                        )
                     return self.finish(t)
                 if isinstance(ev, tuple):
                     i = ev[1]
@@ -916,7 +932,7 @@ class _Runner:
 def simulate_plan_closed_loop(
     plan: Plan,
     disturbances=(),
-    options: ClosedLoopOptions = ClosedLoopOptions(),
+    options: ClosedLoopOptions = DEFAULT_OPTIONS,
 ) -> PlanClosedLoopResult:
     """Run the robust hybrid controller along ``plan`` with the given velocity impulses.
 

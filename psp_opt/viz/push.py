@@ -1,0 +1,205 @@
+"""Push-recovery figures: Examples 4 and 5 (paper Figs. 8 and 9) and a robustness chart.
+
+Headless (Agg canvas, no pyplot). Run as a script to write the three figures::
+
+    .venv/bin/python -m psp_opt.viz.push [out_dir]
+
+* :func:`plot_push` / :func:`plot_sagittal_push` (Fig. 8): sagittal phase portrait of the
+  nominal plan (dashed) and of the closed-loop run with the re-placed foot (solid), the
+  footholds (hollow planned, filled re-placed) and sigma over time.
+* :func:`plot_lateral_push` (Fig. 9): lateral CoM position and velocity over time, nominal
+  (dashed) and closed loop (solid), with the push's velocity jump, and the footholds.
+* :func:`plot_robustness`: largest recovered mid-stance push, first stage only and with
+  re-placement, next to the N-step capturability limit, with the ratio.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Sequence
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from psp_opt.control.closed_loop import PlanClosedLoopResult
+from psp_opt.control.robustness import RobustnessRow
+from psp_opt.plan import Plan
+
+
+def _frame(plan: Plan):
+    """Heading-frame coordinates (s, s', l, l') of every sample, in its contact step's frame,
+    plus the step index per sample."""
+    s = plan.samples
+    k = np.array([c[0] for c in s.contacts])
+    th = np.array([plan.steps[i].heading_rad for i in k])
+    e = np.stack([np.cos(th), np.sin(th)], axis=1)
+    n = np.stack([-np.sin(th), np.cos(th)], axis=1)
+    p, v = s.com_W[:, :2], s.com_velocity_W[:, :2]
+    return (
+        np.einsum("ij,ij->i", p, e),
+        np.einsum("ij,ij->i", v, e),
+        np.einsum("ij,ij->i", p, n),
+        np.einsum("ij,ij->i", v, n),
+        k,
+    )
+
+
+def _save(fig: Figure, path) -> None:
+    if path is not None:
+        fig.savefig(os.fspath(path), dpi=120, bbox_inches="tight")
+
+
+def _feet(ax, result: PlanClosedLoopResult, coords: str = "xy") -> None:
+    nom = np.array(result.plan.extra["nominal_footholds"])
+    run = np.array([st.foot_W for st in result.plan.steps])
+    ax.plot(nom[:, 0], nom[:, 1], "o", mfc="none", mec="0.4", ms=8, label="planned feet")
+    moved = np.abs(run - nom[: len(run)]).max(axis=1) > 1e-9
+    ax.plot(run[~moved, 0], run[~moved, 1], "o", color="0.4", ms=4)
+    if moved.any():
+        ax.plot(run[moved, 0], run[moved, 1], "o", color="tab:red", ms=7, label="re-placed feet")
+
+
+def plot_sagittal_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
+    """Fig. 8: dashed original vs solid re-planned sagittal phase portrait (and footholds)."""
+    fig = Figure(figsize=(12, 3.8))
+    FigureCanvasAgg(fig)
+    ax_a, ax_b, ax_c = (fig.add_subplot(1, 3, i) for i in (1, 2, 3))
+    for plan, style, lab in (
+        (result.nominal, "--", "nominal plan"),
+        (result.plan, "-", "closed loop"),
+    ):
+        s, sd, _, _, k = _frame(plan)
+        for j in np.unique(k):
+            m = k == j
+            ax_a.plot(s[m], sd[m], style, color=f"C{j % 10}", lw=1.2, label=lab if j == 0 else None)
+    for d in result.plan.extra["disturbances"]:
+        ax_a.axvline(np.nan)
+        ax_c.axvline(d["t"], color="k", lw=0.8, ls=":")
+    run = result.plan.steps
+    nom = np.array(result.plan.extra["nominal_footholds"])
+    for i, st in enumerate(run):
+        e = np.array([np.cos(st.heading_rad), np.sin(st.heading_rad)])
+        ax_a.plot(float(e @ nom[i, :2]), 0.0, "^", mfc="none", mec="0.3")
+        if np.abs(st.foot_W - nom[i]).max() > 1e-9:
+            ax_a.plot(float(e @ st.foot_W[:2]), 0.0, "^", color="tab:red")
+    ax_a.set_xlabel("sagittal CoM position s (m)")
+    ax_a.set_ylabel("s' (m/s)")
+    ax_a.set_title("(a) phase portrait; triangles: feet")
+    ax_a.legend(fontsize=8)
+    s, _, l_, _, _ = _frame(result.nominal)
+    ax_b.plot(result.nominal.samples.com_W[:, 0], result.nominal.samples.com_W[:, 1], "--", c="0.5")
+    ax_b.plot(result.plan.samples.com_W[:, 0], result.plan.samples.com_W[:, 1], "-", c="k", lw=1)
+    _feet(ax_b, result)
+    ax_b.set_aspect("equal", adjustable="datalim")
+    ax_b.set_xlabel("x (m)")
+    ax_b.set_ylabel("y (m)")
+    ax_b.set_title("(b) CoM path and footholds")
+    ax_b.legend(fontsize=8)
+    c = result.plan.extra["controls"]
+    ax_c.step(c["t"], c["tau_sagittal"], where="post", lw=1, label=r"commanded $\tau_y$ (N m)")
+    tq = result.plan.samples.flywheel_torque_W
+    ax_c.plot(result.plan.samples.t_s, np.abs(tq).max(axis=1), lw=0.8, label="|realised moment|")
+    ax_c2 = ax_c.twinx()
+    ax_c2.step(c["t"], c["omega"], where="post", color="tab:green", lw=1)
+    ax_c2.set_ylabel(r"$\omega$ (1/s)", color="tab:green")
+    ax_c.set_xlabel("t (s)")
+    ax_c.set_title("(c) controls (dotted: push)")
+    ax_c.legend(fontsize=7, loc="upper right")
+    fig.suptitle("Example 4: sagittal push, DP first stage and Eq. (16) foot re-placement")
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def plot_lateral_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
+    """Fig. 9: lateral CoM drift and velocity jump, nominal (dashed) vs closed loop (solid)."""
+    fig = Figure(figsize=(12, 3.8))
+    FigureCanvasAgg(fig)
+    ax_a, ax_b, ax_c = (fig.add_subplot(1, 3, i) for i in (1, 2, 3))
+    for plan, style, lab in ((result.nominal, "--", "nominal"), (result.plan, "-", "closed loop")):
+        t = plan.samples.t_s
+        ax_a.plot(t, plan.samples.com_W[:, 1], style, lw=1.2, label=lab)
+        ax_b.plot(t, plan.samples.com_velocity_W[:, 1], style, lw=1.2, label=lab)
+    for d in result.plan.extra["disturbances"]:
+        for ax in (ax_a, ax_b):
+            ax.axvline(d["t"], color="k", lw=0.8, ls=":")
+    ax_a.set_xlabel("t (s)")
+    ax_a.set_ylabel("lateral CoM y (m)")
+    ax_a.set_title("(a) lateral CoM drift (dotted: push)")
+    ax_a.legend(fontsize=8)
+    ax_b.set_xlabel("t (s)")
+    ax_b.set_ylabel("y' (m/s)")
+    ax_b.set_title("(b) lateral velocity jump")
+    ax_c.plot(result.nominal.samples.com_W[:, 0], result.nominal.samples.com_W[:, 1], "--", c="0.5")
+    ax_c.plot(result.plan.samples.com_W[:, 0], result.plan.samples.com_W[:, 1], "-", c="k", lw=1)
+    _feet(ax_c, result)
+    ax_c.set_aspect("equal", adjustable="datalim")
+    ax_c.set_xlabel("x (m)")
+    ax_c.set_ylabel("y (m)")
+    ax_c.set_title("(c) lateral feet re-placed by the lateral rule")
+    ax_c.legend(fontsize=8)
+    fig.suptitle("Example 5: lateral push, lateral foot re-placement")
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def plot_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
+    """Fig. 8 or Fig. 9 layout depending on the direction of the (first) push."""
+    dist = result.plan.extra.get("disturbances", [])
+    if dist and dist[0].get("direction") == "lateral":
+        return plot_lateral_push(result, path=path)
+    return plot_sagittal_push(result, path=path)
+
+
+def plot_robustness(rows: Sequence[RobustnessRow], *, path=None) -> Figure:
+    """Bars: largest recovered push (first stage, with re-placement) vs capturability."""
+    fig = Figure(figsize=(9, 4))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    x = np.arange(len(rows))
+    w = 0.27
+    ax.bar(x - w, [r.dv_first_stage for r in rows], w, label="first stage (DP) only")
+    ax.bar(x, [r.dv_replacement for r in rows], w, label="with foot re-placement")
+    ax.bar(
+        x + w,
+        [r.capturability - r.speed_offset for r in rows],
+        w,
+        label="N-step capturability limit (as a push)",
+    )
+    for i, r in enumerate(rows):
+        ax.text(i, r.dv_replacement + 0.02, f"ratio {r.ratio:.2f}", ha="center", fontsize=8)
+    ax.set_xticks(x, [f"{r.terrain}\n{r.direction}" for r in rows])
+    ax.set_ylabel("largest mid-stance velocity change (m/s)")
+    ax.set_title("Recoverable pushes vs capturability (same step-length / width limits)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Write example4_push.png, example5_push.png and robustness.png into a folder."""
+    from psp_opt.control.closed_loop import Disturbance, simulate_plan_closed_loop
+    from psp_opt.control.robustness import robustness_table
+    from psp_opt.planning import plan_walk
+    from psp_opt.terrain.generators import make_terrain
+
+    argv = sys.argv[1:] if argv is None else argv
+    out = argv[0] if argv else "."
+    os.makedirs(out, exist_ok=True)
+    flat = plan_walk(make_terrain("flat", 8, 0), 8)
+    r4 = simulate_plan_closed_loop(flat, [Disturbance(0.5, "sagittal", step=2)])
+    plot_sagittal_push(r4, path=os.path.join(out, "example4_push.png"))
+    r5 = simulate_plan_closed_loop(flat, [Disturbance(0.25, "lateral", step=2)])
+    plot_lateral_push(r5, path=os.path.join(out, "example5_push.png"))
+    rough = plan_walk(make_terrain("convex", 8, 0), 8)
+    rows = robustness_table({"flat": flat, "convex": rough}, iterations=8)
+    plot_robustness(rows, path=os.path.join(out, "robustness.png"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
