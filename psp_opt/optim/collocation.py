@@ -12,7 +12,8 @@ Variables: node states, durations ``T_k``, foot shifts ``u_k`` along the path, a
 ``h_k`` (so ``w_k``), surface slopes, apex velocities ``v_k`` (``v_k^2`` equals the orbital
 energy at the step's first node; the last step stops: zero energy). Constraints: the
 dynamics (trapezoidal), CoM-height continuity at the switches, leg lengths at every node
-(and to the next foot at each switch), friction cones along the leg at every node,
+(and to the next foot at each switch), friction cones along the leg at every node, the
+vertical-velocity jump at the switches,
 footholds on their blocks, step length, minimum swing time ``T_k >= 2 half + stretch +
 min_swing``. Objective: the keyframe NLP's terms (speed goal, smoothness, terrain following,
 foothold shifts, the Theorem's recoverability with ``s+`` = the switch position).
@@ -150,7 +151,7 @@ class CollocationNlp:
                 legs.append(d * d + dz * dz)
                 dn = d * P["normal_se"][k, 0] + dz * P["normal_se"][k, 1]
                 cones.append((1 + mu * mu) * dn * dn - d * d - dz * dz)
-        sw, heights, lengths = [], [], []
+        sw, heights, lengths, jumps = [], [], [], []
         for k in range(N - 1):
             ib = (k + 1) * M
             zb = zf[k] + h[k] + sl[k] * (x[ib] - f[k])
@@ -158,10 +159,13 @@ class CollocationNlp:
             d = x[ib] - f[k + 1]
             legs.append(d * d + (zb - zf[k + 1]) ** 2)
             lengths.append(f[k + 1] - f[k])
+            jumps.append((sl[k + 1] - sl[k]) * xd[ib])
         for k in range(1, N - 1):
             sw.append(T[k] - 2 * H - P["stretch"][k])
         opti.subject_to(ca.vertcat(*defects) == 0)
         opti.subject_to(ca.vertcat(*heights) == 0)
+        jmax = o.vertical_velocity_jump_max_mps
+        opti.subject_to(opti.bounded(-jmax, ca.vertcat(*jumps), jmax))
         L = ca.vertcat(*legs)
         opti.subject_to(opti.bounded(lmin**2, L, lmax**2))
         opti.subject_to(
@@ -209,6 +213,7 @@ class CollocationNlp:
         J += o.height_tracking_weight * ca.sumsqr((h - r.apex_height_m) / H_SCALE_M) / N
         J += o.slope_weight * ca.sumsqr((sl - P["slope_ref"]) / SLOPE_SCALE) / N
         J += o.foothold_weight * ca.sumsqr(u / FOOT_SCALE_M) / N
+        J += o.slope_smoothness_weight * ca.sumsqr(ca.diff(sl) / SLOPE_SCALE) / (N - 1)
         sigma_ref = recoverability_sigma(vref, 0.2, r, o.sigma_epsilon)
         J -= P["w_rob"] * (0.5 * rmin + 0.5 * ca.sum1(sig) / (N - 1)) / sigma_ref
         opti.minimize(J)

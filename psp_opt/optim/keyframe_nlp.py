@@ -137,6 +137,7 @@ class KeyframeNlpOptions:
         height_tracking_weight: weight of apex heights off the robot's nominal one.
         slope_weight: weight of surface slopes off the terrain slope (Remark 1).
         foothold_weight: weight of footholds off their path points.
+        slope_smoothness_weight: weight of squared consecutive slope changes.
         velocity_min_mps, velocity_max_mps: bounds of the apex velocities (m/s).
         slope_max: bound of |slope|.
         foothold_shift_max_m: largest shift of a foothold from its path point, each axis (m).
@@ -145,6 +146,10 @@ class KeyframeNlpOptions:
         swing_time_margin_s: margin above ``min_swing_time_s`` (s).
         friction_margin: the cone used is ``mu (1 - friction_margin)``.
         clearance_m: swing-foot clearance over block edges (m).
+        vertical_velocity_jump_max_mps: largest change of the CoM's vertical velocity
+            between the two surfaces at a transition, ``|slope_{k+1} - slope_k| s'`` (m/s);
+            the dual-support quintic must make it within ``2 half`` seconds, and too large a
+            jump drives its vertical acceleration towards free fall (unloaded, slipping feet).
         sigma_epsilon: ``eps`` of the Theorem's estimate ((m/s)^4 scaled, as sigma).
         stop_at_end: the last step stops over its foot (apex velocity 0).
         max_iterations: IPOPT iteration cap.
@@ -157,6 +162,7 @@ class KeyframeNlpOptions:
     height_smoothness_weight: float = 1.0
     height_tracking_weight: float = 1.0
     slope_weight: float = 0.2
+    slope_smoothness_weight: float = 1.0
     foothold_weight: float = 0.1
     velocity_min_mps: float = 0.1
     velocity_max_mps: float = 1.5
@@ -167,6 +173,7 @@ class KeyframeNlpOptions:
     swing_time_margin_s: float = 0.01
     friction_margin: float = 0.1
     clearance_m: float = 0.05
+    vertical_velocity_jump_max_mps: float = 0.5
     sigma_epsilon: float = 2e-4
     stop_at_end: bool = True
     max_iterations: int = 500
@@ -186,6 +193,7 @@ class KeyframeNlpOptions:
             "swing_time_margin_s",
             "clearance_m",
             "sigma_epsilon",
+            "slope_smoothness_weight",
         ):
             non_negative(name, getattr(self, name))
         for name in ("velocity_min_mps", "velocity_max_mps", "slope_max", "tolerance"):
@@ -393,6 +401,7 @@ class KeyframeNlp:
             "left": opti.parameter(N),
             "leg_extra": opti.parameter(N - 1),
             "mu_scale": opti.parameter(N - 1),
+            "jump_max": opti.parameter(N - 1),
             "com0_lat": opti.parameter(),
             "v_ref": opti.parameter(),
             "w_rob": opti.parameter(),
@@ -465,7 +474,7 @@ class KeyframeNlp:
         eq_rows, eq_steps, z_rows = [], [], []
         leg_rows, leg_steps, leg_hi = [], [], []
         fr_rows, fr_steps, pos_rows = [], [], []
-        sigma = []
+        sigma, jump_rows = [], []
         lmin = r.leg_length_min_m + o.leg_margin_m
         lmax = r.leg_length_max_m - o.leg_margin_m
         mu = r.friction_coefficient * (1.0 - o.friction_margin)
@@ -521,8 +530,10 @@ class KeyframeNlp:
                 pos_rows.append(dn)
                 fr_steps.append(f)
             sigma.append(recoverability_sigma(v[k], sp[k], r, o.sigma_epsilon))
+            jump_rows.append((sl[j] - sl[k]) * v[k] * ck / P["jump_max"][k])
         add("orbit_intersection", eq_steps, eq_rows, 0.0, 0.0)
         add("com_height_continuity", range(1, N), z_rows, 0.0, 0.0)
+        add("vertical_velocity_jump", range(1, N), jump_rows, -1.0, 1.0)
         # leg lengths, with a per-transition extra margin (tightening) on both bounds
         legs = ca.vertcat(*leg_rows)
         extra = ca.vertcat(*leg_hi)
@@ -592,6 +603,7 @@ class KeyframeNlp:
         J += o.height_tracking_weight * ca.sumsqr((X["h"] - r.apex_height_m) / H_SCALE_M) / N
         J += o.slope_weight * ca.sumsqr((X["slope"] - P["slope_ref"]) / SLOPE_SCALE) / N
         J += o.foothold_weight * ca.sumsqr(X["u"] / FOOT_SCALE_M) / N
+        J += o.slope_smoothness_weight * ca.sumsqr(ca.diff(X["slope"]) / SLOPE_SCALE) / (N - 1)
         sigma_ref = recoverability_sigma(vref, 0.2, r, o.sigma_epsilon)
         J -= P["w_rob"] * (0.5 * X["rmin"] + 0.5 * ca.sum1(sig) / (N - 1)) / sigma_ref
         opti.minimize(J)
@@ -640,6 +652,7 @@ class KeyframeNlp:
         "left",
         "leg_extra",
         "mu_scale",
+        "jump_max",
         "com0_lat",
         "v_ref",
         "w_rob",
@@ -709,6 +722,7 @@ class KeyframeNlp:
         stretch = np.full(N, 0.005) if stretch_s is None else np.asarray(stretch_s, float)
         leg_extra = np.zeros(N - 1) if leg_extra_m is None else np.asarray(leg_extra_m, float)
         mus = np.ones(N - 1) if mu_scale is None else np.asarray(mu_scale, float)
+        jump = np.full(N - 1, self.options.vertical_velocity_jump_max_mps)
         params = {
             "hint": hint,
             "e": head,
@@ -722,6 +736,7 @@ class KeyframeNlp:
             "left": left,
             "leg_extra": leg_extra,
             "mu_scale": mus,
+            "jump_max": jump,
             "com0_lat": 0.0,
             "v_ref": v_ref,
             "w_rob": w_rob,
@@ -1121,6 +1136,7 @@ def optimize_plan_details(
     warm_obj, _, _ = nlp.evaluate(warm, data)
     leg_extra = np.zeros(N - 1)
     mu_scale = np.ones(N - 1)
+    jump_max = data.params["jump_max"].copy()
     stretch_arr = data.params["stretch"].copy()
     last_error: InfeasiblePlanError | None = None
     total_seconds = 0.0
@@ -1151,6 +1167,7 @@ def optimize_plan_details(
                     if 0 <= j < N - 1:
                         leg_extra[j] += 0.02
                         mu_scale[j] *= 0.85
+                        jump_max[j] *= 0.6
             elif exc.constraint in ("min_swing_time", "phase_timing"):
                 for j in (k - 1, k):
                     if 0 <= j < N:
@@ -1159,7 +1176,10 @@ def optimize_plan_details(
                 raise
             params = dict(data.params)
             params.update(
-                leg_extra=leg_extra.copy(), mu_scale=mu_scale.copy(), stretch=stretch_arr.copy()
+                leg_extra=leg_extra.copy(),
+                mu_scale=mu_scale.copy(),
+                stretch=stretch_arr.copy(),
+                jump_max=jump_max.copy(),
             )
             data = replace(data, params=params)
             start = sol.design
@@ -1235,3 +1255,25 @@ def optimize_plan(
         first_stance=first_stance,
         hints=hints,
     ).plan
+
+
+def swing_clearance_margins(plan: Plan, clearance_m: float = DEFAULT_NLP_OPTIONS.clearance_m):
+    """The NLP's swing-clearance constraint evaluated on any plan, (N-2,) (m, >= 0 when met).
+
+    For each step ``0 < k < N-1``: ``z_apex,k - l_min - clearance_m - max(edge height, foot
+    heights k-1 and k+1)``, ``z_apex,k`` the CoM height at apex (surface over foot ``k``).
+    """
+    st = plan.steps
+    hints = [
+        FootholdHint(float(s.foot_W[0]), float(s.foot_W[1]), s.heading_rad, s.block_index)
+        for s in st
+    ]
+    lmin = plan.robot.leg_length_min_m
+    out = []
+    for k in range(1, len(st) - 1):
+        top = st[k].foot_W[2] + st[k].apex_height_m - lmin - clearance_m
+        obstacle = max(
+            _clearance_height(plan.terrain, hints, k), st[k - 1].foot_W[2], st[k + 1].foot_W[2]
+        )
+        out.append(top - obstacle)
+    return np.array(out)
