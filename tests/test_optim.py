@@ -89,7 +89,7 @@ def test_orbit_time_matches_time_to_position():
         assert abs(float(orbit_time(v, w, s0, s1)) - expected) < 1e-12
 
 
-@pytest.mark.parametrize("kind,seed", [("convex", 4), ("circular", 2)])
+@pytest.mark.parametrize("kind,seed", [("convex", 2), ("inclined", 7), ("circular", 2)])
 def test_optimised_plan_passes_the_checker_and_beats_the_warm_start(kind, seed):
     terrain = make_terrain(kind, 12, seed)
     res = optimize_plan_details(terrain, 12)
