@@ -47,6 +47,10 @@ Constraints (names as reported by :class:`~psp_opt.errors.InfeasiblePlanError`):
   offset), bounded below;
 * ``friction_cone``: the pendulum force (along the leg) at both ends of each
   single-support arc lies in the block's cone of ``mu (1 - friction_margin)``;
+* ``vertical_velocity_jump``: the CoM's vertical velocity changes by
+  ``(slope_{k+1} - slope_k) s'`` at a transition; the dual-support quintic makes that change
+  within ``2 half`` s, so it is bounded (too large a jump drives the quintic towards free
+  fall, unloading the feet and tilting their forces out of the cones);
 * ``step_length_max``, ``step_width``: horizontal foot distances (the width across the new
   heading, as the planner measures it, so that its clamp never acts);
 * ``min_swing_time``: ``tau(s+_k) - tau(s-_{k-1}) - 2 half - stretch_k`` (closed-form,
