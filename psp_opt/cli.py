@@ -66,10 +66,18 @@ def _plan_from_args(args) -> tuple:
         )
     if keyframes is not None:
         keyframes = keyframes[:n]
-    hints = footholds_from_terrain(terrain, n)
+    hints = footholds_from_terrain(
+        terrain, n, list(range(n - 1, -1, -1)) if args.backward else None
+    )
     t0 = time.perf_counter()
     plan = plan_walk(
-        terrain, n, keyframes=keyframes, hints=hints, speed_mps=args.speed, options=options
+        terrain,
+        n,
+        keyframes=keyframes,
+        hints=hints,
+        speed_mps=args.speed,
+        options=options,
+        backward=args.backward,
     )
     return plan, time.perf_counter() - t0
 
@@ -154,6 +162,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="terrain seed (default 0)")
     p.add_argument("--speed", type=finite_float, default=0.6, help="average apex speed, m/s")
     p.add_argument("--dt", type=finite_float, default=0.005, help="sampling period, s")
+    p.add_argument(
+        "--backward", action="store_true", help="walk backward, retracing the path from its far end"
+    )
     p.add_argument("--out", required=True, help="output plan JSON")
     p.add_argument("--plot", help="write a summary figure (PNG)")
     p.set_defaults(func=cmd_plan)

@@ -137,3 +137,14 @@ def test_malformed_and_unjoinable_files(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err
     assert "orbit_intersection at step 1" in err and err.count("\n") == 1
+
+
+def test_plan_backward_flag(tmp_path):
+    out = tmp_path / "b.json"
+    assert (
+        main(["plan", "--terrain", "circular", "--steps", "12", "--backward", "--out", str(out)])
+        == 0
+    )
+    doc = json.loads(out.read_text())
+    assert all(s["apex_velocity"] <= 0 for s in doc["steps"])
+    check_plan_document(doc)

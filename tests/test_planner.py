@@ -62,6 +62,14 @@ def test_backward_walking():
     check_plan_document(json.loads(json.dumps(plan.to_dict())))
 
 
+def test_backward_walking_retraces_the_path_by_default():
+    plan = plan_walk(make_terrain("convex", 10, 1), 10, backward=True)
+    xs = [s.foot_W[0] for s in plan.steps]
+    assert xs[0] > xs[-1] and np.all(np.diff(xs) < 0)
+    assert all(s.apex_velocity_mps <= 0 for s in plan.steps)
+    check_plan_document(json.loads(json.dumps(plan.to_dict())))
+
+
 def test_forward_to_backward_turnaround():
     t = make_terrain("flat", 8, 0)
     hints, kfs = turnaround_scenario(t, 4, 4)

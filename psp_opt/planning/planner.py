@@ -144,7 +144,8 @@ def plan_walk(
         robot: robot description.
         options: planner options.
         stop_at_end: heuristic keyframes stop on the last step.
-        backward: heuristic keyframes walk backward (negative apex velocities).
+        backward: walk backward (negative apex velocities, facing along the path); with the
+            default hints the footholds retrace the path from step ``n_steps - 1`` to 0.
         first_stance: ``"right"`` or ``"left"``, stance foot of step 0.
 
     Raises:
@@ -164,7 +165,9 @@ def plan_walk(
         )
         if count is None:
             raise InvalidParameterError("give n_steps, keyframes or hints")
-        hints = footholds_from_terrain(terrain, count)
+        # backward walking retraces the path from its far end, still facing along it
+        sequence = list(range(count - 1, -1, -1)) if backward else None
+        hints = footholds_from_terrain(terrain, count, sequence)
     if n_steps is not None and len(hints) < n_steps:
         raise InvalidParameterError(f"{n_steps} steps asked but only {len(hints)} foothold hints")
     if n_steps is not None:
