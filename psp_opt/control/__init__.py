@@ -5,11 +5,20 @@ Modules: :mod:`~psp_opt.control.dp` (Eq. 13 on a grid, exact stage transitions),
 :mod:`~psp_opt.control.boundary_layer` (Eq. 14), :mod:`~psp_opt.control.closed_loop_1d`
 (reduced-order closed loop of one step), :mod:`~psp_opt.control.bundles` (B, R and the
 Theorem's estimate), :mod:`~psp_opt.control.steps` (policies for a list of steps),
-:mod:`~psp_opt.control.replacement` (Eq. 16 foot re-placement, capturability limit).
+:mod:`~psp_opt.control.replacement` (Eq. 16 foot re-placement, capturability limit),
+:mod:`~psp_opt.control.closed_loop` (closed-loop run of both stages along a Plan, pushes),
+:mod:`~psp_opt.control.robustness` (largest recoverable push vs capturability).
 """
 
 from psp_opt.control.boundary_layer import BoundaryLayerController, boundary_layer_control
 from psp_opt.control.bundles import BundleResult, compute_bundles, sigma0_max
+from psp_opt.control.closed_loop import (
+    ClosedLoopOptions,
+    Disturbance,
+    PlanClosedLoopResult,
+    simulate_plan_closed_loop,
+    split_at_disturbances,
+)
 from psp_opt.control.closed_loop_1d import ClosedLoopResult, simulate_closed_loop
 from psp_opt.control.dp import (
     DPParameters,
@@ -30,9 +39,26 @@ from psp_opt.control.replacement import (
     foot_replacement,
     n_step_replacement,
 )
+from psp_opt.control.robustness import (
+    RobustnessRow,
+    capturability_reference,
+    largest_recoverable_push,
+    push_recovered,
+    robustness_table,
+)
 from psp_opt.control.steps import StepSpec, build_step_policies, step_parameters
 
 __all__ = [
+    "ClosedLoopOptions",
+    "Disturbance",
+    "PlanClosedLoopResult",
+    "RobustnessRow",
+    "capturability_reference",
+    "largest_recoverable_push",
+    "push_recovered",
+    "robustness_table",
+    "simulate_plan_closed_loop",
+    "split_at_disturbances",
     "POLICY_FORMAT",
     "StepSpec",
     "build_step_policies",

@@ -50,11 +50,15 @@ Model choices (documented)
   (the DP's last stage): the planned one, or the one recomputed in closed form from the
   re-placed feet (the intersection of the two steps' orbits). On the planned orbit this is
   exactly the automaton's orbit guard.
-* **Dual support is instantaneous.** At a switch the next CoM surface is re-offset to
-  pass through the CoM (its slopes kept); where the two surfaces' slopes differ the
-  vertical velocity is carried over by a quintic height offset that decays to zero over
-  ``blend_s`` (no velocity jump). The final stop step runs without a DP (its manifold is
-  degenerate) until the CoM is ``stop_distance_m`` from the foot.
+* **Dual support is instantaneous.** At a switch the next step keeps its planned CoM
+  surface; where the two surfaces' slopes differ, the CoM's height offset from it and
+  its vertical velocity mismatch are carried over by a quintic height offset whose rate
+  decays to zero over ``blend_s`` (no velocity jump), after which a second quintic
+  brings the offset ``d0 + d0' blend_s / 2`` back to zero over ``2 blend_s``. The
+  horizontal motion keeps the
+  step's omega; the realised flywheel moment covers the offset. The final stop step
+  runs without a DP (its manifold is degenerate) until the CoM is ``stop_distance_m``
+  from the foot.
 * **Disturbances** are velocity impulses, in the stance step's heading frame
   (sagittal ``e_k`` or lateral ``n_k``), with the vertical component that keeps the CoM
   velocity tangent to the surface, at a given time or at mid-stance of a given step (the
@@ -619,8 +623,12 @@ class _Runner:
                     aa[:2] = float(xs.acceleration) * st.e + float(xl.acceleration) * st.n
                     dz = np.zeros(3)
                     if blend is not None:
-                        tb = min(t + tau - blend[0], self.opt.blend_s)
-                        zq = quintic_eval(blend[1], [tb])
+                        tb = t + tau - blend[0]
+                        tb1 = self.opt.blend_s
+                        if tb < tb1:
+                            zq = quintic_eval(blend[1], [tb])
+                        else:
+                            zq = quintic_eval(blend[2], [min(tb - tb1, 2.0 * tb1)])
                         dz = np.array([zq[0][0, 0], zq[1][0, 0], zq[2][0, 0]])
                     pp[2] = a_z.a * pp[0] + a_z.b * pp[1] + a_z.c + dz[0]
                     vv[2] = a_z.a * vv[0] + a_z.b * vv[1] + dz[1]
@@ -752,11 +760,7 @@ class _Runner:
         if nxt.replaced or l_new != nxt.l_f:
             self.set_foot(k + 1, s_new, l_new, binding)
         moved = float(np.max(np.abs(nxt.foot - old_foot)))
-        # surface through the CoM, slopes kept
-        sp = nxt.surface
-        c_new = float(P[2] - sp.a * P[0] - sp.b * P[1])
-        if abs(c_new - sp.c) > 1e-12:
-            nxt.surface = CoMSurface(sp.a, sp.b, c_new)
+        # the planned surface is kept; the CoM's height offset from it is blended below
         h = nxt.surface.apex_height(nxt.foot)
         r = self.robot
         if not r.leg_length_min_m < h < r.leg_length_max_m:
@@ -810,10 +814,14 @@ class _Runner:
             float(nxt.n @ P[:2]), float(nxt.n @ V[:2]), nxt.l_f, nxt.omega, T
         )
         nxt.lateral_offset = off
-        dz = float(V[2] - (nxt.surface.a * V[0] + nxt.surface.b * V[1]))
+        sp = nxt.surface
+        d0 = float(P[2] - sp.height(P[0], P[1]))
+        dz = float(V[2] - (sp.a * V[0] + sp.b * V[1]))
         T = self.opt.blend_s
-        coeffs = quintic_coefficients(0.0, dz, 0.0, 0.5 * dz * T, 0.0, 0.0, T)
-        return (t, coeffs)
+        d1 = d0 + 0.5 * dz * T
+        coeffs = quintic_coefficients(d0, dz, 0.0, d1, 0.0, 0.0, T)
+        back = quintic_coefficients(d1, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0 * T)
+        return (t, coeffs, back)
 
     def place_lateral_at(self, k1, s_new, P, V, binding):
         nxt = self.steps[k1]
@@ -837,6 +845,17 @@ class _Runner:
         feet = np.array([s.foot for s in self.steps])
         F = m * (A + np.array([0.0, 0.0, g]))
         fly = np.cross(P - feet[K], F)
+        legs = np.linalg.norm(P - feet[K], axis=1)
+        r = self.robot
+        bad = np.nonzero((legs < r.leg_length_min_m - 1e-9) | (legs > r.leg_length_max_m + 1e-9))[0]
+        if bad.size:
+            i = int(bad[0])
+            raise InfeasiblePlanError(
+                f"leg length {legs[i]:.3f} m at t = {T[i]:.3f} s is outside "
+                f"[{r.leg_length_min_m}, {r.leg_length_max_m}] m",
+                constraint="leg_length",
+                step=int(K[i]),
+            )
         samples = PlanSamples(
             T,
             P,
