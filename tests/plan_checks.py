@@ -119,8 +119,20 @@ def check_plan_document(d: dict, nominal: bool = True, tol_force_n: float = 1e-6
     # continuity of position and velocity: trapezoid rule between samples
     dt = np.diff(t)
     assert np.all(dt > 0), "time must increase"
-    jump_p = np.abs(np.diff(p, axis=0) - 0.5 * dt[:, None] * (v[1:] + v[:-1])).max()
-    jump_v = np.abs(np.diff(v, axis=0) - 0.5 * dt[:, None] * (a[1:] + a[:-1])).max()
+    res_p = np.abs(np.diff(p, axis=0) - 0.5 * dt[:, None] * (v[1:] + v[:-1])).max(axis=1)
+    res_v = np.abs(np.diff(v, axis=0) - 0.5 * dt[:, None] * (a[1:] + a[:-1])).max(axis=1)
+    # a velocity impulse listed in "disturbances" is a real velocity jump: the interval that
+    # contains it may jump by the listed delta-v (and the position by that times the interval)
+    for dist in d.get("disturbances", []):
+        dv = np.asarray(dist.get("delta_velocity", [0.0, 0.0, 0.0]), dtype=float)
+        if not np.any(dv):
+            continue
+        j = int(np.searchsorted(t, float(dist["t"]), side="right")) - 1
+        for i in (j - 1, j):
+            if 0 <= i < res_v.size:
+                res_v[i] = max(0.0, res_v[i] - float(np.max(np.abs(dv))))
+                res_p[i] = max(0.0, res_p[i] - float(np.max(np.abs(dv))) * float(dt[i]))
+    jump_p, jump_v = float(res_p.max()), float(res_v.max())
     worst["position_jump"], worst["velocity_jump"] = float(jump_p), float(jump_v)
     # a smooth trajectory sampled at dt leaves trapezoid residuals of order jerk * dt^2 / 8;
     # a real jump (an impulse) leaves one of its own size
