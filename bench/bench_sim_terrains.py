@@ -24,6 +24,8 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 
 KINDS = ("flat", "stairs", "convex", "concave", "inclined", "circular")
+SEED_FREE = ("flat", "stairs")
+"""Kinds whose terrain does not depend on the seed: run once (seed 0), reported as such."""
 
 
 def _parse_seeds(text: str) -> list[int]:
@@ -96,6 +98,8 @@ def _row(kind: str, runs: list[dict]) -> str:
         text += f"  fell: seeds {falls}"
     if skipped:
         text += f"  skipped (InfeasiblePlanError): seeds {skipped}"
+    if kind in SEED_FREE:
+        text += "  (terrain independent of the seed: one run)"
     return text
 
 
@@ -111,7 +115,7 @@ def main() -> int:
     kinds = args.kinds.split(",")
     seeds = _parse_seeds(args.seeds)
     overrides = {k: _parse_value(v) for k, v in (s.split("=", 1) for s in args.set)}
-    jobs = [(k, s) for k in kinds for s in seeds]
+    jobs = [(k, s) for k in kinds for s in (seeds[:1] if k in SEED_FREE else seeds)]
     t0 = time.perf_counter()
     results: list[dict] = []
     with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:

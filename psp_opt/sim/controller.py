@@ -364,7 +364,7 @@ class WholeBodyController(LeafSystem):
                     st_iv = self._ref.intervals_of(other.foot)[other.interval_index]
                     rec = self._recovery.get(st_iv.step)
                 if rec is not None:
-                    err = self._replacement_eq16(rec, t, mem, com)
+                    err = self._replacement_eq16(rec, t, mem, com, m)
                 else:
                     err = self._replacement_dcm(t, mem, com, m)
                 shift = mem.offset_W + err
@@ -387,7 +387,7 @@ class WholeBodyController(LeafSystem):
         err = err * (max(size - dead, 0.0) / size) if size > 0 else err
         return g.step_adjust_gain * err
 
-    def _replacement_eq16(self, rec, t, mem, com) -> np.ndarray:
+    def _replacement_eq16(self, rec, t, mem, com, m) -> np.ndarray:
         """Second stage of :mod:`psp_opt.sim.robust`: Eq. (16) + lateral rule shift (3,)."""
         g = self._gains
         p, v = com[0] - mem.offset_W, com[1]
@@ -397,12 +397,14 @@ class WholeBodyController(LeafSystem):
             ds = rec.sagittal_replacement(q, qd, self._robot.step_length_max_m)
             if abs(ds) > g.replacement_min_m:
                 out[:2] += ds * rec.e_W
+        # Lateral: the capture-point form of the lateral rule (Eq. 16 with zero lateral
+        # velocity at the next apex), predicted to touchdown, beyond the dead band.
         ref = self._ref.sample(t)
-        dy = float(rec.n_W @ (p - ref.com_W)[:2])
-        dyd = float(rec.n_W @ (v - ref.com_velocity_W)[:2])
-        dl = rec.lateral_replacement(dy, dyd, t)
+        om = rec.omega_ref
+        xi_err = (p - ref.com_W) + (v - ref.com_velocity_W) / om
+        dl = float(rec.n_W @ xi_err[:2]) * math.exp(om * max(m.swing.t1_s - t, 0.0))
         dl = math.copysign(max(abs(dl) - g.lateral_deadband_m, 0.0), dl)
-        out[:2] += dl * rec.n_W
+        out[:2] += g.step_adjust_gain * dl * rec.n_W
         return out
 
     def _first_stage(self, t, mem, p_com, v_com) -> np.ndarray:

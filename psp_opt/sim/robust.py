@@ -32,10 +32,13 @@ measured state, :func:`simulate_closed_loop`; the free pendulum if the state is 
 policy's grid) and the next foot is re-placed by Eq. (16) (:func:`n_step_replacement`, so
 that a foot beyond ``step_length_max`` is clipped to it). The re-placement is applied as the
 difference between Eq. (16) at the predicted and at the planned transition state, along
-``e_k``, so that the plan's own foothold is kept when nothing is disturbed. Laterally, the
-next foot follows the planner's lateral rule ``y_f = y_t + y_t' coth(w T) / w`` at the
-predicted lateral transition state (the stance pendulum propagated from the measured lateral
-deviation), again as a difference from the nominal, beyond a dead band.
+``e_k``, so that the plan's own foothold is kept when nothing is disturbed. Laterally the
+controller moves the next foot by the capture-point form of the lateral rule (Eq. 16 with a
+zero lateral velocity at the next apex: the lateral DCM error predicted to touchdown) beyond a
+dead band. The planner's full rule ``y_f = y_t + y_t' coth(w T) / w`` at the predicted
+transition state was tried first and overshoots in Drake (a 10 N s lateral push made it step
+25 cm and fall, the capture-point form recovers with 11-15 cm): the whole-body QP keeps
+correcting the lateral CoM during the rest of the swing, which the open-loop rule ignores.
 """
 
 from __future__ import annotations
@@ -156,6 +159,9 @@ class StepRecovery:
         q_t = self.policy.transition_m
         v_nom = self.policy.parameters.desired_terminal_speed
         v_dist = self.predicted_transition_speed(q, qdot)
+        # A stopping next step (apex velocity 0) would make Eq. (16) the capture point; in
+        # Drake that long last step followed by the final support fell after a push (the
+        # stop cannot absorb it), so the stopping step keeps its planned foot.
         v_next, w_next = self.next_apex_velocity_mps, self.next_omega
         if not math.isfinite(v_dist) or v_next <= 0:
             return 0.0
@@ -174,16 +180,6 @@ class StepRecovery:
         except PspError:
             foot = self.foot_q + step_length_max_m
         return float(foot - nominal)
-
-    def lateral_replacement(self, dy_m: float, dydot_mps: float, t_s: float) -> float:
-        """Lateral-rule shift (m, along ``n_W``) for a lateral deviation measured at ``t_s``."""
-        w = self.omega_ref
-        tr = max(self.transition_time_s - t_s, 0.0)
-        c, s = math.cosh(w * tr), math.sinh(w * tr)
-        dy_t = dy_m * c + dydot_mps / w * s
-        dyd_t = dy_m * w * s + dydot_mps * c
-        T = max(self.lateral_T_s, 1e-3)
-        return float(dy_t + dyd_t / (w * math.tanh(w * T)))
 
 
 def _apex_time_after(plan, k: int) -> float:
