@@ -93,8 +93,11 @@ def test_larger_push_replaces_the_foot_and_keeps_walking(kind, flat_plan, rough_
     assert len(pieces) == 2
     for piece in pieces:
         check_plan_document(piece, nominal=False)
-    with pytest.raises(AssertionError):  # the impulse itself is a velocity jump
-        check_plan_document(d, nominal=False)
+    # the whole run passes too: the checker allows exactly the listed impulse's jump
+    check_plan_document(d, nominal=False)
+    d_hidden = dict(d, disturbances=[])
+    with pytest.raises(AssertionError, match="velocity is not continuous"):
+        check_plan_document(d_hidden, nominal=False)
     assert len(r.plan.steps) == len(plan.steps)
     assert r.plan.samples.com_velocity_W[-1, 0] < 0.2  # it stops at the end as planned
 
