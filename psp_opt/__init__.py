@@ -13,12 +13,24 @@ from psp_opt.errors import (
     PspError,
     TerrainError,
 )
+from psp_opt.plan import Plan
+from psp_opt.planning import Keyframe, PlannerOptions, plan_walk
 from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
+from psp_opt.terrain.blocks import Terrain, load_terrain
+from psp_opt.terrain.generators import TERRAIN_KINDS, make_terrain
 
 __version__ = "0.1.0"
 
 __all__ = [
     "DEFAULT_ROBOT",
+    "Keyframe",
+    "Plan",
+    "PlannerOptions",
+    "TERRAIN_KINDS",
+    "Terrain",
+    "load_terrain",
+    "make_terrain",
+    "plan_walk",
     "FileFormatError",
     "InfeasiblePlanError",
     "InvalidParameterError",
