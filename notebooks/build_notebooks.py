@@ -748,11 +748,455 @@ print(
     ),
 ]
 
+# --------------------------------------------------------------------------------------
+# 05: push recovery along a plan (Examples 4 and 5)
+# --------------------------------------------------------------------------------------
+
+NB05 = [
+    (
+        "md",
+        """\
+# 05 Push recovery along a plan: Examples 4 and 5 (Figs. 8 and 9)
+
+Paper: Section IV and Examples 4 and 5. The robust hybrid automaton runs in closed loop
+along a whole plan on the reduced-order model (the 3D prismatic pendulum with a flywheel,
+one stance foot at a time):
+
+* **first stage**: every step gets a sagittal DP policy (and a lateral one after the
+  lateral turnaround) with the boundary layer of Eq. (14), looked up every 2 ms;
+* **second stage**: when the policy's exact prediction says the state will not be inside
+  `B(epsilon)` at the transition (it left the recoverability bundle `R`), the next foot
+  is re-placed by Eq. (16) from the transition state, within the robot's limits, and the
+  lateral foot by the lateral rule.
+
+`simulate_plan_closed_loop(plan, [Disturbance(...)])` applies velocity impulses (here
+at mid-stance of step 2, the third step, as in Example 5) and returns the run as a `Plan`
+next to the nominal one. Three pushes on the same plan: a small one the DP absorbs, a
+large sagittal one that needs a re-placed foot (Fig. 8), and a lateral one (Fig. 9). A
+bisection over the push size ends with a small robustness table.""",
+    ),
+    (
+        "code",
+        SETUP
+        + """\
+from psp_opt import make_terrain, plan_walk
+from psp_opt.control.closed_loop import (
+    Disturbance,
+    simulate_plan_closed_loop,
+    split_at_disturbances,
+)
+from psp_opt.control.robustness import (
+    RobustnessRow,
+    capturability_reference,
+    largest_recoverable_push,
+)
+from psp_opt.viz.push import plot_lateral_push, plot_push, plot_robustness, plot_sagittal_push
+
+PUSH_STEP = 2  # mid-stance of the third step
+plan = plan_walk(make_terrain("flat", 8, seed=0), 8, speed_mps=0.6)
+nominal_feet = np.array([st.foot_W for st in plan.steps])
+print(
+    f"{len(plan.steps)} steps over {plan.duration_s:.2f} s, apex velocity at the pushed step "
+    f"{plan.steps[PUSH_STEP].apex_velocity_mps:.2f} m/s"
+)
+
+
+def foot_changes(result):
+    \"\"\"(sagittal, lateral) foot moves of a run w.r.t. the plan, per step (m).\"\"\"
+    d = np.array([st.foot_W for st in result.plan.steps]) - nominal_feet[: len(result.plan.steps)]
+    th = np.array([st.heading_rad for st in result.plan.steps])
+    sag = d[:, 0] * np.cos(th) + d[:, 1] * np.sin(th)
+    lat = -d[:, 0] * np.sin(th) + d[:, 1] * np.cos(th)
+    return sag, lat
+
+
+def print_events(result):
+    for ev in result.events:
+        extra = ""
+        if ev["kind"] == "outside_R":
+            extra = (
+                f"sigma {ev['sigma']:+.4f}, predicted transition sigma "
+                f"{ev['predicted_transition_sigma']:+.4f} at "
+                f"{ev['predicted_transition_speed']:.3f} m/s"
+            )
+        else:
+            before, after = np.array(ev["foot_before"]), np.array(ev["foot_after"])
+            extra = f"foot {np.round(before[:2], 3)} -> {np.round(after[:2], 3)} m"
+            if ev["binding"]:
+                extra += f" (binding: {', '.join(ev['binding'])})"
+        print(f"  t = {ev['t']:.3f} s, step {ev['step']}: {ev['kind']:12s} {extra}")
+""",
+    ),
+    (
+        "md",
+        """\
+## A small push: the DP alone
+
+A forward push of 0.05 m/s at mid-stance makes `sigma > 0` (faster than planned). It is
+inside `R`, so the first stage brings sigma back into `B(epsilon)` before the transition
+with the flywheel moment and omega; the second stage is never asked for and no foot moves
+along the heading. (The lateral rule may still trim a later foot by a few centimetres:
+the push shifts the timing and so the lateral drift; that is normal walking, not a
+re-placement.)""",
+    ),
+    (
+        "code",
+        """\
+small = simulate_plan_closed_loop(plan, [Disturbance(0.05, "sagittal", step=PUSH_STEP)])
+small_sag, small_lat = foot_changes(small)
+small_sigma = float(small.sigma_at_transitions[PUSH_STEP])
+print(
+    f"sigma at the pushed step's transition {small_sigma:+.2e} (epsilon {small.epsilon:.0e}); "
+    f"re-placed steps {small.replaced_steps}"
+)
+print(
+    f"largest foot move along the heading {np.abs(small_sag).max():.1e} m, "
+    f"across it {np.abs(small_lat).max():.3f} m"
+)
+print_events(small)
+plot_push(small)
+""",
+    ),
+    (
+        "md",
+        """\
+## Example 4: a large sagittal push and Eq. (16) (Fig. 8)
+
+A push of 0.5 m/s is too large: the prediction leaves `B(epsilon)` at the transition
+(event `outside_R`), so the next foot is re-placed by Eq. (16),
+`x_foot = x_trans + sqrt(x'_trans^2 - v_apex^2) / omega`, evaluated at the actual
+transition state; the re-placed step then runs at the planned apex velocity again. In
+panel (a) the dashed curves are the original phase portrait and the solid ones the
+re-planned one (hollow triangles: planned feet, red: re-placed). The run ends at the
+final stop with the CoM almost over the last foot and almost at rest.""",
+    ),
+    (
+        "code",
+        """\
+big = simulate_plan_closed_loop(plan, [Disturbance(0.5, "sagittal", step=PUSH_STEP)])
+big_sag, big_lat = foot_changes(big)
+end_p = big.plan.samples.com_W[-1]
+end_v = big.plan.samples.com_velocity_W[-1]
+big_final_speed = float(np.linalg.norm(end_v[:2]))
+big_final_distance = float(np.linalg.norm(end_p[:2] - big.plan.steps[-1].foot_W[:2]))
+print(f"re-placed steps {big.replaced_steps}; events:")
+print_events(big)
+print("sagittal foot moves (m):", np.round(big_sag, 3))
+print(
+    f"final stop: CoM {big_final_distance:.3f} m from the last foot at {big_final_speed:.3f} m/s "
+    f"(walking at {plan.steps[PUSH_STEP].apex_velocity_mps:.2f} m/s); "
+    f"largest flywheel moment {big.max_flywheel_torque_nm:.1f} N m"
+)
+for w in big.plan.warnings:
+    print("warning:", w)
+plot_sagittal_push(big)
+""",
+    ),
+    (
+        "md",
+        """\
+### The run as continuous pieces
+
+The samples hold both sides of the velocity jump (1e-9 s apart). `split_at_disturbances`
+cuts the psp-plan/1 document there, so that each piece is a continuous run a checker of
+smooth motion can take.""",
+    ),
+    (
+        "code",
+        """\
+pieces = split_at_disturbances(big.to_dict())
+for i, piece in enumerate(pieces):
+    t = np.asarray(piece["samples"]["t"])
+    v = np.asarray(piece["samples"]["com_velocity"])
+    print(
+        f"piece {i}: t = {t[0]:.3f} .. {t[-1]:.3f} s, {t.size} samples, largest velocity change "
+        f"between samples {np.abs(np.diff(v, axis=0)).max():.4f} m/s"
+    )
+v_before = np.asarray(pieces[0]["samples"]["com_velocity"][-1])
+jump = np.asarray(pieces[1]["samples"]["com_velocity"][0]) - v_before
+print("velocity jump across the cut (m/s):", np.round(jump, 3))
+""",
+    ),
+    (
+        "md",
+        """\
+## Example 5: a lateral push (Fig. 9)
+
+A lateral push of 0.25 m/s at the same instant makes the CoM drift sideways with a
+velocity jump. The lateral rule re-plans the lateral foot placements: the feet move
+across the heading, within the step-width limits, while the sagittal footholds stay.
+The walk goes on along a path shifted sideways (the re-planned gait does not steer back
+to the original line); the lateral velocity swings are larger than planned over the next
+steps and shrink towards the final stop.""",
+    ),
+    (
+        "code",
+        """\
+lateral = simulate_plan_closed_loop(plan, [Disturbance(0.25, "lateral", step=PUSH_STEP)])
+lateral_sag, lateral_lat = foot_changes(lateral)
+print("lateral foot moves (m): ", np.round(lateral_lat, 3))
+print("sagittal foot moves (m):", np.round(lateral_sag, 3))
+print_events(lateral)
+plot_lateral_push(lateral)
+""",
+    ),
+    (
+        "md",
+        """\
+## How large a push? (robustness table)
+
+`largest_recoverable_push` bisects the push size over the closed loop: *first stage only*
+(no re-placement asked for, sigma inside `B(epsilon)` at the pushed step's transition and
+the next foot unchanged) and *with re-placement* (the run finishes within the limits).
+`capturability_reference` gives the N-step capturability limit (Koolen et al., N = 3,
+same step-length / width limits) and the planned speed it is compared with. Four
+bisection iterations keep this fast, so the values are lower bounds with resolution
+`dv_max / 16` (0.01 m/s for the first stage, 0.125 m/s with re-placement). Laterally the
+DP alone absorbs only about 0.01 m/s: beyond that the lateral rule moves the next foot.
+
+The capturability limit is the speed from which the robot can *stop* within N steps; the
+sagittal closed loop keeps walking and re-places its feet, so the sagittal ratio (above 1)
+is not a like-for-like comparison; the lateral one is.""",
+    ),
+    (
+        "code",
+        """\
+rows = []
+for direction in ("sagittal", "lateral"):
+    first = largest_recoverable_push(
+        plan, direction, PUSH_STEP, replacement=False, dv_max=0.16, iterations=4
+    )
+    replaced = largest_recoverable_push(
+        plan, direction, PUSH_STEP, replacement=True, dv_max=2.0, iterations=4
+    )
+    v_cap, offset = capturability_reference(plan, direction, PUSH_STEP)
+    rows.append(RobustnessRow("flat", direction, first, replaced, v_cap, offset))
+print(f"{'direction':10s} {'DP only':>8s} {'re-place':>9s} {'capture':>8s} {'ratio':>6s}  (m/s)")
+for r in rows:
+    print(
+        f"{r.direction:10s} {r.dv_first_stage:8.3f} {r.dv_replacement:9.3f} "
+        f"{r.capturability - r.speed_offset:8.3f} {r.ratio:6.2f}"
+    )
+plot_robustness(rows)
+""",
+    ),
+]
+
+# --------------------------------------------------------------------------------------
+# 06: keyframe optimisation
+# --------------------------------------------------------------------------------------
+
+NB06 = [
+    (
+        "md",
+        """\
+# 06 Keyframe optimisation vs the heuristic planner
+
+The paper picks the keyframes (apex velocities and heights), the CoM surfaces and the
+footholds by hand-tuned rules, as `plan_walk` does. `psp_opt.optim.keyframe_nlp` replaces
+these rules with one small nonlinear programme over all steps (CasADi + IPOPT), written
+with the pendulum's closed forms: the orbits of consecutive steps must intersect
+(position and velocity) at each transition, on the same CoM height; feet stay on their
+blocks; legs, friction cones, step length and width, swing time, swing clearance and the
+vertical-velocity jump at each switch are constrained. The objective asks for the mean
+apex speed goal, smooth apex velocities and heights, CoM surfaces that follow the
+terrain (Remark 1), footholds near the path, and, with `robustness_weight`, a large
+recoverability margin: the Theorem's tube radius `sigma_0^max` before each transition,
+for a disturbance at apex,
+`sigma_0^max = eps + 2 v_apex^2 s_trans tau_max / (m g)`.
+
+The NLP is warm-started from the heuristic plan, and its solution goes through the same
+`plan_from_steps` and checks as the planner's. At the end, a direct-collocation baseline
+(the whole sagittal trajectory as decision variables, TOWR-like) solves the same problem
+on the same terrain for a solve-time comparison.""",
+    ),
+    (
+        "code",
+        SETUP
+        + """\
+import time
+
+from psp_opt import make_terrain, plan_walk
+from psp_opt.optim.collocation import solve_collocation
+from psp_opt.optim.keyframe_nlp import (
+    DEFAULT_NLP_OPTIONS,
+    optimize_plan,
+    optimize_plan_details,
+    recoverability_sigma,
+)
+from psp_opt.planning import check_plan_limits, footholds_from_terrain
+from psp_opt.viz.plan_plots import plot_plan_summary
+""",
+    ),
+    (
+        "md",
+        """\
+## Heuristic plan and optimised plan on a rough terrain
+
+A convex terrain of 10 blocks (seed 1). `optimize_plan_details` returns the plan and what
+the optimiser did: the warm-start (heuristic) design and its objective, the last IPOPT
+solve and the number of re-solves with tightened margins. The first call also builds the
+NLP (cached per number of steps, robot and options; terrain, path and weights are
+parameters).""",
+    ),
+    (
+        "code",
+        """\
+N_STEPS = 10
+terrain = make_terrain("convex", N_STEPS, seed=1)
+t0 = time.perf_counter()
+heuristic = plan_walk(terrain, N_STEPS, speed_mps=0.6)
+heuristic_seconds = time.perf_counter() - t0
+t0 = time.perf_counter()
+result = optimize_plan_details(terrain, N_STEPS, speed_mps=0.6)
+optimise_seconds = time.perf_counter() - t0
+optimised = result.plan
+summary = optimised.extra["optimizer"]
+print(f"heuristic plan_walk: {heuristic_seconds * 1e3:.0f} ms")
+print(
+    f"keyframe NLP: {summary['n_variables']} variables, {summary['n_constraints']} constraints, "
+    f"built in {summary['build_seconds'] * 1e3:.0f} ms"
+)
+print(
+    f"IPOPT {summary['status']} in {summary['iterations']} iterations, "
+    f"{summary['solve_seconds'] * 1e3:.0f} ms (whole call {optimise_seconds * 1e3:.0f} ms, "
+    f"{summary['tightenings']} tightenings)"
+)
+print(
+    f"objective {summary['objective']:.4f}, warm start ({summary['warm_start']}) "
+    f"{summary['warm_start_objective']:.4f}"
+)
+check_plan_limits(heuristic)
+check_plan_limits(optimised)
+print("both plans pass check_plan_limits (legs, friction cones, flywheel moment)")
+for name, p in (("heuristic", heuristic), ("optimised", optimised)):
+    m = p.margins()
+    print(
+        f"{name:9s}: {p.duration_s:.2f} s, flywheel <= {m['max_flywheel_torque_nm']:.2f} N m, "
+        f"friction angle <= {m['max_friction_angle_deg']:.1f} deg, legs "
+        f"{m['leg_length_min_m']:.3f}..{m['leg_length_max_m']:.3f} m"
+    )
+""",
+    ),
+    (
+        "md",
+        """\
+## Keyframes and recoverability per step
+
+Apex velocities and apex heights (CoM surface height above each foot) of both plans, and
+the Theorem's `sigma_0^max` before each transition: for the optimised plan it is
+`plan.extra["optimizer"]["recoverability_sigma_max"]`; for the heuristic plan the same
+formula is evaluated on the warm-start design (its apex velocities and transition
+positions). The speed goal is on the *mean* apex speed: the optimised plan starts a
+little faster and slows down smoothly towards the final stop, instead of the heuristic's
+height-driven speed changes, and keeps its apex heights close to the nominal one. The
+deceleration lowers `sigma_0^max` over the last transitions (the smallest margin is the
+heuristic's advantage here) while the margins of the first steps grow; the robustness
+term raises the margins a little compared with `robustness_weight=0`. Objective values
+with different weights are not comparable (the term is a reward).""",
+    ),
+    (
+        "code",
+        """\
+warm = result.warm_start
+sigma_heuristic = recoverability_sigma(
+    warm.apex_velocity_mps[:-1],
+    warm.transition_after_m,
+    heuristic.robot,
+    DEFAULT_NLP_OPTIONS.sigma_epsilon,
+)
+sigma_optimised = np.array(summary["recoverability_sigma_max"])
+no_robustness = optimize_plan(terrain, N_STEPS, speed_mps=0.6, robustness_weight=0.0)
+sigma_no_robustness = np.array(no_robustness.extra["optimizer"]["recoverability_sigma_max"])
+v_h = np.array([st.apex_velocity_mps for st in heuristic.steps])
+v_o = np.array([st.apex_velocity_mps for st in optimised.steps])
+h_h = np.array([st.apex_height_m for st in heuristic.steps])
+h_o = np.array([st.apex_height_m for st in optimised.steps])
+print("step  v_apex heur/opt (m/s)  h_apex heur/opt (m)  sigma_0^max heur/opt (m^4/s^2)")
+for k in range(N_STEPS):
+    sig = (
+        f"{sigma_heuristic[k]:.4f} / {sigma_optimised[k]:.4f}" if k < N_STEPS - 1 else "(stop)"
+    )
+    print(f"{k:4d}  {v_h[k]:8.3f} / {v_o[k]:.3f}     {h_h[k]:7.3f} / {h_o[k]:.3f}      {sig}")
+for name, s in (
+    ("heuristic", sigma_heuristic),
+    ("optimised", sigma_optimised),
+    ("optimised, robustness_weight=0", sigma_no_robustness),
+):
+    print(f"sigma_0^max {name:30s}: min {s.min():.4f}, mean {s.mean():.4f}")
+
+steps = np.arange(N_STEPS)
+fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), layout="constrained")
+axes[0].plot(steps, v_h, "o--", label="heuristic (plan_walk)")
+axes[0].plot(steps, v_o, "s-", label="optimised")
+axes[0].axhline(0.6, color="0.6", lw=0.8, ls=":", label="speed goal")
+axes[0].set(xlabel="step", ylabel="apex velocity (m/s)", title="apex velocities")
+axes[1].plot(steps, h_h, "o--", label="heuristic")
+axes[1].plot(steps, h_o, "s-", label="optimised")
+axes[1].set(xlabel="step", ylabel="apex height above the foot (m)", title="apex heights")
+axes[2].semilogy(steps[:-1], sigma_heuristic, "o--", label="heuristic")
+axes[2].semilogy(steps[:-1], sigma_optimised, "s-", label="optimised")
+axes[2].semilogy(steps[:-1], sigma_no_robustness, "^:", label="optimised, robustness_weight=0")
+axes[2].set(xlabel="transition after step", ylabel="sigma_0^max", title="recoverability")
+for ax in axes:
+    ax.legend(fontsize=8)
+fig
+""",
+    ),
+    (
+        "md",
+        """\
+## The optimised plan
+
+The package's summary figure: 3D terrain and top view, phase portraits, leg forces with
+their friction-cone angles, and CoM accelerations.""",
+    ),
+    (
+        "code",
+        """\
+plot_plan_summary(optimised, title="optimised keyframes, convex terrain, 10 steps")
+""",
+    ),
+    (
+        "md",
+        """\
+## Direct-collocation baseline
+
+`solve_collocation` poses the same model, terrain, limits and objective as a trapezoidal
+direct collocation (10 intervals per step, free step durations), warm-started from the
+same heuristic design. Only its outcome and solve time are compared; it is not turned
+into a plan. Both are solved in tens to hundreds of milliseconds, so their ratio depends
+on the machine and its load (`bench/bench_optim.py` takes medians over many terrains).""",
+    ),
+    (
+        "code",
+        """\
+hints = footholds_from_terrain(terrain, N_STEPS)
+t0 = time.perf_counter()
+collocation = solve_collocation(terrain, hints, warm, speed_mps=0.6)
+collocation_seconds = time.perf_counter() - t0
+print(
+    f"collocation: IPOPT {collocation.status} in {collocation.iterations} iterations, "
+    f"{collocation.solve_seconds * 1e3:.0f} ms (with the build {collocation_seconds * 1e3:.0f} "
+    f"ms), objective {collocation.objective:.4f}, largest defect {collocation.max_defect:.1e}"
+)
+print(
+    f"keyframe NLP: {summary['solve_seconds'] * 1e3:.0f} ms; collocation / keyframe solve time "
+    f"= {collocation.solve_seconds / summary['solve_seconds']:.1f}"
+)
+dv = np.abs(collocation.apex_velocity_mps - result.solution.design.apex_velocity_mps).max()
+print(f"largest apex-velocity difference between the two solutions: {dv:.3f} m/s")
+""",
+    ),
+]
+
 NOTEBOOKS = {
     "01_pendulum_and_manifolds.ipynb": NB01,
     "02_rough_terrain_walking.ipynb": NB02,
     "03_circular_walking.ipynb": NB03,
     "04_dp_recovery.ipynb": NB04,
+    "05_push_recovery.ipynb": NB05,
+    "06_keyframe_optimisation.ipynb": NB06,
 }
 
 

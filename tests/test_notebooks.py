@@ -54,11 +54,39 @@ def _check_04(ns: dict) -> None:
     assert not ns["big"].recovered
 
 
+def _check_05(ns: dict) -> None:
+    small, big = ns["small"], ns["big"]
+    # the DP alone: no second stage, no foot moved along the heading, sigma back in B(eps)
+    assert small.replaced_steps == ()
+    assert not [e for e in small.events if e["kind"] in ("outside_R", "replaced")]
+    assert np.abs(ns["small_sag"]).max() < 1e-9
+    assert abs(ns["small_sigma"]) <= small.epsilon
+    # Eq. (16): at least one foot re-placed forward, and the run stops nearly at rest
+    assert len(big.replaced_steps) >= 1 and ns["big_sag"].max() > 0.05
+    assert ns["big_final_speed"] < 0.15 and ns["big_final_distance"] < 0.05
+    # the lateral push moves feet across the heading
+    assert np.abs(ns["lateral_lat"]).max() > 0.05
+    assert all(r.dv_replacement >= r.dv_first_stage for r in ns["rows"])
+    assert len(ns["pieces"]) == 2
+
+
+def _check_06(ns: dict) -> None:
+    from psp_opt.planning import check_plan_limits
+
+    summary = ns["summary"]
+    assert summary["objective"] <= summary["warm_start_objective"]
+    check_plan_limits(ns["optimised"])
+    assert len(ns["sigma_optimised"]) == ns["N_STEPS"] - 1
+    assert ns["collocation"].success
+
+
 CHECKS = {
     "01_pendulum_and_manifolds.ipynb": _check_01,
     "02_rough_terrain_walking.ipynb": _check_02,
     "03_circular_walking.ipynb": _check_03,
     "04_dp_recovery.ipynb": _check_04,
+    "05_push_recovery.ipynb": _check_05,
+    "06_keyframe_optimisation.ipynb": _check_06,
 }
 
 
