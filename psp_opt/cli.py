@@ -112,7 +112,15 @@ def cmd_plan(args) -> int:
 
 
 def cmd_demo(args) -> int:
-    """``psp demo``: 25 steps over random rough terrain, plan and figures in a folder."""
+    """``psp demo``: the whole pipeline on 25 steps of random rough ground along a circle.
+
+    Plans (heuristic keyframes), optimises (CasADi), pushes the reduced-order closed loop
+    (Examples 4 and 5), and, when Drake is installed, executes the optimised plan on the
+    Drake biped with a sagittal push, writing a meshcat replay. Everything goes to
+    ``--out-dir``.
+    """
+    from psp_opt.control.closed_loop import Disturbance, simulate_plan_closed_loop
+    from psp_opt.optim.keyframe_nlp import optimize_plan
     from psp_opt.planning import plan_walk
     from psp_opt.terrain.generators import make_terrain
     from psp_opt.viz.plan_plots import (
@@ -124,6 +132,7 @@ def cmd_demo(args) -> int:
         plot_top_view,
         save_figure,
     )
+    from psp_opt.viz.push import plot_lateral_push, plot_sagittal_push
 
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -132,7 +141,10 @@ def cmd_demo(args) -> int:
     plan = plan_walk(terrain, 25)
     ms = (time.perf_counter() - t0) * 1e3
     plan.to_json(out / "plan.json")
-    print(f"planned 25 steps over random rough circular terrain (seed {args.seed}) in {ms:.1f} ms")
+    print(
+        f"1/4 planned 25 steps over random rough circular terrain (seed {args.seed}) in "
+        f"{ms:.1f} ms -> {out / 'plan.json'}"
+    )
     for name, fn in [
         ("summary", plot_plan_summary),
         ("terrain_3d", plot_terrain_3d),
@@ -142,7 +154,43 @@ def cmd_demo(args) -> int:
         ("com_accelerations", plot_com_accelerations),
     ]:
         save_figure(fn(plan), out / f"{name}.png")
-    print(f"wrote {out / 'plan.json'} and 6 figures in {out}/")
+    opt = optimize_plan(terrain, 25, robustness_weight=args.robustness_weight)
+    info = opt.extra["optimizer"]
+    opt.to_json(out / "plan_optimized.json")
+    save_figure(plot_plan_summary(opt), out / "summary_optimized.png")
+    print(
+        f"2/4 optimised keyframes and CoM surfaces (robustness weight "
+        f"{args.robustness_weight:g}): {info['status']}, "
+        f"{info['iterations']} iterations, {info['solve_seconds'] * 1e3:.0f} ms -> "
+        f"{out / 'plan_optimized.json'}"
+    )
+    flat = plan_walk(make_terrain("flat", 8, 0), 8)
+    sag = simulate_plan_closed_loop(flat, [Disturbance(0.5, "sagittal", step=2)])
+    plot_sagittal_push(sag, path=out / "example4_sagittal_push.png")
+    lat = simulate_plan_closed_loop(flat, [Disturbance(0.25, "lateral", step=2)])
+    plot_lateral_push(lat, path=out / "example5_lateral_push.png")
+    print(
+        f"3/4 pushes on the reduced-order closed loop: sagittal 0.5 m/s re-placed steps "
+        f"{list(sag.replaced_steps)}, lateral 0.25 m/s re-placed steps "
+        f"{list(lat.replaced_steps)}"
+    )
+    try:
+        import pydrake  # noqa: F401
+    except ImportError:
+        print("4/4 skipped the Drake simulation: install the 'sim' extra (pip install -e '.[sim]')")
+        return 0
+    from psp_opt.sim.demo import run_sim_demo
+
+    summary = run_sim_demo(out, args.seed, plan=opt)
+    push_n = math.hypot(*summary["push"]["force"])
+    state = "FELL" if summary["fell"] else "walked all 25 steps"
+    print(
+        f"4/4 Drake biped {state} with a {push_n:.0f} N push "
+        f"(re-placed steps {summary['replaced_steps']}), max touchdown error "
+        f"{summary['max_touchdown_error_m'] * 100:.1f} cm, real-time factor "
+        f"{summary['real_time_factor']:.2f} -> {out / 'sim.html'} (meshcat replay)"
+    )
+    print(f"wrote plans, figures, sim.json and sim.html in {out}/")
     return 0
 
 
@@ -169,9 +217,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plot", help="write a summary figure (PNG)")
     p.set_defaults(func=cmd_plan)
 
-    d = sub.add_parser("demo", help="plan 25 steps over rough terrain and write figures")
+    d = sub.add_parser("demo", help="plan, optimise, push and simulate 25 steps over rough terrain")
     d.add_argument("--out-dir", default="out", help="output folder (default out/)")
     d.add_argument("--seed", type=int, default=0, help="terrain seed (default 0)")
+    d.add_argument(
+        "--robustness-weight",
+        type=finite_float,
+        default=20.0,
+        help="weight of the recoverability margin in the optimiser (default 20)",
+    )
     d.set_defaults(func=cmd_demo)
 
     for module in (

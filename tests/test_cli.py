@@ -148,3 +148,24 @@ def test_plan_backward_flag(tmp_path):
     doc = json.loads(out.read_text())
     assert all(s["apex_velocity"] <= 0 for s in doc["steps"])
     check_plan_document(doc)
+
+
+def test_demo_runs_the_whole_pipeline(tmp_path, capsys):
+    pytest.importorskip("pydrake")
+    out = tmp_path / "demo"
+    assert main(["demo", "--out-dir", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "4/4 Drake biped walked all 25 steps" in text
+    for name in (
+        "plan.json",
+        "plan_optimized.json",
+        "summary.png",
+        "example4_sagittal_push.png",
+        "sim.json",
+        "sim.html",
+    ):
+        assert (out / name).stat().st_size > 1000, name
+    check_plan_document(json.loads((out / "plan.json").read_text()))
+    check_plan_document(json.loads((out / "plan_optimized.json").read_text()))
+    sim = json.loads((out / "sim.json").read_text())
+    assert sim["format"] == "psp-sim/1" and not sim["fell"] and len(sim["pushes"]) == 1

@@ -24,12 +24,14 @@ DEMO_PUSH = "step=8,force=150,direction=sagittal,duration=0.1"
 """The demo's push: 15 N s along the heading at mid-stance of step 8."""
 
 
-def run_sim_demo(out_dir: Path, seed: int) -> dict:
+def run_sim_demo(out_dir: Path, seed: int, plan=None) -> dict:
     """Plan, simulate with one sagittal push, write the record, replay and plots.
 
     Args:
         out_dir: output directory (created if missing).
         seed: terrain seed.
+        plan: the :class:`~psp_opt.plan.Plan` to execute (default: ``plan_walk`` on
+            ``make_terrain("circular", 25, seed)``).
 
     Returns:
         ``{"fell": bool, "touchdowns": int, "touchdown_errors_m": [..],
@@ -44,7 +46,8 @@ def run_sim_demo(out_dir: Path, seed: int) -> dict:
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    plan = plan_walk(make_terrain("circular", DEMO_STEPS, seed), DEMO_STEPS)
+    if plan is None:
+        plan = plan_walk(make_terrain("circular", DEMO_STEPS, seed), DEMO_STEPS)
     push = parse_push(DEMO_PUSH, plan)
     files = {
         "sim_json": out / "sim.json",
