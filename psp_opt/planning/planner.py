@@ -62,8 +62,6 @@ class PlannerOptions:
             lateral offset of the quasi-limit cycle (m).
         foot_margin_m: smallest distance of a foothold from its block's edges (m).
         stop_distance_m: a stopping step ends when the CoM is this close to the foot (m).
-        surface_tracking: share (0..1) of the apex-height error that the CoM surface
-            slope corrects within one step (1 = slope points at the next target).
         max_iterations: cap on the transition / surface fixed-point iteration.
         check: run the constraint checks (leg length, friction, flywheel, swing time).
     """
@@ -73,7 +71,6 @@ class PlannerOptions:
     step_width_m: float = 0.2
     foot_margin_m: float = 0.03
     stop_distance_m: float = 0.02
-    surface_tracking: float = 1.0
     max_iterations: int = 30
     check: bool = True
 
@@ -82,10 +79,6 @@ class PlannerOptions:
             positive(name, getattr(self, name))
         if self.dt_s > 0.1:
             raise InvalidParameterError(f"dt_s must be <= 0.1 s, got {self.dt_s}")
-        if not 0.0 < self.surface_tracking <= 1.0:
-            raise InvalidParameterError(
-                f"surface_tracking must be in (0, 1], got {self.surface_tracking}"
-            )
 
 
 @dataclass(frozen=True)
@@ -395,11 +388,10 @@ def _solve_step(
         ds = float(e @ (tgt[:2] - P[:2]))
         apex_z_target = z_f + kf.apex_height_m
         if k + 1 < n and abs(ds) > 1e-6:
-            slope_full = (tgt[2] - P[2]) / ds
+            slope = (tgt[2] - P[2]) / ds
         else:
             ds_f = float(e @ (foot_xy - P[:2]))
-            slope_full = (apex_z_target - P[2]) / ds_f if abs(ds_f) > 1e-6 else 0.0
-        slope = slope_full
+            slope = (apex_z_target - P[2]) / ds_f if abs(ds_f) > 1e-6 else 0.0
         surf = _surface_through(P, kf.heading_rad, slope)
         h = surf.apex_height(foot)
         if not robot.leg_length_min_m < h < robot.leg_length_max_m:
