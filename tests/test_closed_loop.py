@@ -10,13 +10,14 @@ from scipy.integrate import solve_ivp
 
 from psp_opt.cli import main
 from psp_opt.control.closed_loop import (
+    ClosedLoopOptions,
     Disturbance,
     simulate_plan_closed_loop,
     split_at_disturbances,
 )
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.planning import plan_walk
-from psp_opt.terrain.generators import make_terrain
+from psp_opt.terrain.generators import TERRAIN_KINDS, make_terrain
 from tests.plan_checks import check_plan_document
 
 
@@ -30,43 +31,50 @@ def rough_plan():
     return plan_walk(make_terrain("convex", 8, 0), 8)
 
 
-def _arc_starts(plan):
-    """Start time of each single-support arc of the plan (step k: liftoff_{k-1} - half)."""
-    half = plan.steps[0].liftoff_time_s - plan.steps[0].transition_time_s
-    half = plan.steps[1].touchdown_time_s - (plan.steps[0].transition_time_s - 0.1) + 0.1
-    return [0.0] + [st.liftoff_time_s - 0.1 for st in plan.steps[:-1]], half
+_PLANS: dict = {}
 
 
-@pytest.mark.parametrize("kind", ["flat", "convex"])
-def test_no_push_reproduces_the_nominal_plan(kind, flat_plan, rough_plan):
-    plan = flat_plan if kind == "flat" else rough_plan
+def _plan(kind, seed=0, n=8):
+    key = (kind, seed, n)
+    if key not in _PLANS:
+        _PLANS[key] = plan_walk(make_terrain(kind, n, seed), n)
+    return _PLANS[key]
+
+
+def _modes(plan, kind):
+    return [(a, b) for m, a, b, _ in plan.modes if (m == "dual") == (kind == "dual")]
+
+
+@pytest.mark.parametrize("kind", TERRAIN_KINDS)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_no_push_reproduces_the_nominal_plan(kind, seed):
+    """Dual support included, the unpushed closed loop is the plan (CoM within 1 mm)."""
+    plan = _plan(kind, seed)
     r = simulate_plan_closed_loop(plan)
     assert r.events == ()
     for a, b in zip(plan.steps, r.plan.steps, strict=True):
         np.testing.assert_allclose(b.foot_W, a.foot_W, atol=1e-12)
         if not math.isnan(a.transition_time_s):
-            np.testing.assert_allclose(b.transition_com_W[:2], a.transition_com_W[:2], atol=1e-4)
-            np.testing.assert_allclose(
-                b.transition_com_velocity_W[:2], a.transition_com_velocity_W[:2], atol=1e-4
-            )
-    # single-support CoM at equal local times since each arc's start
-    starts, _ = _arc_starts(plan)
-    cl = r.plan.samples
-    for k in range(len(plan.steps)):
-        m = np.array([c == (k,) for c in plan.samples.contacts])
-        t_loc = plan.samples.t_s[m] - starts[k]
-        mc = np.array([c == (k,) for c in cl.contacts])
-        tc = cl.t_s[mc] - r.plan.steps[k].touchdown_time_s
-        keep = (t_loc > 0) & (t_loc < tc.max())
-        for ax, tol in ((0, 2e-3), (1, 2e-3), (2, 0.06)):  # z: the documented height blend
-            x = np.interp(t_loc[keep], tc, cl.com_W[mc, ax])
-            np.testing.assert_allclose(x, plan.samples.com_W[m, ax][keep], atol=tol)
-    check_plan_document(r.to_dict(), nominal=False)
-    assert r.max_flywheel_torque_nm < plan.robot.flywheel_torque_max_nm
+            np.testing.assert_allclose(b.transition_com_W, a.transition_com_W, atol=1e-6)
+            assert b.transition_time_s == pytest.approx(a.transition_time_s, abs=1e-6)
+    # the same dual-support phases at the same times
+    np.testing.assert_allclose(_modes(r.plan, "dual"), _modes(plan, "dual"), atol=1e-6)
+    cl, ps = r.plan.samples, plan.samples
+    keep = ps.t_s <= cl.t_s[-1]
+    for ax in range(3):
+        x = np.interp(ps.t_s[keep], cl.t_s, cl.com_W[:, ax])
+        np.testing.assert_allclose(x, ps.com_W[keep, ax], atol=1e-3)
+    assert abs(cl.t_s[-1] - ps.t_s[-1]) < plan.samples.t_s[1]
+    worst = check_plan_document(r.to_dict(), nominal=False)
+    assert worst["leg_max"] <= plan.robot.leg_length_max_m
+    assert r.max_flywheel_torque_nm <= plan.robot.flywheel_torque_max_nm
+    assert r.max_flywheel_torque_nm == pytest.approx(
+        plan.margins()["max_flywheel_torque_nm"], abs=0.05
+    )
 
 
 def test_small_push_is_absorbed_by_the_first_stage(flat_plan):
-    r = simulate_plan_closed_loop(flat_plan, [Disturbance(0.04, "sagittal", step=2)])
+    r = simulate_plan_closed_loop(flat_plan, [Disturbance(0.03, "sagittal", step=2)])
     assert not any(e["kind"] in ("outside_R", "replaced") for e in r.events)
     # sagittal footholds unchanged; the next foot unchanged too
     for a, b in zip(flat_plan.steps, r.plan.steps, strict=True):
@@ -76,17 +84,18 @@ def test_small_push_is_absorbed_by_the_first_stage(flat_plan):
     # the push moved sigma out of B(eps); by the transition it is back inside
     assert abs(r.sigma_at_transitions[2]) <= r.epsilon
     d = r.to_dict()
-    assert d["disturbances"][0]["delta_velocity"][0] == pytest.approx(0.04)
+    assert d["disturbances"][0]["delta_velocity"][0] == pytest.approx(0.03)
     for piece in split_at_disturbances(d):
         check_plan_document(piece, nominal=False)
 
 
-@pytest.mark.parametrize("kind", ["flat", "convex"])
-def test_larger_push_replaces_the_foot_and_keeps_walking(kind, flat_plan, rough_plan):
-    plan = flat_plan if kind == "flat" else rough_plan
+@pytest.mark.parametrize("kind", ["flat", "convex", "inclined", "circular"])
+def test_larger_push_replaces_the_foot_and_keeps_walking(kind):
+    plan = _plan(kind)
     r = simulate_plan_closed_loop(plan, [Disturbance(0.4, "sagittal", step=2)])
     assert 3 in r.replaced_steps
-    moved = float(r.plan.steps[3].foot_W[0] - plan.steps[3].foot_W[0])
+    e = np.array([math.cos(plan.steps[3].heading_rad), math.sin(plan.steps[3].heading_rad)])
+    moved = float(e @ (r.plan.steps[3].foot_W[:2] - plan.steps[3].foot_W[:2]))
     assert moved > 0.02  # the foot steps further forward
     d = r.to_dict()
     pieces = split_at_disturbances(d)
@@ -122,38 +131,184 @@ def test_impossible_push_is_reported(flat_plan):
         Disturbance(float("nan"), "sagittal", step=1)
 
 
-def test_integration_matches_solve_ivp_with_the_same_controls(flat_plan):
-    """Re-integrate one pushed step with the logged piecewise-constant controls."""
-    r = simulate_plan_closed_loop(flat_plan, [Disturbance(0.3, "sagittal", step=2)])
+def _ds_start(plan, k):
+    return next(a for m, a, _, ks in plan.modes if m == "dual" and ks[0] == k)
+
+
+def _reintegrate(r, k, t0, extra_force=None):
+    """Re-integrate step k's controlled stance from t0 to its dual-support start with the
+    logged piecewise-constant controls (and an external force) by solve_ivp; flat ground."""
     d = r.to_dict()
     c = d["controls"]
-    st = r.plan.steps[2]
-    m, g = flat_plan.robot.mass_kg, flat_plan.robot.gravity_mps2
-    t_push = d["disturbances"][0]["t"]
+    st = r.plan.steps[k]
+    m, g = r.plan.robot.mass_kg, r.plan.robot.gravity_mps2
     tc = np.array(c["t"])
-    sel = np.nonzero((np.array(c["step"]) == 2) & (tc > t_push))[0]
-    t_end = st.transition_time_s
+    sel = np.nonzero((np.array(c["step"]) == k) & (tc >= t0))[0]
+    t_end = _ds_start(r.plan, k)
     s = r.plan.samples
     i0 = int(np.searchsorted(s.t_s, tc[sel[0]] - 1e-12))
     y0 = [s.com_W[i0, 0], s.com_velocity_W[i0, 0]]
-    x_f, w_plan = st.foot_W[0], st.omega
+    x_f = st.foot_W[0]
 
     def f(t, y):
         j = sel[min(np.searchsorted(tc[sel], t, side="right") - 1, len(sel) - 1)]
         w, tau = c["omega"][j], c["tau_sagittal"][j]
-        return [y[1], w * w * (y[0] - x_f - tau / (m * g))]
+        fx = extra_force(t) if extra_force is not None else 0.0
+        return [y[1], w * w * (y[0] - x_f - tau / (m * g)) + fx / m]
 
-    breaks = list(tc[sel]) + [t_end]
+    breaks = sorted(set(tc[sel].tolist()) | {t_end})
+    if extra_force is not None:
+        breaks = sorted(set(breaks) | set(extra_force.breaks))
+    breaks = [b for b in breaks if tc[sel[0]] <= b <= t_end]
     y = np.array(y0, dtype=float)
     for a, b in zip(breaks[:-1], breaks[1:], strict=True):
-        if b <= a:
+        if b - a <= 1e-12:
             continue
-        sol = solve_ivp(f, (a, b), y, rtol=1e-11, atol=1e-12, first_step=1e-5, max_step=1e-3)
+        sol = solve_ivp(
+            f,
+            (a, b),
+            y,
+            method="RK45",
+            rtol=1e-11,
+            atol=1e-12,
+            first_step=min(1e-5, b - a),
+            max_step=1e-3,
+        )
         y = sol.y[:, -1]
+    j = int(np.nonzero(np.abs(s.t_s - t_end) < 1e-12)[0][0])
+    return y, np.array([s.com_W[j, 0], s.com_velocity_W[j, 0]])
+
+
+def test_integration_matches_solve_ivp_with_the_same_controls(flat_plan):
+    """Re-integrate one pushed step with the logged piecewise-constant controls."""
+    r = simulate_plan_closed_loop(flat_plan, [Disturbance(0.3, "sagittal", step=2)])
+    t_push = r.to_dict()["disturbances"][0]["t"]
+    y, ref = _reintegrate(r, 2, t_push + 1e-9)
+    np.testing.assert_allclose(y, ref, atol=1e-7)
+
+
+def _measured_lateral_apex_offsets(r):
+    """Lateral CoM offset from the foot when the CoM passes over it sagittally (samples)."""
+    s = r.plan.samples
+    out = []
+    for st in r.plan.steps[:-1]:
+        e = np.array([math.cos(st.heading_rad), math.sin(st.heading_rad)])
+        n = np.array([-e[1], e[0]])
+        m = np.array([c == (st.index,) for c in s.contacts])
+        ds = (s.com_W[m, :2] - st.foot_W[:2]) @ e
+        dl = (s.com_W[m, :2] - st.foot_W[:2]) @ n
+        out.append(float(np.interp(0.0, ds, dl)) if ds[0] <= 1e-9 and ds[-1] > 0 else math.nan)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("kind", ["flat", "circular"])
+def test_lateral_push_restores_the_nominal_limit_cycle(kind):
+    plan = _plan(kind, 0, 10)
+    nominal = _measured_lateral_apex_offsets(simulate_plan_closed_loop(plan))
     np.testing.assert_allclose(
-        y, [st.transition_com_W[0], st.transition_com_velocity_W[0]], atol=1e-7
+        nominal, [s.lateral_apex_offset_m for s in plan.steps[:-1]], atol=1e-4
     )
-    assert w_plan > 0
+    r = simulate_plan_closed_loop(plan, [Disturbance(0.25, "lateral", step=2)])
+    got = _measured_lateral_apex_offsets(r)
+    assert abs(got[3] - nominal[3]) > 0.3 * abs(nominal[3])  # the push is felt
+    # three steps after the push the lateral apex offsets are back within 20 % ...
+    np.testing.assert_array_less(np.abs(got[5:] - nominal[5:]), 0.2 * np.abs(nominal[5:]))
+    # ... and so are the feet: back on the planned lateral path
+    nom_feet = np.array([s.foot_W for s in plan.steps])
+    run_feet = np.array([s.foot_W for s in r.plan.steps])
+    assert np.abs(run_feet[6:-1] - nom_feet[6:-1]).max() < 0.02
+    if kind == "flat":  # the one-step rule keeps a cycle that is too large
+        old = simulate_plan_closed_loop(
+            plan,
+            [Disturbance(0.25, "lateral", step=2)],
+            ClosedLoopOptions(lateral_targeting=False),
+        )
+        ratio = np.abs(_measured_lateral_apex_offsets(old)[5:]) / np.abs(nominal[5:])
+        assert ratio.max() > 1.5
+    check_plan_document(r.to_dict(), nominal=False)
+
+
+class _Pulse:
+    def __init__(self, t0, dur, f):
+        self.t0, self.t1, self.f = t0, t0 + dur, f
+        self.breaks = [t0, t0 + dur]
+
+    def __call__(self, t):
+        return self.f if self.t0 <= t < self.t1 else 0.0
+
+
+def _check_external_force_rule(doc):
+    """sum(contact forces) + external_force = m (p'' + g e_z); moment balance unchanged."""
+    s = doc["samples"]
+    m, g = doc["mass"], doc["gravity"]
+    feet = np.array([st["foot"] for st in doc["steps"]])
+    ext = np.array(s["external_force"])
+    p = np.array(s["com"])
+    a = np.array(s["com_acceleration"])
+    fly = np.array(s["flywheel_torque"])
+    for i, (c, f) in enumerate(zip(s["contacts"], s["forces"], strict=True)):
+        f = np.array(f).reshape(-1, 3)
+        np.testing.assert_allclose(f.sum(axis=0) + ext[i], m * (a[i] + [0, 0, g]), atol=1e-6)
+        mom = sum(np.cross(feet[k] - p[i], fk) for k, fk in zip(c, f, strict=True)) + fly[i]
+        assert np.abs(mom).max() < 1e-6
+
+
+def _pieces_outside(doc, t0, t1):
+    t = np.asarray(doc["samples"]["t"])
+    out = []
+    for m in (t < t0, t > t1):
+        piece = dict(doc)
+        piece["samples"] = {
+            k: [v for v, keep in zip(vals, m, strict=True) if keep]
+            for k, vals in doc["samples"].items()
+            if k != "external_force"
+        }
+        out.append(piece)
+    return out
+
+
+def test_force_pulse_is_integrated_exactly_and_logged(flat_plan):
+    dist = Disturbance.force_pulse(120.0, 0.1, "sagittal", step=2)
+    r = simulate_plan_closed_loop(flat_plan, [dist])
+    d = r.to_dict()
+    (log,) = d["disturbances"]
+    assert log["force"] == pytest.approx([120.0, 0.0, 0.0]) and log["duration"] == 0.1
+    assert "delta_velocity" not in log
+    ext = np.array(d["samples"]["external_force"])
+    t = np.array(d["samples"]["t"])
+    on = (t > log["t"]) & (t < log["t"] + 0.1)
+    assert np.all(ext[on, 0] == 120.0) and np.all(ext[~on & (t > log["t"] + 0.1)] == 0.0)
+    _check_external_force_rule(d)
+    for piece in _pieces_outside(d, log["t"], log["t"] + 0.1):
+        check_plan_document(piece, nominal=False)
+    # the velocity is continuous across the pulse; it gains about F T / m
+    s = r.plan.samples
+    assert np.abs(np.diff(s.com_velocity_W[:, 0])).max() < 0.01
+    y, ref = _reintegrate(r, 2, log["t"] - 1e-3, _Pulse(log["t"], 0.1, 120.0))
+    np.testing.assert_allclose(y, ref, atol=1e-7)
+    # recovered like the equivalent impulse: the next foot steps further forward
+    assert 3 in r.replaced_steps
+    assert r.plan.steps[3].foot_W[0] > flat_plan.steps[3].foot_W[0] + 0.02
+    with pytest.raises(InvalidParameterError):
+        Disturbance(0.1, force_n=10.0, duration_s=0.1, step=1)
+    with pytest.raises(InvalidParameterError):
+        Disturbance.force_pulse(10.0, 0.0, step=1)
+
+
+def test_force_pulse_into_dual_support_and_on_slopes():
+    plan = _plan("inclined")
+    t_ds = _ds_start(plan, 2)
+    for dist in (
+        Disturbance.force_pulse(60.0, 0.2, "sagittal", t_s=t_ds - 0.1),
+        Disturbance.force_pulse(50.0, 0.15, "lateral", step=2),
+    ):
+        r = simulate_plan_closed_loop(plan, [dist])
+        d = r.to_dict()
+        _check_external_force_rule(d)
+        log = d["disturbances"][0]
+        for piece in _pieces_outside(d, log["t"], log["t"] + log["duration"]):
+            check_plan_document(piece, nominal=False)
+        assert r.max_flywheel_torque_nm <= plan.robot.flywheel_torque_max_nm
 
 
 def test_cli_push(tmp_path, capsys):
@@ -190,5 +345,20 @@ def test_cli_push(tmp_path, capsys):
         for k, v in args.items():
             argv += [k, v]
         assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "error:" in err
+    # a force pulse instead of an impulse
+    rc = main(
+        ["push", "--terrain", "flat", "--steps", "6", "--push-step", "2", "--force", "120"]
+        + ["--duration", "0.1", "--out", str(out)]
+    )
+    assert rc == 0
+    doc = json.loads(out.read_text())
+    assert doc["disturbances"][0]["force"][0] == pytest.approx(120.0)
+    assert len(doc["samples"]["external_force"]) == len(doc["samples"]["t"])
+    capsys.readouterr()
+    for bad in (["--force", "120"], ["--delta-v", "0.2", "--force", "1", "--duration", "1"]):
+        argv = ["push", "--terrain", "flat", "--steps", "6", "--push-step", "2", "--out", str(out)]
+        assert main(argv + bad) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "error:" in err

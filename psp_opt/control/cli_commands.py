@@ -13,14 +13,16 @@ bad input (the main CLI prints them on one line and exits 2).
     Closed-loop recovery of one step from (X m, XDOT m/s) with the policy (built with
     Table I defaults if none is given), written as ``psp-recovery/1`` JSON.
 
-``psp push --terrain KIND --steps N [--seed S] --push-step K --delta-v DV
---direction {sagittal,lateral} --out push.json [--plot push.png]``
-    Plan a walk, push the robot at mid-stance of step K by DV m/s and run the two-stage
-    robust controller in closed loop
+``psp push --terrain KIND --steps N [--seed S] --push-step K (--delta-v DV | --force F
+--duration D) --direction {sagittal,lateral} --out push.json [--plot push.png]``
+    Plan a walk, push the robot at mid-stance of step K by a velocity impulse of DV m/s or
+    a force pulse of F N lasting D s, and run the two-stage robust controller in closed
+    loop
     (:func:`psp_opt.control.closed_loop.simulate_plan_closed_loop`); writes the run as
     psp-plan/1 with ``disturbances`` (and ``recovery``, ``controls``,
-    ``nominal_footholds``). A push that no recovery within the limits absorbs is an
-    :class:`~psp_opt.errors.InfeasiblePlanError` naming the limit (exit 2).
+    ``nominal_footholds``; a force pulse adds ``samples.external_force``). A push that no
+    recovery within the limits absorbs is an :class:`~psp_opt.errors.InfeasiblePlanError`
+    naming the limit (exit 2).
 """
 
 from __future__ import annotations
@@ -145,11 +147,27 @@ def _cmd_push(args: argparse.Namespace) -> int:
         raise InvalidParameterError(
             f"--push-step {k} out of range: a {n}-step walk can be pushed at steps 0..{n - 2}"
         )
-    dv = _parse_number("--delta-v", args.delta_v)
+    if (args.delta_v is None) == (args.force is None):
+        raise InvalidParameterError("give either --delta-v DV or --force F --duration D")
+    if args.force is not None:
+        if args.duration is None:
+            raise InvalidParameterError("--force needs --duration D (s)")
+        force = _parse_number("--force", args.force)
+        duration = _parse_number("--duration", args.duration)
+        if duration <= 0.0:
+            raise InvalidParameterError(f"--duration must be > 0, got {args.duration!r}")
+        dist = Disturbance.force_pulse(force, duration, args.direction, step=k)
+        what = f"{force:+.1f} N x {duration:.3f} s"
+    else:
+        if args.duration is not None:
+            raise InvalidParameterError("--duration goes with --force, not --delta-v")
+        dv = _parse_number("--delta-v", args.delta_v)
+        dist = Disturbance(dv, args.direction, step=k)
+        what = f"{dv:+.3f} m/s"
     seed = _parse_number("--seed", args.seed, int)
     plan = plan_walk(make_terrain(args.terrain, n, seed), n)
     t0 = time.perf_counter()
-    result = simulate_plan_closed_loop(plan, [Disturbance(dv, args.direction, step=k)])
+    result = simulate_plan_closed_loop(plan, [dist])
     dt = time.perf_counter() - t0
     result.plan.to_json(args.out)
     if args.plot:
@@ -158,7 +176,7 @@ def _cmd_push(args: argparse.Namespace) -> int:
         plot_push(result, path=args.plot)
     moved = ", ".join(str(i) for i in result.replaced_steps) or "none"
     print(
-        f"recovered from a {dv:+.3f} m/s {args.direction} push at step {k} in {dt:.2f} s; "
+        f"recovered from a {what} {args.direction} push at step {k} in {dt:.2f} s; "
         f"re-placed steps: {moved}; max flywheel moment {result.max_flywheel_torque_nm:.1f} N m; "
         f"wrote {args.out}"
     )
@@ -195,7 +213,9 @@ def add_commands(subparsers) -> None:
     u.add_argument("--steps", required=True, metavar="N", help="number of steps (>= 2)")
     u.add_argument("--seed", default="0", metavar="S", help="terrain seed (default 0)")
     u.add_argument("--push-step", required=True, metavar="K", help="step pushed at mid-stance")
-    u.add_argument("--delta-v", required=True, metavar="DV", help="velocity change, m/s")
+    u.add_argument("--delta-v", metavar="DV", help="velocity impulse, m/s")
+    u.add_argument("--force", metavar="F", help="force pulse on the CoM, N (with --duration)")
+    u.add_argument("--duration", metavar="D", help="duration of the force pulse, s")
     u.add_argument("--direction", choices=("sagittal", "lateral"), default="sagittal")
     u.add_argument("--out", required=True, metavar="push.json", help="output JSON")
     u.add_argument("--plot", metavar="push.png", help="optional figure")

@@ -2,8 +2,8 @@
 
 What is simulated
 -----------------
-The 3D prismatic pendulum with a flywheel, one stance foot at a time, driven by the
-two-stage robust controller of the paper:
+The 3D prismatic pendulum with a flywheel, one stance foot at a time, joined by dual-support
+phases around every switch, driven by the two-stage robust controller of the paper:
 
 * **First stage (DP + boundary layer).** Every step except the final stop gets a sagittal
   DP policy in its heading frame (``q = e_k . p``, controls ``(omega, tau_y')``) and, for
@@ -14,60 +14,84 @@ two-stage robust controller of the paper:
   and passed through :func:`~psp_opt.control.dp.scaled_to_robot` with a robot whose
   flywheel limit is ``torque_share`` of the real one (the rest is left for the moment
   that omega modulation costs, below); the omega range is ``omega_ref +- omega_span``.
-  The policy (with Eq. 14 inside ``|sigma| <= epsilon``) is looked up every control
+  The sagittal stages run from the end of the previous dual-support phase to the start of
+  the next one (the position ``half`` seconds before the guard on the step's nominal
+  orbit): from there the motion to the guard is the unforced pendulum, which conserves
+  sigma. The policy (with Eq. 14 inside ``|sigma| <= epsilon``) is looked up every control
   period (default 2 ms) and held constant over it.
 * **Second stage (foot re-placement).** At a control update with ``|sigma| > epsilon``
   the closed loop predicts, with the exact stage model of the DP, where the policy takes
-  the state at the transition. If it does not end inside B(eps) (the state is outside
-  the recoverability bundle R) the next foot is re-placed by Eq. (16) from the transition
-  state (re-evaluated at the actual transition), kept within the step-length limit and
-  on the top face of its block (clipped, the limit reported in ``binding``), and the
-  lateral foot re-placed by the lateral rule. If one step cannot absorb the push the
-  following steps are re-placed in turn (N-step recovery, checked up front with
+  the state. If it does not end inside B(eps) (the state is outside the recoverability
+  bundle R) the next foot is re-placed by Eq. (16) from the transition state (re-evaluated
+  at the actual transition), kept within the step-length limit and on the top face of its
+  block (clipped, the limit reported in ``binding``). If one step cannot absorb the push
+  the following steps are re-placed in turn (N-step recovery, checked up front with
   :func:`~psp_opt.control.replacement.n_step_replacement`); when no recovery within the
   limits exists :class:`~psp_opt.errors.InfeasiblePlanError` names the limit.
+* **Lateral placement (lateral apex targeting).** At every transition the next lateral
+  foot ``u1`` is chosen, together with a provisional following one ``u2``, so that two
+  steps later, at the sagittal apex of step k+2, the lateral CoM offset from its foot and
+  the lateral velocity are those the same two-step pendulum model gives for the plan's
+  own transition state and feet (its lateral quasi-limit cycle: the planned apex offset,
+  zero lateral velocity). Only ``u1`` is used; the next transition solves again (receding
+  horizon, two-step deadbeat on the lateral orbital energy *and* phase). The one-step rule
+  of the planner (zero lateral velocity at the next apex) only preserves a perturbed
+  cycle: after a lateral push it keeps its larger amplitude and offset. Feet are clamped
+  to the step-width limits (reported); the final stop uses the lateral capture point.
+  The dead band ``lateral_tolerance_m`` keeps a planned foot unless the rule moves it by
+  more, the step is re-placed, or the previous foot was moved (a recovery in progress).
+
+Dual support (ported from the planner)
+--------------------------------------
+A dual-support phase starts when the sagittal coordinate reaches the step's DS-start
+position. The switch itself is the guard crossing of the *virtual* continuation of the
+stance (the unforced pendulum from the DS-start state, in closed form): its state is the
+transition state used by Eq. (16), the lateral rule and ``sigma_at_transitions``. The next
+step's virtual arc starts there (projected onto its planned CoM surface), and the CoM
+follows a quintic (:func:`~psp_opt.planning.multicontact.quintic_coefficients`) from the
+DS-start state (position, velocity and acceleration of the controlled stance) to that arc's
+state ``half`` seconds after its start, matching position, velocity and acceleration; the
+next stance then continues from there. Forces are split with
+:func:`~psp_opt.planning.multicontact.split_contact_forces`; the flywheel takes the
+residual moment (its largest value is reported; above the robot's limit it is a warning).
+Timing: while no disturbance has acted and the next foot is where the plan put it, the
+plan's own phase (start, ``half``, duration) is used, so an unpushed run reproduces the
+plan; otherwise the phase lasts ``tau_guard + half + stretch`` with the stretch picked like
+the planner's retiming (coarse-to-fine over ``[-0.5, 1.5] half``, least flywheel moment).
+There is no separate height blend: the quintic joins the two CoM surfaces.
 
 Model choices (documented)
 --------------------------
-* **Integration is exact per control period.** With constant controls each horizontal
-  axis of the heading frame obeys ``q'' = w^2 (q - s)`` with the shifted pivot
-  ``s = q_f + k tau / (m g)`` of the DP (k = +1 sagittal, -1 lateral), solved in closed
-  form (:func:`~psp_opt.model.pendulum.propagate_1d`); events inside a period (guard
-  crossing, push, mid-stance) are found in closed form
+* **Integration is exact per control period.** With constant controls (and a constant
+  external force) each horizontal axis of the heading frame obeys
+  ``q'' = W^2 (q - s) + F_q / m``, solved in closed form as a pendulum about the shifted
+  pivot ``s - F_q / (m W^2)`` (:func:`~psp_opt.model.pendulum.propagate_1d`); ``s`` is the
+  DP's pivot ``q_f + k tau / (m g)`` (k = +1 sagittal, -1 lateral). Without an external
+  force ``W`` is the commanded omega; with one, ``W^2 = omega^2 kappa`` with
+  ``kappa = 1 + (a F_x + b F_y - F_z) / (m g)`` (surface slopes a, b), which keeps the leg
+  force axial for the unforced pendulum (no flywheel moment from the push itself). Events
+  inside a period (DS start, push, pulse end, mid-stance) are found in closed form
   (:func:`~psp_opt.model.pendulum.time_to_position`) and cut the period.
-* **Height and omega.** The CoM stays on the step's CoM surface ``z = a x + b y + c``
-  (plus the transition blend below): changing the height to change omega would need
-  ``z'' = w^2 (z - z_f) - g``, which diverges from any fixed height, or a jump of the
-  height, which is not a motion. So omega modulation does **not** change the CoM height
-  here: a commanded ``omega != sqrt(g/h)`` is realised at the planned height by the leg
-  force together with the flywheel, which supplies the extra moment
-  ``~ m (q - q_f) (g - h w^2)``. The flywheel moment written to the samples is the
-  exact Newton-Euler one, ``flywheel_torque = (p - p_f) x f`` with ``f = m (p'' + g e_z)``
-  (so ``tau = -flywheel_torque`` is the realised paper moment; it satisfies
-  ``r . tau = 0``, i.e. its ``tau_z`` is :func:`~psp_opt.model.pendulum.point_foot_yaw_torque`
-  of its ``tau_x, tau_y``); the commanded controls are logged separately (``controls``).
-* **Guards.** A step ends when its sagittal coordinate reaches its transition position
-  (the DP's last stage): the planned one, or the one recomputed in closed form from the
-  re-placed feet (the intersection of the two steps' orbits). On the planned orbit this is
-  exactly the automaton's orbit guard.
-* **Dual support is instantaneous.** At a switch the next step keeps its planned CoM
-  surface; where the two surfaces' slopes differ, the CoM's height offset from it and
-  its vertical velocity mismatch are carried over by a quintic height offset whose rate
-  decays to zero over ``blend_s`` (no velocity jump), after which a second quintic
-  brings the offset ``d0 + d0' blend_s / 2`` back to zero over ``2 blend_s``. The
-  horizontal motion keeps the
-  step's omega; the realised flywheel moment covers the offset. The final stop step
-  runs without a DP (its manifold is degenerate) until the CoM is ``stop_distance_m``
-  from the foot.
-* **Disturbances** are velocity impulses, in the stance step's heading frame
-  (sagittal ``e_k`` or lateral ``n_k``), with the vertical component that keeps the CoM
-  velocity tangent to the surface, at a given time or at mid-stance of a given step (the
-  CoM passing over the foot). The samples hold the left and right limits of every jump
-  (1e-9 s apart); :func:`split_at_disturbances` cuts a document there so that each piece
-  is a continuous psp-plan/1 run.
+* **Height and omega.** In single support the CoM stays on the step's CoM surface: a
+  commanded ``omega != sqrt(g/h)`` is realised at the planned height by the leg force
+  together with the flywheel, which supplies the extra moment. The flywheel moment written
+  to the samples is the exact Newton-Euler one, ``flywheel_torque = (p - p_f) x f`` with the
+  contact force ``f = m (p'' + g e_z) - F_ext``; the commanded controls are logged separately
+  (``controls``).
+* **Disturbances** are velocity impulses or force pulses (a constant horizontal force on
+  the CoM for a duration), in the stance step's heading frame (sagittal ``e_k`` or lateral
+  ``n_k``; a pulse keeps its world direction), at a given time or at mid-stance of a given
+  step (the CoM passing over the foot). An impulse keeps the CoM velocity tangent to the
+  surface; during a dual-support phase it restarts the quintic from the new state. A pulse
+  during dual support is resisted by the two contacts (the CoM keeps its quintic). The
+  samples hold the left and right limits of every jump (1e-9 s apart).
+  :func:`split_at_disturbances` cuts a document at its impulses. Force pulses are listed in
+  ``disturbances`` as ``{"t", "force", "duration", ...}`` and the samples then carry
+  ``external_force`` (N, per sample): ``sum(forces) + external_force = m (p'' + g e_z)``.
 
-Samples are taken at the midpoint of every control period and on both sides of every
-event, so the trapezoid checks of ``tests/plan_checks.py`` see smooth motion.
+Samples are taken at the midpoint of every control period (twice per period in dual
+support) and on both sides of every event, so the trapezoid checks of
+``tests/plan_checks.py`` see smooth motion.
 """
 
 from __future__ import annotations
@@ -86,32 +110,48 @@ from psp_opt.control.replacement import foot_replacement, n_step_replacement
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.model.pendulum import CoMSurface, propagate_1d, time_to_position
 from psp_opt.plan import Plan, PlanSamples, PlanStep
-from psp_opt.planning.lateral import lateral_apex_offset, lateral_foot
-from psp_opt.planning.multicontact import quintic_coefficients, quintic_eval
+from psp_opt.planning.arc import SingleSupportArc
+from psp_opt.planning.lateral import clamp_step_width, lateral_apex_offset, lateral_foot
+from psp_opt.planning.multicontact import (
+    quintic_coefficients,
+    quintic_eval,
+    split_contact_forces,
+)
 from psp_opt.planning.transition import time_to_apex
 from psp_opt.validation import finite, positive
 
 DIRECTIONS = ("sagittal", "lateral")
 _EVENT_GAP_S = 1e-9
 """Time between the left- and right-limit samples of an event (s)."""
+DS_STRETCH_CANDIDATES = np.linspace(-0.5, 1.5, 11)
+"""Coarse stretches of a retimed dual-support phase, in units of its half duration."""
+_MIN_DS_S = 0.04
+"""Shortest retimed dual-support phase (s)."""
+_IMPULSE_DS_REST_S = 0.1
+"""After an impulse inside a dual-support phase the phase lasts at least this long (s)."""
 
 
 @dataclass(frozen=True)
 class Disturbance:
-    """A velocity impulse.
+    """A velocity impulse or a force pulse on the CoM.
 
     Attributes:
-        delta_v_mps: size of the velocity change (m/s), signed (forward / left positive).
+        delta_v_mps: size of the velocity change (m/s) of an impulse, signed (forward / left
+            positive); 0 for a force pulse.
         direction: ``"sagittal"`` (along the stance step's heading) or ``"lateral"`` (its
             left normal).
         step: apply at mid-stance of this step (the CoM passing over its foot), or
-        t_s: apply at this time (s). Exactly one of ``step`` and ``t_s``.
+        t_s: apply (start the pulse) at this time (s). Exactly one of ``step`` and ``t_s``.
+        force_n: force of a pulse (N), signed like ``delta_v_mps``; None for an impulse.
+        duration_s: duration of the pulse (s), > 0; only with ``force_n``.
     """
 
-    delta_v_mps: float
+    delta_v_mps: float = 0.0
     direction: str = "sagittal"
     step: int | None = None
     t_s: float | None = None
+    force_n: float | None = None
+    duration_s: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "delta_v_mps", finite("delta_v_mps", self.delta_v_mps))
@@ -129,6 +169,35 @@ class Disturbance:
             )
         if self.t_s is not None and finite("t_s", self.t_s) < 0.0:
             raise InvalidParameterError(f"disturbance time must be >= 0, got {self.t_s}")
+        if self.force_n is not None:
+            object.__setattr__(self, "force_n", finite("force_n", self.force_n))
+            if self.duration_s is None:
+                raise InvalidParameterError("a force pulse needs duration_s")
+            object.__setattr__(self, "duration_s", positive("duration_s", self.duration_s))
+            if self.delta_v_mps != 0.0:
+                raise InvalidParameterError(
+                    "give either delta_v_mps (impulse) or force_n (pulse), not both"
+                )
+        elif self.duration_s is not None:
+            raise InvalidParameterError("duration_s is only for force pulses (give force_n)")
+
+    @property
+    def is_force_pulse(self) -> bool:
+        """True for a force pulse, False for a velocity impulse."""
+        return self.force_n is not None
+
+    @classmethod
+    def force_pulse(
+        cls,
+        force_n: float,
+        duration_s: float,
+        direction: str = "sagittal",
+        *,
+        step: int | None = None,
+        t_s: float | None = None,
+    ) -> Disturbance:
+        """A force pulse of ``force_n`` N for ``duration_s`` s (see the class docstring)."""
+        return cls(0.0, direction, step, t_s, force_n, duration_s)
 
 
 @dataclass(frozen=True)
@@ -142,11 +211,16 @@ class ClosedLoopOptions:
         omega_span: half-width of the DP's omega range around each step's omega (1/s).
         replacement: enable the second stage (foot re-placement).
         lateral_dp: enable the lateral DP policies (else tau_x = 0; the lateral rule alone).
+        lateral_targeting: two-step lateral apex targeting (restores the planned lateral
+            quasi-limit cycle); False: the planner's one-step rule (zero lateral velocity at
+            the next apex).
         lateral_tolerance_m: the lateral rule moves a planned foot only when its foot
-            differs from the planned one by more than this (m), or the step is re-placed.
+            differs from the planned one by more than this (m), the step is re-placed, or
+            the previous foot was moved.
         max_recovery_steps: largest number of consecutive steps whose re-placed foot may be
             clipped by a limit before the push counts as unrecoverable.
-        blend_s: duration of the height blend after a switch between sloped surfaces (s).
+        retime_dual_support: pick the duration of a perturbed dual-support phase by the
+            least flywheel moment (else ``tau_guard + half`` plus the plan's stretch).
         stop_distance_m: the final stop ends this close to its foot (m).
         stop_speed_tolerance_mps: the run fails (``final_stop``) if the CoM arrives there
             faster than its capture orbit ``w |s - s_f|`` by more than this (m/s).
@@ -158,9 +232,10 @@ class ClosedLoopOptions:
     omega_span: float = 0.15
     replacement: bool = True
     lateral_dp: bool = True
+    lateral_targeting: bool = True
     lateral_tolerance_m: float = 0.01
     max_recovery_steps: int = 3
-    blend_s: float = 0.2
+    retime_dual_support: bool = True
     stop_distance_m: float = 0.02
     stop_speed_tolerance_mps: float = 0.1
     base: DPParameters | None = None
@@ -176,7 +251,6 @@ class ClosedLoopOptions:
         for name in ("omega_span", "lateral_tolerance_m"):
             if finite(name, getattr(self, name)) < 0.0:
                 raise InvalidParameterError(f"{name} must be >= 0")
-        positive("blend_s", self.blend_s)
         positive("stop_distance_m", self.stop_distance_m)
         if int(self.max_recovery_steps) != self.max_recovery_steps or self.max_recovery_steps < 1:
             raise InvalidParameterError("max_recovery_steps must be an integer >= 1")
@@ -184,6 +258,24 @@ class ClosedLoopOptions:
 
 DEFAULT_OPTIONS = ClosedLoopOptions()
 """The default :class:`ClosedLoopOptions`."""
+
+
+@dataclass(frozen=True)
+class ClosedLoopSamples(PlanSamples):
+    """:class:`PlanSamples` plus the external force on the CoM.
+
+    Attributes:
+        external_force_W: (N, 3) external force on the CoM (N) at every sample, or None
+            (no force pulse in the run; the field is then left out of the document).
+    """
+
+    external_force_W: np.ndarray | None = None
+
+    def to_dict(self) -> dict:
+        d = super().to_dict()
+        if self.external_force_W is not None:
+            d["external_force"] = self.external_force_W.tolist()
+        return d
 
 
 @dataclass
@@ -198,11 +290,14 @@ class _Step:
     e: np.ndarray
     n: np.ndarray
     s_trans: float | None  # sagittal transition position (None: final step)
+    s_ds: float | None = None  # sagittal position where the next dual support starts
     start_s: float = math.nan
     binding: list[str] = field(default_factory=list)
     replaced: bool = False
+    moved: bool = False
     t_start: float = math.nan
     t_end: float = math.nan
+    t_guard: float = math.nan
     trans_p: np.ndarray | None = None
     trans_v: np.ndarray | None = None
     lateral_offset: float = 0.0
@@ -221,13 +316,15 @@ class PlanClosedLoopResult:
     """A closed-loop run along a plan.
 
     Attributes:
-        plan: the run as a :class:`Plan` (re-placed footholds, closed-loop samples); its
-            ``extra`` holds ``disturbances``, ``controls``, ``recovery``,
-            ``nominal_footholds`` and ``closed_loop`` (options and summary).
+        plan: the run as a :class:`Plan` (re-placed footholds, closed-loop samples, dual
+            and single support modes); its ``extra`` holds ``disturbances``, ``controls``,
+            ``recovery``, ``nominal_footholds`` and ``closed_loop`` (options and summary,
+            with the ``dual_support`` phases).
         nominal: the plan that was executed.
         events: recovery events (dicts: ``t``, ``step``, ``kind``, ...).
-        sigma_at_transitions: (n-1,) sagittal sigma of each step at its transition,
-            w.r.t. the orbit the step was executing (m^4/s^2).
+        sigma_at_transitions: (n-1,) sagittal sigma of each step at its transition (the
+            guard crossing of the virtual unforced continuation), w.r.t. the orbit the
+            step was executing (m^4/s^2).
         epsilon: sagittal bundle half-width (m^4/s^2).
         replaced_steps: indices of steps whose foot the second stage moved.
         max_flywheel_torque_nm: largest |component| of the realised flywheel moment.
@@ -260,6 +357,43 @@ def _heading(th: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
 
 
+def _lateral_chain(l, ld, feet, omegas, durations) -> tuple[float, float]:
+    """Lateral offset from the last foot and lateral velocity after a chain of stances.
+
+    From lateral state (l, ld) (m, m/s), the lateral pendulum about ``feet[j]`` with
+    ``omegas[j]`` for ``durations[j]`` s, in turn.
+    """
+    for u, w, d in zip(feet, omegas, durations, strict=True):
+        x = l - u
+        ch, sh = math.cosh(w * d), math.sinh(w * d)
+        l, ld = u + x * ch + ld / w * sh, w * x * sh + ld * ch
+    return l - feet[-1], ld
+
+
+def _chain_timing(P, V, e, feet, omegas, speeds, offsets) -> list[float]:
+    """Durations (s) of the stances of a chain of steps, the last one up to its apex.
+
+    The first stance runs from the transition state (P, V) (frame ``e``); the others from
+    their transition ``offsets[j-1]`` past the previous foot on the previous nominal orbit
+    (apex speed ``speeds[j-1]``); each non-last stance ends at its guard ``offsets[j]``
+    past its foot. ``feet`` (3,) each; headings taken as ``e`` throughout.
+    """
+    out = []
+    s0, sd0 = float(e @ (P[:2] - feet[0][:2])), float(e @ V[:2])
+    last = len(feet) - 1
+    for j in range(len(feet)):
+        w, v = omegas[j], speeds[j]
+        t_apex = time_to_apex(s0, sd0, w, v * v)
+        if j == last:
+            out.append(t_apex)
+            break
+        x_tr = offsets[j]
+        out.append(t_apex + math.asinh(w * x_tr / v) / w)
+        s0 = x_tr - float(e @ (feet[j + 1][:2] - feet[j][:2]))
+        sd0 = math.sqrt(v * v + (w * x_tr) ** 2)
+    return out
+
+
 class _Runner:
     def __init__(self, plan: Plan, disturbances, options: ClosedLoopOptions):
         self.nom = plan
@@ -276,6 +410,11 @@ class _Runner:
                 raise InvalidParameterError(
                     f"step {st.index} is a turnaround: the closed loop handles forward walks only"
                 )
+            if st.index < n - 1 and st.apex_velocity_mps <= 0.0:
+                raise InvalidParameterError(
+                    f"step {st.index} has apex velocity {st.apex_velocity_mps}: the closed "
+                    f"loop handles forward walks only"
+                )
         self.dist = sorted(disturbances, key=lambda d: d.t_s if d.t_s is not None else -1.0)
         for d in self.dist:
             if d.step is not None and d.step > n - 2:
@@ -284,6 +423,7 @@ class _Runner:
                     f"before its final stop"
                 )
         self.applied = [False] * len(self.dist)
+        self.pulses: list[tuple[float, float, np.ndarray]] = []  # (t0, t1, F_W)
         base = options.base if options.base is not None else table_one_parameters()
         share_robot = replace(
             plan.robot,
@@ -291,6 +431,17 @@ class _Runner:
         )
         self.base = scaled_to_robot(base, share_robot)
         self.eps = self.base.epsilon
+        # the plan's dual-support phases: half (guard - start) and duration
+        self.half = [0.1] * (n - 1)
+        self.ds_plan: list[float | None] = [None] * (n - 1)
+        for mode, ta, tb, ks in plan.modes:
+            if mode == "dual" and len(ks) == 2 and ks[1] == ks[0] + 1 and ks[0] < n - 1:
+                k = ks[0]
+                tt = plan.steps[k].transition_time_s
+                if math.isfinite(tt) and ta < tt < tb:
+                    self.half[k] = tt - ta
+                    self.ds_plan[k] = tb - ta
+        self.normals = [b.normal_W for b in self.terrain.blocks]
         self.steps: list[_Step] = []
         for st in plan.steps:
             e, nn = _heading(st.heading_rad)
@@ -298,15 +449,15 @@ class _Runner:
             self.steps.append(
                 _Step(st, st.foot_W.copy(), st.block_index, st.surface, st.omega, e, nn, s_tr)
             )
-        # samples
-        self.T: list[float] = []
-        self.P: list[np.ndarray] = []
-        self.V: list[np.ndarray] = []
-        self.A: list[np.ndarray] = []
-        self.K: list[int] = []
+        for k in range(n - 1):
+            self.steps[k].s_ds = self.ds_start_position(k)
+        # samples: (t, p, v, a, contacts, external force, forces or None, flywheel or None, lam)
+        self.rows: list[tuple] = []
         self.ctrl_log: list[tuple[float, int, float, float, float]] = []
         self.events: list[dict] = []
         self.dist_log: list[dict] = []
+        self.ds_log: list[dict] = []
+        self.warnings: list[str] = []
         self.sigma_tr: list[float] = []
         self.clipped_run = 0
 
@@ -330,7 +481,7 @@ class _Runner:
             omega_range=(_r(lo), _r(w + self.opt.omega_span)),
             apex_velocity_mps=_r(st.plan.apex_velocity_mps),
             stage_start_m=_r(st.start_s),
-            stage_stop_m=_r(st.s_trans),
+            stage_stop_m=_r(st.s_ds),
             control_resolution=res,
         )
         if params.stage_stop_m - params.stage_start_m < 2 * params.stage_step_m:
@@ -347,9 +498,9 @@ class _Runner:
         w, v = st.omega, st.plan.apex_velocity_mps
         sgn = 1.0 if off > 0 else -1.0
         start = st.l_f + sgn * math.sqrt(off * off + (0.05 / w) ** 2)
-        t2 = math.asinh(w * (st.s_trans - st.s_f) / v) / w
+        t2 = math.asinh(w * (st.s_ds - st.s_f) / v) / w
         stop = st.l_f + off * math.cosh(w * t2)
-        if abs(stop - start) < 0.01:
+        if sgn * (stop - start) < 0.01:
             return None
         c_sag = v * v / (w * w)
         params = replace(
@@ -386,8 +537,24 @@ class _Runner:
         w = st.omega
         return vv * vv / (w * w) * (sd * sd - vv * vv - w * w * (s - st.s_f) ** 2)
 
+    def ds_start_position(self, k: int) -> float:
+        """Sagittal position ``half`` seconds before the guard on step k's nominal orbit."""
+        st = self.steps[k]
+        v, w = st.plan.apex_velocity_mps, st.omega
+        x = st.s_trans - st.s_f
+        sd = math.sqrt(v * v + (w * x) ** 2)
+        h = self.half[k]
+        return st.s_f + x * math.cosh(w * h) - sd / w * math.sinh(w * h)
+
+    def speed_at_guard(self, st: _Step, s: float, sd: float) -> float:
+        """Speed at the transition of the unforced continuation from (s, sd) (energy)."""
+        w = st.omega
+        return math.sqrt(
+            max(sd * sd + w * w * ((st.s_trans - st.s_f) ** 2 - (s - st.s_f) ** 2), 0.0)
+        )
+
     def predict(self, pol: Policy, s: float, sd: float) -> tuple[bool, float]:
-        """(completes, speed at the transition) under the raw policy, exact stage model."""
+        """(completes, speed at the policy's last stage) under the raw policy (exact)."""
         p = pol.parameters
         qs = pol.stages_m
         pts = [s, *qs[qs > s + 1e-9].tolist()]
@@ -400,24 +567,232 @@ class _Runner:
             v = float(v1)
         return True, v
 
+    def ext_force(self, t: float) -> np.ndarray:
+        """Sum of the force pulses active at time t (N)."""
+        f = np.zeros(3)
+        for t0, t1, fw in self.pulses:
+            if t0 <= t < t1:
+                f += fw
+        return f
+
+    def pulse_active(self, t: float) -> bool:
+        return any(t0 <= t < t1 for t0, t1, _ in self.pulses)
+
+    def next_pulse_end(self, t: float) -> float:
+        ends = [t1 for _, t1, _ in self.pulses if t1 > t]
+        return min(ends) if ends else math.inf
+
     # ---- second stage ---------------------------------------------------------------
+    def lateral_targeting(self, k1: int, P, V) -> float | None:
+        """Lateral apex targeting for step k1 from its transition state (P, V).
+
+        Feet k1 and k1+1 are solved for so that at the sagittal apex of step k1+2 (with its
+        foot where the plan put it) the lateral state is the one the same pendulum model
+        gives for the plan's own transition state and feet: the planned lateral path and
+        quasi-limit cycle in three steps. With only one apex step left it targets the apex
+        of step k1+1 (cycle only). Returns foot k1's lateral coordinate (frame of k1), or
+        None when the model does not apply (the final stop comes next).
+        """
+        n = len(self.steps)
+        if not self.opt.lateral_targeting or k1 < 1 or k1 + 1 > n - 2:
+            return None
+        horizon = 3 if k1 + 2 <= n - 2 else 2
+        idx = list(range(k1, k1 + horizon))
+        nom = self.nom.steps
+        P_nom = nom[k1 - 1].transition_com_W
+        V_nom = nom[k1 - 1].transition_com_velocity_W
+        if np.isnan(P_nom).any() or any(np.isnan(nom[j].transition_com_W).any() for j in idx):
+            return None
+        a = self.steps[k1]
+        e, nrm = a.e, a.n
+        h_a = a.surface.apex_height(a.foot)
+        if not h_a > 0.0:
+            return None
+        speeds = [nom[j].apex_velocity_mps for j in idx]
+        offsets = [
+            float(self.steps[j].e @ (nom[j].transition_com_W[:2] - nom[j].foot_W[:2])) for j in idx
+        ]
+        feet_nom = [nom[j].foot_W for j in idx]
+        feet_act = [a.foot] + [self.steps[j].foot for j in idx[1:]]
+        w_nom = [nom[j].omega for j in idx]
+        w_act = [math.sqrt(self.g / h_a)] + [self.steps[j].omega for j in idx[1:]]
+        try:
+            d_nom = _chain_timing(P_nom, V_nom, e, feet_nom, w_nom, speeds, offsets)
+            d_act = _chain_timing(P, V, e, feet_act, w_act, speeds, offsets)
+        except (ValueError, OverflowError, ZeroDivisionError):
+            return None
+        if not all(math.isfinite(x) and x > 0.0 for x in d_nom + d_act):
+            return None
+        u_nom = [float(nrm @ f[:2]) for f in feet_nom]
+        target = np.array(
+            _lateral_chain(float(nrm @ P_nom[:2]), float(nrm @ V_nom[:2]), u_nom, w_nom, d_nom)
+        )
+        l0, ld0 = float(nrm @ P[:2]), float(nrm @ V[:2])
+
+        def f(u1, u2):
+            u = [u1, u2, *u_nom[2:]]
+            return np.array(_lateral_chain(l0, ld0, u, w_act, d_act))
+
+        f0 = f(u_nom[0], u_nom[1])
+        J = np.column_stack([f(u_nom[0] + 1.0, u_nom[1]) - f0, f(u_nom[0], u_nom[1] + 1.0) - f0])
+        if abs(np.linalg.det(J)) < 1e-9:
+            return None
+        du = np.linalg.solve(J, target - f0)
+        return u_nom[0] + float(du[0])
+
     def place_lateral(self, k1: int, P, V, binding: list[str]) -> float:
         """Lateral rule for step k1 at transition state (P, V): lateral coordinate (m)."""
         nxt, prev = self.steps[k1], self.steps[k1 - 1]
-        s0 = float(nxt.e @ (P[:2] - nxt.foot[:2]))
-        T = time_to_apex(s0, float(nxt.e @ V[:2]), nxt.omega, nxt.plan.orbital_energy)
-        l_f = lateral_foot(float(nxt.n @ P[:2]), float(nxt.n @ V[:2]), nxt.omega, T)
-        prev_l = float(nxt.n @ prev.foot[:2])
-        sign = 1.0 if nxt.plan.stance == "left" else -1.0
-        width = sign * (l_f - prev_l)
+        l_f = self.lateral_targeting(k1, P, V)
+        if l_f is None:
+            s0 = float(nxt.e @ (P[:2] - nxt.foot[:2]))
+            T = time_to_apex(s0, float(nxt.e @ V[:2]), nxt.omega, nxt.plan.orbital_energy)
+            l_f = lateral_foot(float(nxt.n @ P[:2]), float(nxt.n @ V[:2]), nxt.omega, T)
         r = self.robot
-        if width < r.step_width_min_m:
-            l_f = prev_l + sign * r.step_width_min_m
-            binding.append("step_width_min")
-        elif width > r.step_width_max_m:
-            l_f = prev_l + sign * r.step_width_max_m
-            binding.append("step_width_max")
+        l_f, lim = clamp_step_width(
+            l_f,
+            float(nxt.n @ prev.foot[:2]),
+            nxt.plan.stance,
+            r.step_width_min_m,
+            r.step_width_max_m,
+        )
+        binding.extend(lim)
         return l_f
+
+    def plan_replacement(self, k, t, s, sd, ok, v_t, sig_t):
+        """Second stage at detection time: decide and pre-place foot k+1 (final at switch)."""
+        st, nxt = self.steps[k], self.steps[k + 1]
+        if not ok:
+            raise InfeasiblePlanError(
+                f"after the push the CoM turns back before the transition of step {k} "
+                f"(no forward recovery by stepping)",
+                constraint="orbit",
+                step=k,
+            )
+        width = abs(nxt.l_f - float(nxt.n @ st.foot[:2]))
+        lim = self.robot.step_length_max_m
+        lim_s = math.sqrt(max(lim * lim - width * width, 1e-6))
+        remaining = len(self.steps) - 1 - k
+        if nxt.plan.apex_velocity_mps > 0.0:
+            feet = n_step_replacement(
+                st.s_trans,
+                v_t,
+                nxt.plan.apex_velocity_mps,
+                nxt.omega,
+                float(nxt.e @ st.foot[:2]),
+                lim_s,
+                min(self.opt.max_recovery_steps, remaining),
+            )
+        else:
+            feet = [foot_replacement(st.s_trans, v_t, 0.0, nxt.omega)]
+            if feet[0] - float(nxt.e @ st.foot[:2]) > lim_s:
+                raise InfeasiblePlanError(
+                    f"the final stop needs a step of {feet[0] - float(nxt.e @ st.foot[:2]):.3f} m "
+                    f"> step_length_max {lim} m",
+                    constraint="step_length_max",
+                    step=k + 1,
+                )
+        nxt.replaced = True
+        self.events.append(
+            {
+                "t": t,
+                "step": k,
+                "kind": "outside_R",
+                "sigma": self.sigma_sag(st, s, sd),
+                "predicted_transition_sigma": sig_t,
+                "predicted_transition_speed": v_t,
+                "n_step_feet_sagittal": feet,
+            }
+        )
+
+    def switch(self, k: int, P, V, t) -> bool:
+        """Finalise step k+1 at the (virtual) transition state; True if its foot moved."""
+        cur, nxt = self.steps[k], self.steps[k + 1]
+        binding: list[str] = []
+        old_foot = nxt.foot.copy()
+        s_new = float(nxt.e @ nxt.foot[:2])
+        if nxt.replaced:
+            s_t, sd_t = float(nxt.e @ P[:2]), float(nxt.e @ V[:2])
+            s_new = self.sagittal_replacement(k, s_t, sd_t, binding)
+        l_rule = self.place_lateral_at(k + 1, s_new, P, V, binding)
+        l_new = nxt.l_f
+        dl = abs(l_rule - nxt.l_f)
+        if nxt.replaced or dl > self.opt.lateral_tolerance_m or (cur.moved and dl > 1e-4):
+            l_new = l_rule
+        else:
+            binding = [b for b in binding if not b.startswith("step_width")]
+        if nxt.replaced or l_new != nxt.l_f:
+            self.set_foot(k + 1, s_new, l_new, binding)
+        moved = float(np.max(np.abs(nxt.foot - old_foot)))
+        # the planned surface is kept
+        h = nxt.surface.apex_height(nxt.foot)
+        r = self.robot
+        if not r.leg_length_min_m < h < r.leg_length_max_m:
+            raise InfeasiblePlanError(
+                f"the re-placed foot puts the apex {h:.3f} m below the CoM surface",
+                constraint="apex_height",
+                step=k + 1,
+            )
+        w_new = math.sqrt(self.g / h)
+        if abs(w_new - nxt.omega) > 1e-9 or moved > 1e-9:
+            nxt.omega = w_new if abs(w_new - nxt.plan.omega) > 1e-9 else nxt.plan.omega
+            if nxt.s_trans is not None:
+                nxt.s_trans = self.transition_position(k + 1)
+                nxt.s_ds = self.ds_start_position(k + 1)
+        dist = float(np.linalg.norm(nxt.foot[:2] - cur.foot[:2]))
+        if dist > r.step_length_max_m + 1e-6:
+            raise InfeasiblePlanError(
+                f"step length {dist:.3f} m exceeds the {r.step_length_max_m} m limit",
+                constraint="step_length_max",
+                step=k + 1,
+            )
+        nxt.binding = binding
+        if moved > 1e-9:
+            nxt.moved = True
+            clipped = any(
+                b in ("step_length_max", "foothold_on_block", "step_width_max") for b in binding
+            )
+            self.clipped_run = self.clipped_run + 1 if clipped else 0
+            self.events.append(
+                {
+                    "t": t,
+                    "step": k + 1,
+                    "kind": "replaced" if nxt.replaced else "lateral_rule",
+                    "foot_before": old_foot.tolist(),
+                    "foot_after": nxt.foot.tolist(),
+                    "binding": list(binding),
+                }
+            )
+            if self.clipped_run > self.opt.max_recovery_steps:
+                raise InfeasiblePlanError(
+                    f"{self.clipped_run} consecutive re-placed steps were clipped by "
+                    f"{', '.join(binding)}: no recovery within the limits",
+                    constraint=binding[0],
+                    step=k + 1,
+                )
+        else:
+            self.clipped_run = 0
+        T = time_to_apex(
+            float(nxt.e @ P[:2]) - nxt.s_f,
+            float(nxt.e @ V[:2]),
+            nxt.omega,
+            nxt.plan.orbital_energy,
+        )
+        off, _ = lateral_apex_offset(
+            float(nxt.n @ P[:2]), float(nxt.n @ V[:2]), nxt.l_f, nxt.omega, T
+        )
+        nxt.lateral_offset = off
+        return moved > 1e-9
+
+    def place_lateral_at(self, k1, s_new, P, V, binding):
+        nxt = self.steps[k1]
+        saved = nxt.foot.copy()
+        xy = s_new * nxt.e + nxt.l_f * nxt.n
+        nxt.foot = np.array([xy[0], xy[1], saved[2]])
+        try:
+            return self.place_lateral(k1, P, V, binding)
+        finally:
+            nxt.foot = saved
 
     def set_foot(self, k1: int, s_new: float, l_new: float, binding: list[str]) -> None:
         """Move foot k1 to heading-frame coords (s_new, l_new), clipped to its block."""
@@ -495,12 +870,10 @@ class _Runner:
         return between[0]
 
     # ---- samples --------------------------------------------------------------------
-    def record(self, t, p, v, a, k):
-        self.T.append(float(t))
-        self.P.append(p.copy())
-        self.V.append(v.copy())
-        self.A.append(a.copy())
-        self.K.append(k)
+    def record(self, t, p, v, a, contacts, f_ext, forces=None, fly=None, lam=1.0):
+        self.rows.append(
+            (float(t), p.copy(), v.copy(), a.copy(), contacts, f_ext.copy(), forces, fly, lam)
+        )
 
     def check_leg(self, st: _Step, p, k, t):
         leg = float(np.linalg.norm(p - st.foot))
@@ -513,366 +886,433 @@ class _Runner:
                 step=k,
             )
 
+    def trigger(self, i: int, t: float, k: int, p, v):
+        """Apply disturbance i at time t during step k; returns the new velocity."""
+        dd = self.dist[i]
+        self.applied[i] = True
+        st = self.steps[k]
+        axis = st.e if dd.direction == "sagittal" else st.n
+        if dd.is_force_pulse:
+            fw = np.zeros(3)
+            fw[:2] = dd.force_n * axis
+            self.pulses.append((t, t + dd.duration_s, fw))
+            self.dist_log.append(
+                {
+                    "t": float(t),
+                    "force": fw.tolist(),
+                    "duration": dd.duration_s,
+                    "step": k,
+                    "direction": dd.direction,
+                    "force_n": dd.force_n,
+                }
+            )
+            return v
+        a_z = st.surface
+        dv = np.zeros(3)
+        dv[:2] = dd.delta_v_mps * axis
+        dv[2] = a_z.a * dv[0] + a_z.b * dv[1]
+        self.dist_log.append(
+            {
+                "t": float(t),
+                "delta_velocity": dv.tolist(),
+                "step": k,
+                "direction": dd.direction,
+                "delta_v": dd.delta_v_mps,
+            }
+        )
+        return v + dv
+
     # ---- the run --------------------------------------------------------------------
     def run(self) -> PlanClosedLoopResult:
         nom = self.nom
         p = nom.samples.com_W[0].copy()
         v = nom.samples.com_velocity_W[0].copy()
         t = 0.0
-        n = len(self.steps)
         self.steps[0].start_s = float(self.steps[0].e @ p[:2])
         self.steps[0].lateral_offset = nom.steps[0].lateral_apex_offset_m
         self.steps[0].t_start = 0.0
-        blend = None  # (t0, coeffs) of the height offset
-        pending = True  # record the next state as the right limit of an event
         k = 0
-        t_limit = nom.duration_s + 5.0
         while True:
-            st = self.steps[k]
-            sag = self.sagittal_policy(k)
-            lat = self.lateral_policy(k)
-            ctrl_s = BoundaryLayerController(sag) if sag is not None else None
-            ctrl_l = BoundaryLayerController(lat[0]) if lat is not None else None
-            checked_replacement = k + 1 >= n or self.steps[k + 1].replaced
-            final = st.s_trans is None
-            a_z = st.surface
-            while True:
-                s, sd, l, ld = self.frame_state(st, p, v)
-                w = st.omega
-                # controls
-                if ctrl_s is not None:
-                    ws, ts = ctrl_s(s, sd)
-                else:
-                    ws, ts = w, 0.0
-                tl = 0.0
-                if ctrl_l is not None:
-                    _, l0, l1 = lat
-                    d = 1.0 if l1 > l0 else -1.0
-                    if d * (l - l0) >= 0.0 and d * (l1 - l) > 0.0 and d * ld > 0:
-                        _, tl = ctrl_l(l, ld)
-                mg = self.m * self.g
-                piv_s = st.s_f + ts / mg
-                piv_l = st.l_f - tl / mg
-                self.ctrl_log.append((t, k, float(ws), float(ts), float(tl)))
-                # second stage: is the state outside R?
-                if (
-                    self.opt.replacement
-                    and not checked_replacement
-                    and sag is not None
-                    and abs(self.sigma_sag(st, s, sd)) > self.eps
-                ):
-                    ok, v_t = self.predict(sag, s, sd)
-                    sig_t = self.sigma_sag(st, st.s_trans, v_t) if ok else math.nan
-                    if not ok or abs(sig_t) > self.eps:
-                        self.plan_replacement(k, t, s, sd, ok, v_t, sig_t)
+            out = self.single_support(k, t, p, v)
+            if out is None:
+                return self.finish()
+            t, p, v, a = out
+            t, p, v = self.dual_support(k, t, p, v, a)
+            k += 1
+
+    def single_support(self, k: int, t: float, p, v):
+        """Run step k's stance from (t, p, v); returns the DS-start (t, p, v, a), or None
+        when the final stop is reached."""
+        n = len(self.steps)
+        st = self.steps[k]
+        sag = self.sagittal_policy(k)
+        lat = self.lateral_policy(k)
+        ctrl_s = BoundaryLayerController(sag) if sag is not None else None
+        ctrl_l = BoundaryLayerController(lat[0]) if lat is not None else None
+        checked_replacement = k + 1 >= n or self.steps[k + 1].replaced
+        final = st.s_trans is None
+        a_z = st.surface
+        mg = self.m * self.g
+        t_limit = self.nom.duration_s + 5.0
+        pending = True
+        while True:
+            s, sd, l, ld = self.frame_state(st, p, v)
+            w = st.omega
+            if ctrl_s is not None:
+                ws, ts = ctrl_s(s, sd)
+            else:
+                ws, ts = w, 0.0
+            tl = 0.0
+            if ctrl_l is not None:
+                _, l0, l1 = lat
+                d = 1.0 if l1 > l0 else -1.0
+                if d * (l - l0) >= 0.0 and d * (l1 - l) > 0.0 and d * ld > 0:
+                    _, tl = ctrl_l(l, ld)
+            self.ctrl_log.append((t, k, float(ws), float(ts), float(tl)))
+            # external force over this period (pulse ends cut the period)
+            fw = self.ext_force(t)
+            kappa = 1.0 + (a_z.a * fw[0] + a_z.b * fw[1] - fw[2]) / mg
+            if kappa < 0.05:
+                raise InfeasiblePlanError(
+                    f"the external force {fw.tolist()} N lifts the CoM off the leg",
+                    constraint="external_force",
+                    step=k,
+                )
+            sk = math.sqrt(kappa)
+            Ws, Wl = ws * sk, w * sk
+            piv_s = st.s_f + ts / mg - float(st.e @ fw[:2]) / (self.m * Ws * Ws)
+            piv_l = st.l_f - tl / mg - float(st.n @ fw[:2]) / (self.m * Wl * Wl)
+            # second stage: is the state outside R?
+            if (
+                self.opt.replacement
+                and not checked_replacement
+                and sag is not None
+                and abs(self.sigma_sag(st, s, sd)) > self.eps
+            ):
+                ok, v_ds = self.predict(sag, s, sd)
+                s_end = sag.stages_m[-1]
+                sig_t = self.sigma_sag(st, s_end, v_ds) if ok else math.nan
+                v_t = self.speed_at_guard(st, s_end, v_ds) if ok else math.nan
+                if not ok or abs(sig_t) > self.eps:
+                    self.plan_replacement(k, t, s, sd, ok, v_t, sig_t)
                     checked_replacement = True
-                # events within this period
-                dt = self.opt.control_period_s
-                ev = None
-                if not final:
-                    tt = time_to_position(s, sd, st.s_trans, piv_s, ws)
-                    if tt <= dt:
-                        dt, ev = tt, "switch"
+                elif not self.pulse_active(t):
+                    checked_replacement = True
+            # events within this period
+            dt = self.opt.control_period_s
+            ev = None
+            if not final:
+                tt = 0.0 if s >= st.s_ds else time_to_position(s, sd, st.s_ds, piv_s, Ws)
+                if tt <= dt:
+                    dt, ev = tt, "ds"
+            else:
+                target = st.s_f - self.opt.stop_distance_m
+                tt = time_to_position(s, sd, target, piv_s, Ws) if s < target else 0.0
+                if tt <= dt:
+                    dt, ev = tt, "end"
+                if sd <= 0.0:
+                    dt, ev = 0.0, "end"
+            tp = self.next_pulse_end(t) - t
+            if tp <= dt:
+                dt, ev = tp, "pulse_end"
+            for i, dd in enumerate(self.dist):
+                if self.applied[i]:
+                    continue
+                if dd.t_s is not None:
+                    tt = dd.t_s - t
+                elif dd.step == k:
+                    tt = time_to_position(s, sd, st.s_f, piv_s, Ws) if s < st.s_f else 0.0
                 else:
-                    target = st.s_f - self.opt.stop_distance_m
-                    tt = time_to_position(s, sd, target, piv_s, ws) if s < target else 0.0
-                    if tt <= dt:
-                        dt, ev = tt, "end"
-                    if sd <= 0.0:
-                        dt, ev = 0.0, "end"
-                for i, dd in enumerate(self.dist):
-                    if self.applied[i]:
-                        continue
-                    if dd.t_s is not None:
-                        tt = dd.t_s - t
-                    elif dd.step == k:
-                        tt = time_to_position(s, sd, st.s_f, piv_s, ws) if s < st.s_f else 0.0
-                    else:
-                        continue
-                    if tt <= dt:
-                        dt, ev = max(tt, 0.0), ("push", i)
-                if t + dt > t_limit:
+                    continue
+                if tt <= dt:
+                    dt, ev = max(tt, 0.0), ("push", i)
+            if t + dt > t_limit:
+                raise InfeasiblePlanError(
+                    f"the closed loop did not finish within {t_limit:.1f} s",
+                    constraint="duration",
+                    step=k,
+                )
+
+            def state_at(tau, s=s, sd=sd, l=l, ld=ld, Ws=Ws, Wl=Wl, piv_s=piv_s, piv_l=piv_l):
+                xs = propagate_1d(s, sd, piv_s, Ws, tau)
+                xl = propagate_1d(l, ld, piv_l, Wl, tau)
+                pp = np.empty(3)
+                vv = np.empty(3)
+                aa = np.empty(3)
+                pp[:2] = float(xs.position) * st.e + float(xl.position) * st.n
+                vv[:2] = float(xs.velocity) * st.e + float(xl.velocity) * st.n
+                acc_s = float(xs.acceleration)
+                acc_l = float(xl.acceleration)
+                aa[:2] = acc_s * st.e + acc_l * st.n
+                pp[2] = a_z.a * pp[0] + a_z.b * pp[1] + a_z.c
+                vv[2] = a_z.a * vv[0] + a_z.b * vv[1]
+                aa[2] = a_z.a * aa[0] + a_z.b * aa[1]
+                return pp, vv, aa
+
+            p0, v0, a0 = state_at(0.0)
+            if pending:
+                self.record(t, p0, v0, a0, (k,), fw)
+                pending = False
+            if dt > 0.0:
+                pm, vm, am = state_at(0.5 * dt)
+                self.record(t + 0.5 * dt, pm, vm, am, (k,), fw)
+                self.check_leg(st, pm, k, t)
+            p, v, a = state_at(dt)
+            t += dt
+            if ev is None:
+                continue
+            self.record(t, p, v, a, (k,), fw)  # left limit of the event
+            if ev == "end":
+                st.t_end = t
+                s_end, sd_end = self.frame_state(st, p, v)[:2]
+                excess = sd_end - st.omega * abs(s_end - st.s_f)
+                if excess > self.opt.stop_speed_tolerance_mps:
                     raise InfeasiblePlanError(
-                        f"the closed loop did not finish within {t_limit:.1f} s",
-                        constraint="duration",
+                        f"the final stop is not captured: the CoM reaches the last foot "
+                        f"{excess:.3f} m/s faster than its capture orbit",
+                        constraint="final_stop",
                         step=k,
                     )
+                return None
+            if ev == "ds":
+                return t, p, v, a
+            if isinstance(ev, tuple):
+                v = self.trigger(ev[1], t, k, p, v)
+                if not self.dist[ev[1]].is_force_pulse:
+                    if k + 1 < n and not self.steps[k + 1].replaced:
+                        checked_replacement = False
+                    for c in (ctrl_s, ctrl_l):
+                        if c is not None:
+                            c.reset()
+                elif k + 1 < n and not self.steps[k + 1].replaced:
+                    checked_replacement = False
+            t += _EVENT_GAP_S
+            pending = True
 
-                def state_at(
-                    tau,
-                    s=s,
-                    sd=sd,
-                    l=l,
-                    ld=ld,
-                    ws=ws,
-                    piv_s=piv_s,
-                    piv_l=piv_l,
-                    st=st,
-                    a_z=a_z,
-                    blend=blend,
-                    t=t,
-                    w=w,
-                ):
-                    xs = propagate_1d(s, sd, piv_s, ws, tau)
-                    xl = propagate_1d(l, ld, piv_l, w, tau)
-                    pp = np.empty(3)
-                    vv = np.empty(3)
-                    aa = np.empty(3)
-                    pp[:2] = float(xs.position) * st.e + float(xl.position) * st.n
-                    vv[:2] = float(xs.velocity) * st.e + float(xl.velocity) * st.n
-                    aa[:2] = float(xs.acceleration) * st.e + float(xl.acceleration) * st.n
-                    dz = np.zeros(3)
-                    if blend is not None:
-                        tb = t + tau - blend[0]
-                        tb1 = self.opt.blend_s
-                        if tb < tb1:
-                            zq = quintic_eval(blend[1], [tb])
-                        else:
-                            zq = quintic_eval(blend[2], [min(tb - tb1, 2.0 * tb1)])
-                        dz = np.array([zq[0][0, 0], zq[1][0, 0], zq[2][0, 0]])
-                    pp[2] = a_z.a * pp[0] + a_z.b * pp[1] + a_z.c + dz[0]
-                    vv[2] = a_z.a * vv[0] + a_z.b * vv[1] + dz[1]
-                    aa[2] = a_z.a * aa[0] + a_z.b * aa[1] + dz[2]
-                    return pp, vv, aa
+    def retime(self, k, ends, d0: float, half: float) -> float:
+        """Duration (s) of dual-support phase k with the least flywheel moment."""
+        cur, nxt = self.steps[k], self.steps[k + 1]
+        nrm = (self.normals[cur.block], self.normals[nxt.block])
 
-                p0, v0, a0 = state_at(0.0)
-                if pending:
-                    self.record(t, p0, v0, a0, k)
-                    pending = False
-                if dt > 0.0:
-                    pm, vm, am = state_at(0.5 * dt)
-                    self.record(t + 0.5 * dt, pm, vm, am, k)
-                    self.check_leg(st, pm, k, t)
-                p, v, a = state_at(dt)
-                t += dt
-                if ev is None:
-                    continue
-                self.record(t, p, v, a, k)  # left limit of the event
-                if ev == "end":
-                    st.t_end = t
-                    s_end, sd_end = self.frame_state(st, p, v)[:2]
-                    excess = sd_end - st.omega * abs(s_end - st.s_f)
-                    if excess > self.opt.stop_speed_tolerance_mps:
-                        raise InfeasiblePlanError(
-                            f"the final stop is not captured: the CoM reaches the last foot "
-                            f"{excess:.3f} m/s faster than its capture orbit",
-                            constraint="final_stop",
-                            step=k,
-                        )
-                    return self.finish(t)
-                if isinstance(ev, tuple):
-                    i = ev[1]
-                    dd = self.dist[i]
-                    self.applied[i] = True
-                    axis = st.e if dd.direction == "sagittal" else st.n
-                    dv = np.zeros(3)
-                    dv[:2] = dd.delta_v_mps * axis
-                    dv[2] = a_z.a * dv[0] + a_z.b * dv[1]
-                    v = v + dv
-                    self.dist_log.append(
-                        {
-                            "t": t,
-                            "step": k,
-                            "direction": dd.direction,
-                            "delta_v": dd.delta_v_mps,
-                            "delta_velocity": dv.tolist(),
-                        }
-                    )
-                    t += _EVENT_GAP_S
-                    pending = True
-                    checked_replacement = k + 1 >= n or self.steps[k + 1].replaced
-                    if ctrl_s is not None:
-                        ctrl_s.reset()
-                    if ctrl_l is not None:
-                        ctrl_l.reset()
-                    continue
-                # switch k -> k+1
-                st.t_end = t
-                st.trans_p, st.trans_v = p.copy(), v.copy()
-                self.sigma_tr.append(self.sigma_sag(st, *self.frame_state(st, p, v)[:2]))
-                blend = self.switch(k, p, v, t)
-                k += 1
-                t += _EVENT_GAP_S
-                pending = True
-                break
+        def cost(dur):
+            c = quintic_coefficients(*ends, dur)
+            tau = np.linspace(0.0, dur, 12)
+            pp, _, aa = quintic_eval(c, tau)
+            _, tq, _ = split_contact_forces(
+                pp, aa, cur.foot, nxt.foot, nrm[0], nrm[1], self.m, self.g
+            )
+            return float(np.max(np.abs(tq)))
 
-    def plan_replacement(self, k, t, s, sd, ok, v_t, sig_t):
-        """Second stage at detection time: decide and pre-place foot k+1 (final at switch)."""
-        st, nxt = self.steps[k], self.steps[k + 1]
-        if not ok:
+        def best(cands):
+            cands = [c for c in cands if d0 + c * half >= _MIN_DS_S]
+            vals = [cost(d0 + c * half) for c in cands]
+            return cands[int(np.argmin(vals))]
+
+        c0 = best(DS_STRETCH_CANDIDATES)
+        step = float(DS_STRETCH_CANDIDATES[1] - DS_STRETCH_CANDIDATES[0])
+        c1 = best(c0 + np.linspace(-step, step, 11))
+        return d0 + c1 * half
+
+    def dual_support(self, k: int, t_a: float, pa, va, aa):
+        """Dual-support phase k -> k+1 from the DS-start state; returns (t, p, v) after it."""
+        cur, nxt = self.steps[k], self.steps[k + 1]
+        s, sd, l, ld = self.frame_state(cur, pa, va)
+        w = cur.omega
+        tau_g = time_to_position(s, sd, cur.s_trans, cur.s_f, w)
+        if not math.isfinite(tau_g):
             raise InfeasiblePlanError(
-                f"after the push the CoM turns back before the transition of step {k} "
-                f"(no forward recovery by stepping)",
+                f"the CoM turns back before the transition of step {k}",
                 constraint="orbit",
                 step=k,
             )
-        width = abs(nxt.l_f - float(nxt.n @ st.foot[:2]))
-        lim = self.robot.step_length_max_m
-        lim_s = math.sqrt(max(lim * lim - width * width, 1e-6))
-        remaining = len(self.steps) - 1 - k
-        if nxt.plan.apex_velocity_mps > 0.0:
-            feet = n_step_replacement(
-                st.s_trans,
-                v_t,
-                nxt.plan.apex_velocity_mps,
-                nxt.omega,
-                float(nxt.e @ st.foot[:2]),
-                lim_s,
-                min(self.opt.max_recovery_steps, remaining),
-            )
+        xs = propagate_1d(s, sd, cur.s_f, w, tau_g)
+        xl = propagate_1d(l, ld, cur.l_f, w, tau_g)
+        P = np.empty(3)
+        V = np.empty(3)
+        P[:2] = float(xs.position) * cur.e + float(xl.position) * cur.n
+        V[:2] = float(xs.velocity) * cur.e + float(xl.velocity) * cur.n
+        sa = cur.surface
+        P[2] = sa.a * P[0] + sa.b * P[1] + sa.c
+        V[2] = sa.a * V[0] + sa.b * V[1]
+        t_g = t_a + tau_g
+        cur.t_guard = t_g
+        cur.trans_p, cur.trans_v = P.copy(), V.copy()
+        self.sigma_tr.append(self.sigma_sag(cur, float(xs.position), float(xs.velocity)))
+        moved = self.switch(k, P, V, t_g)
+        sb = nxt.surface
+        p1 = np.array([P[0], P[1], sb.a * P[0] + sb.b * P[1] + sb.c])
+        v1 = np.array([V[0], V[1], sb.a * V[0] + sb.b * V[1]])
+        arc = SingleSupportArc(0.0, p1, v1, nxt.foot.copy(), sb, nxt.omega)
+        half = self.half[k]
+        pb, vb, ab = arc.state_at(half)
+        # the quintic is the commanded motion: the acceleration an active pulse adds is not
+        f_a = self.ext_force(t_a + _EVENT_GAP_S)
+        aa = aa - np.array([f_a[0], f_a[1], sb.a * f_a[0] + sb.b * f_a[1]]) / self.m
+        plan_d = self.ds_plan[k]
+        nominal = plan_d is not None and not any(self.applied) and not moved
+        if nominal:
+            dur = plan_d
+        elif self.opt.retime_dual_support:
+            dur = self.retime(k, (pa, va, aa, pb, vb, ab), tau_g + half, half)
         else:
-            feet = [foot_replacement(st.s_trans, v_t, 0.0, nxt.omega)]
-            if feet[0] - float(nxt.e @ st.foot[:2]) > lim_s:
-                raise InfeasiblePlanError(
-                    f"the final stop needs a step of {feet[0] - float(nxt.e @ st.foot[:2]):.3f} m "
-                    f"> step_length_max {lim} m",
-                    constraint="step_length_max",
-                    step=k + 1,
-                )
-        nxt.replaced = True
-        self.events.append(
+            stretch = 0.0 if plan_d is None else plan_d - 2.0 * half
+            dur = max(tau_g + half + stretch, _MIN_DS_S)
+        t_b = t_a + dur
+        coeffs = quintic_coefficients(pa, va, aa, pb, vb, ab, dur)
+        t0c = t_a
+        feet = (cur.foot.copy(), nxt.foot.copy())
+        nrm = (self.normals[cur.block], self.normals[nxt.block])
+        t = t_a
+        h_samp = 0.5 * self.opt.control_period_s
+        max_fly = 0.0
+        impulses = 0
+        dp, dv = np.zeros(3), np.zeros(3)  # deviation from the quintic by a force pulse
+        while True:
+            t_ev, ev = t_b, "end"
+            tp = self.next_pulse_end(t)
+            if tp < t_ev:
+                t_ev, ev = tp, "pulse_end"
+            for i, dd in enumerate(self.dist):
+                if not self.applied[i] and dd.t_s is not None and dd.t_s < t_ev:
+                    t_ev, ev = max(dd.t_s, t), ("push", i)
+            m_int = max(1, int(math.ceil((t_ev - t) / h_samp - 1e-9)))
+            times = np.linspace(t, t_ev, m_int + 1)
+            times[0] = t + _EVENT_GAP_S if t_ev - t > 2 * _EVENT_GAP_S else t
+            fw = self.ext_force(times[0])
+            # the push moves the CoM off the commanded quintic (tangent to the next surface)
+            ad = np.array([fw[0], fw[1], sb.a * fw[0] + sb.b * fw[1]]) / self.m
+            tau = (times - t)[:, None]
+            qp, qv, qa = quintic_eval(coeffs, times - t0c)
+            pp = qp + dp + dv * tau + 0.5 * ad * tau * tau
+            vv = qv + dv + ad * tau
+            acc = qa + ad
+            f2, tq, lam = split_contact_forces(
+                pp, acc - fw / self.m, feet[0], feet[1], nrm[0], nrm[1], self.m, self.g
+            )
+            max_fly = max(max_fly, float(np.max(np.abs(tq))))
+            for j in range(times.size):
+                self.record(times[j], pp[j], vv[j], acc[j], (k, k + 1), fw, f2[j], tq[j], lam[j])
+            te = t_ev - t
+            dp, dv = dp + dv * te + 0.5 * ad * te * te, dv + ad * te
+            if ev == "end":
+                break
+            t = t_ev
+            if isinstance(ev, tuple):
+                v_new = self.trigger(ev[1], t, k, pp[-1], vv[-1])
+                if not self.dist[ev[1]].is_force_pulse:
+                    impulses += 1
+                    # the next stance's arc restarts from the new state (on its surface)
+                    rem = max(t_b - t, _IMPULSE_DS_REST_S)
+                    q0, q1 = pp[-1], v_new
+                    arc = SingleSupportArc(
+                        0.0,
+                        np.array([q0[0], q0[1], sb.a * q0[0] + sb.b * q0[1] + sb.c]),
+                        np.array([q1[0], q1[1], sb.a * q1[0] + sb.b * q1[1]]),
+                        nxt.foot.copy(),
+                        sb,
+                        nxt.omega,
+                    )
+                    pb, vb, ab = arc.state_at(rem)
+                    t_b = t + rem
+                    dp, dv = np.zeros(3), np.zeros(3)
+                    # the impulse jumps the acceleration too: start with the arc's own
+                    a_arc0 = arc.state_at(0.0)[2]
+                    coeffs = quintic_coefficients(q0, q1, a_arc0, pb, vb, ab, rem)
+                    t0c = t
+        cur.t_end = t_b
+        nxt.t_start = t_a
+        nxt.start_s = float(nxt.e @ pb[:2])
+        self.ds_log.append(
             {
-                "t": t,
-                "step": k,
-                "kind": "outside_R",
-                "sigma": self.sigma_sag(st, s, sd),
-                "predicted_transition_sigma": sig_t,
-                "predicted_transition_speed": v_t,
-                "n_step_feet_sagittal": feet,
+                "steps": [k, k + 1],
+                "t_start": float(t_a),
+                "t_guard": float(t_g),
+                "t_end": float(t_b),
+                "plan_timing": bool(nominal),
+                "impulses": impulses,
+                "max_flywheel_torque": max_fly,
             }
         )
+        if max_fly > self.robot.flywheel_torque_max_nm:
+            self.warnings.append(
+                f"dual support {k}-{k + 1}: the residual flywheel moment reaches "
+                f"{max_fly:.1f} N m > {self.robot.flywheel_torque_max_nm} N m"
+            )
+        if nxt.s_ds is not None and nxt.start_s >= nxt.s_ds:
+            self.warnings.append(
+                f"step {k + 1}: no single support left after the dual-support phase "
+                f"(min_swing_time)"
+            )
+        return t_b + _EVENT_GAP_S, pb + dp, vb + dv
 
-    def switch(self, k: int, P, V, t):
-        """Finalise step k+1 at the actual transition state; returns the height blend."""
-        cur, nxt = self.steps[k], self.steps[k + 1]
-        binding: list[str] = []
-        old_foot = nxt.foot.copy()
-        s_new = float(nxt.e @ nxt.foot[:2])
-        if nxt.replaced:
-            s_t, sd_t = float(nxt.e @ P[:2]), float(nxt.e @ V[:2])
-            s_new = self.sagittal_replacement(k, s_t, sd_t, binding)
-        l_rule = self.place_lateral_at(k + 1, s_new, P, V, binding)
-        l_new = nxt.l_f
-        if nxt.replaced or abs(l_rule - nxt.l_f) > self.opt.lateral_tolerance_m:
-            l_new = l_rule
-        else:
-            binding = [b for b in binding if not b.startswith("step_width")]
-        if nxt.replaced or l_new != nxt.l_f:
-            self.set_foot(k + 1, s_new, l_new, binding)
-        moved = float(np.max(np.abs(nxt.foot - old_foot)))
-        # the planned surface is kept; the CoM's height offset from it is blended below
-        h = nxt.surface.apex_height(nxt.foot)
-        r = self.robot
-        if not r.leg_length_min_m < h < r.leg_length_max_m:
-            raise InfeasiblePlanError(
-                f"the re-placed foot puts the apex {h:.3f} m below the CoM surface",
-                constraint="apex_height",
-                step=k + 1,
-            )
-        w_new = math.sqrt(self.g / h)
-        if abs(w_new - nxt.omega) > 1e-9 or moved > 1e-9:
-            nxt.omega = w_new if abs(w_new - nxt.plan.omega) > 1e-9 else nxt.plan.omega
-            if nxt.s_trans is not None:
-                nxt.s_trans = self.transition_position(k + 1)
-        dist = float(np.linalg.norm(nxt.foot[:2] - cur.foot[:2]))
-        if dist > r.step_length_max_m + 1e-6:
-            raise InfeasiblePlanError(
-                f"step length {dist:.3f} m exceeds the {r.step_length_max_m} m limit",
-                constraint="step_length_max",
-                step=k + 1,
-            )
-        nxt.binding = binding
-        if moved > 1e-9:
-            clipped = any(
-                b in ("step_length_max", "foothold_on_block", "step_width_max") for b in binding
-            )
-            self.clipped_run = self.clipped_run + 1 if clipped else 0
-            self.events.append(
-                {
-                    "t": t,
-                    "step": k + 1,
-                    "kind": "replaced" if nxt.replaced else "lateral_rule",
-                    "foot_before": old_foot.tolist(),
-                    "foot_after": nxt.foot.tolist(),
-                    "binding": list(binding),
-                }
-            )
-            if self.clipped_run > self.opt.max_recovery_steps:
-                raise InfeasiblePlanError(
-                    f"{self.clipped_run} consecutive re-placed steps were clipped by "
-                    f"{', '.join(binding)}: no recovery within the limits",
-                    constraint=binding[0],
-                    step=k + 1,
-                )
-        else:
-            self.clipped_run = 0
-        s1 = float(nxt.e @ P[:2])
-        nxt.start_s = s1
-        nxt.t_start = t
-        T = time_to_apex(s1 - nxt.s_f, float(nxt.e @ V[:2]), nxt.omega, nxt.plan.orbital_energy)
-        off, _ = lateral_apex_offset(
-            float(nxt.n @ P[:2]), float(nxt.n @ V[:2]), nxt.l_f, nxt.omega, T
-        )
-        nxt.lateral_offset = off
-        sp = nxt.surface
-        d0 = float(P[2] - sp.height(P[0], P[1]))
-        dz = float(V[2] - (sp.a * V[0] + sp.b * V[1]))
-        T = self.opt.blend_s
-        d1 = d0 + 0.5 * dz * T
-        coeffs = quintic_coefficients(d0, dz, 0.0, d1, 0.0, 0.0, T)
-        back = quintic_coefficients(d1, 0.0, 0.0, 0.0, 0.0, 0.0, 2.0 * T)
-        return (t, coeffs, back)
-
-    def place_lateral_at(self, k1, s_new, P, V, binding):
-        nxt = self.steps[k1]
-        saved = nxt.foot.copy()
-        xy = s_new * nxt.e + nxt.l_f * nxt.n
-        nxt.foot = np.array([xy[0], xy[1], saved[2]])
-        try:
-            return self.place_lateral(k1, P, V, binding)
-        finally:
-            nxt.foot = saved
-
-    def finish(self, t_end: float) -> PlanClosedLoopResult:
+    def finish(self) -> PlanClosedLoopResult:
         m, g = self.m, self.g
-        T = np.array(self.T)
-        order = np.argsort(T, kind="stable")
-        T = T[order]
-        P = np.array(self.P)[order]
-        V = np.array(self.V)[order]
-        A = np.array(self.A)[order]
-        K = [self.K[i] for i in order]
+        rows = sorted(self.rows, key=lambda r: r[0])
+        T = np.array([r[0] for r in rows])
+        P = np.array([r[1] for r in rows])
+        V = np.array([r[2] for r in rows])
+        A = np.array([r[3] for r in rows])
+        C = [r[4] for r in rows]
+        FX = np.array([r[5] for r in rows])
         feet = np.array([s.foot for s in self.steps])
-        F = m * (A + np.array([0.0, 0.0, g]))
-        fly = np.cross(P - feet[K], F)
-        legs = np.linalg.norm(P - feet[K], axis=1)
+        forces: list[np.ndarray] = []
+        fly = np.zeros((T.size, 3))
+        lam = np.ones(T.size)
+        ss = np.array([len(c) == 1 for c in C])
+        K1 = np.array([c[0] for c in C])
+        F_ss = m * (A + np.array([0.0, 0.0, g])) - FX
+        fly[ss] = np.cross(P[ss] - feet[K1[ss]], F_ss[ss])
+        for i, r in enumerate(rows):
+            if ss[i]:
+                forces.append(F_ss[i][None, :])
+            else:
+                forces.append(np.asarray(r[6]))
+                fly[i] = r[7]
+                lam[i] = r[8]
         r = self.robot
-        bad = np.nonzero((legs < r.leg_length_min_m - 1e-9) | (legs > r.leg_length_max_m + 1e-9))[0]
-        if bad.size:
-            i = int(bad[0])
-            raise InfeasiblePlanError(
-                f"leg length {legs[i]:.3f} m at t = {T[i]:.3f} s is outside "
-                f"[{r.leg_length_min_m}, {r.leg_length_max_m}] m",
-                constraint="leg_length",
-                step=int(K[i]),
-            )
-        samples = PlanSamples(
+        mu = r.friction_coefficient
+        for i, c in enumerate(C):
+            for j, kk in enumerate(c):
+                leg = float(np.linalg.norm(P[i] - feet[kk]))
+                if not r.leg_length_min_m - 1e-9 <= leg <= r.leg_length_max_m + 1e-9:
+                    raise InfeasiblePlanError(
+                        f"leg length {leg:.3f} m at t = {T[i]:.3f} s is outside "
+                        f"[{r.leg_length_min_m}, {r.leg_length_max_m}] m",
+                        constraint="leg_length",
+                        step=int(kk),
+                    )
+                f = forces[i][j]
+                nrm = self.normals[self.steps[kk].block]
+                fn = float(f @ nrm)
+                ft = float(np.linalg.norm(f - fn * nrm))
+                if fn < -1e-9 or ft > mu * fn + 1e-6:
+                    raise InfeasiblePlanError(
+                        f"contact force {np.round(f, 2).tolist()} N of foot {kk} at "
+                        f"t = {T[i]:.3f} s leaves the friction cone (mu = {mu})",
+                        constraint="friction_cone",
+                        step=int(kk),
+                    )
+        has_pulse = any("force" in d for d in self.dist_log)
+        samples = ClosedLoopSamples(
             T,
             P,
             V,
             A,
-            tuple((k,) for k in K),
-            tuple(f[None, :] for f in F),
+            tuple(tuple(c) for c in C),
+            tuple(forces),
             fly,
-            np.ones(T.size),
+            lam,
+            FX if has_pulse else None,
         )
         steps = []
         modes = []
-        n_used = max(K) + 1
+        n_used = int(max(max(c) for c in C)) + 1
+        t_end = float(T[-1])
         for k, st in enumerate(self.steps[:n_used]):
             last = k == n_used - 1
             tp = st.trans_p if st.trans_p is not None and not last else np.full(3, np.nan)
             tv = st.trans_v if st.trans_v is not None and not last else np.full(3, np.nan)
+            liftoff = t_end if last else st.t_end
             steps.append(
                 replace(
                     st.plan,
@@ -882,20 +1322,25 @@ class _Runner:
                     apex_height_m=st.surface.apex_height(st.foot),
                     lateral_apex_offset_m=st.lateral_offset,
                     touchdown_time_s=st.t_start,
-                    liftoff_time_s=st.t_end,
-                    transition_time_s=math.nan if last else st.t_end,
+                    liftoff_time_s=liftoff,
+                    transition_time_s=math.nan if last else st.t_guard,
                     transition_com_W=tp,
                     transition_com_velocity_W=tv,
                     block_index=st.block,
                     binding=tuple(st.binding),
                 )
             )
-            modes.append((st.plan.stance, st.t_start, st.t_end, (k,)))
+            ss_start = 0.0 if k == 0 else self.steps[k - 1].t_end
+            ss_end = t_end if last else self.ds_log[k]["t_start"]
+            modes.append((st.plan.stance, ss_start, ss_end, (k,)))
+            if not last:
+                modes.append(("dual", ss_end, st.t_end, (k, k + 1)))
         warnings = [
             f"step {s.index}: limit {b} was binding for the re-placed foot"
             for s in steps
             for b in s.binding
         ]
+        warnings += self.warnings
         ctrl = np.array(self.ctrl_log)
         replaced = tuple(int(e["step"]) for e in self.events if e["kind"] == "replaced")
         max_fly = float(np.max(np.abs(fly)))
@@ -905,16 +1350,7 @@ class _Runner:
                 f"{self.robot.flywheel_torque_max_nm} N m"
             )
         extra = {
-            "disturbances": [
-                {
-                    "t": d["t"],
-                    "delta_velocity": d["delta_velocity"],
-                    "step": d["step"],
-                    "direction": d["direction"],
-                    "delta_v": d["delta_v"],
-                }
-                for d in self.dist_log
-            ],
+            "disturbances": copy.deepcopy(self.dist_log),
             "controls": {
                 "t": ctrl[:, 0].tolist(),
                 "step": ctrl[:, 1].astype(int).tolist(),
@@ -929,9 +1365,11 @@ class _Runner:
                 "torque_share": self.opt.torque_share,
                 "omega_span": self.opt.omega_span,
                 "replacement": self.opt.replacement,
+                "lateral_targeting": self.opt.lateral_targeting,
                 "epsilon": self.eps,
                 "sigma_at_transitions": list(self.sigma_tr),
                 "max_flywheel_torque": max_fly,
+                "dual_support": copy.deepcopy(self.ds_log),
             },
         }
         plan = Plan(
@@ -953,18 +1391,18 @@ def simulate_plan_closed_loop(
     disturbances=(),
     options: ClosedLoopOptions = DEFAULT_OPTIONS,
 ) -> PlanClosedLoopResult:
-    """Run the robust hybrid controller along ``plan`` with the given velocity impulses.
+    """Run the robust hybrid controller along ``plan`` with the given disturbances.
 
     Args:
         plan: a forward-walking plan (no turnarounds) of at least two steps.
-        disturbances: :class:`Disturbance` items.
+        disturbances: :class:`Disturbance` items (velocity impulses, force pulses).
         options: :class:`ClosedLoopOptions`.
 
     Raises:
         InvalidParameterError: bad arguments (push step out of range, NaN...).
         InfeasiblePlanError: no recovery within the robot's limits; ``constraint`` names
             the limit (``step_length_max``, ``foothold_on_block``, ``step_width_max``,
-            ``leg_length``, ``apex_velocity``, ``orbit``...).
+            ``leg_length``, ``friction_cone``, ``apex_velocity``, ``orbit``...).
     """
     for d in disturbances:
         if not isinstance(d, Disturbance):
@@ -977,10 +1415,11 @@ def split_at_disturbances(doc: dict) -> list[dict]:
 
     Each piece keeps every field but holds only the samples between two impulses (the
     left-limit sample ends a piece, the right-limit one starts the next), so each piece
-    is a continuous run that ``tests/plan_checks.check_plan_document`` can check.
+    is a continuous run that ``tests/plan_checks.check_plan_document`` can check. Force
+    pulses leave the motion continuous and do not cut it.
     """
     t = np.asarray(doc["samples"]["t"], dtype=float)
-    cuts = sorted(float(d["t"]) for d in doc.get("disturbances", []))
+    cuts = sorted(float(d["t"]) for d in doc.get("disturbances", []) if "delta_velocity" in d)
     bounds = [0]
     for c in cuts:
         i = int(np.searchsorted(t, c + 0.5 * _EVENT_GAP_S))
