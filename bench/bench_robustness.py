@@ -26,11 +26,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--push-step", type=int, default=2)
     ap.add_argument("--iterations", type=int, default=10)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--rough", default="convex", help="terrain kind for the rough case")
+    ap.add_argument(
+        "--terrains",
+        default="flat,convex,inclined,circular",
+        help="comma-separated terrain kinds",
+    )
     args = ap.parse_args(argv)
     plans = {
         kind: plan_walk(make_terrain(kind, args.steps, args.seed), args.steps)
-        for kind in ("flat", args.rough)
+        for kind in args.terrains.split(",")
     }
     t0 = time.perf_counter()
     rows = robustness_table(plans, args.push_step, iterations=args.iterations)

@@ -851,15 +851,16 @@ class _Runner:
         qb = -2 * wa * wa * fa + 2 * wb * wb * fb
         qc = wa * wa * fa * fa - wb * wb * fb * fb + ea - eb
         if abs(qa) < 1e-12:
-            return -qc / qb
-        disc = qb * qb - 4 * qa * qc
-        if disc < 0:
-            raise InfeasiblePlanError(
-                "the orbits of the re-placed feet do not meet",
-                constraint="orbit_intersection",
-                step=k + 1,
-            )
-        roots = [(-qb + sg * math.sqrt(disc)) / (2 * qa) for sg in (1.0, -1.0)]
+            roots = [-qc / qb]
+        else:
+            disc = qb * qb - 4 * qa * qc
+            if disc < 0:
+                raise InfeasiblePlanError(
+                    "the orbits of the re-placed feet do not meet",
+                    constraint="orbit_intersection",
+                    step=k + 1,
+                )
+            roots = [(-qb + sg * math.sqrt(disc)) / (2 * qa) for sg in (1.0, -1.0)]
         between = [x for x in roots if fa - 1e-9 <= x <= fb + 1e-9]
         if not between:
             raise InfeasiblePlanError(
@@ -1239,9 +1240,11 @@ class _Runner:
                 f"{max_fly:.1f} N m > {self.robot.flywheel_torque_max_nm} N m"
             )
         if nxt.s_ds is not None and nxt.start_s >= nxt.s_ds:
-            self.warnings.append(
-                f"step {k + 1}: no single support left after the dual-support phase "
-                f"(min_swing_time)"
+            raise InfeasiblePlanError(
+                f"step {k + 1}: no single support left after the dual-support phase: the "
+                f"swing foot gets no time in the air",
+                constraint="min_swing_time",
+                step=k + 1,
             )
         return t_b + _EVENT_GAP_S, pb + dp, vb + dv
 

@@ -9,6 +9,9 @@ Two notions of "recovered" for a push of ``dv`` (m/s) at mid-stance of ``step``:
 * **with re-placement**: the closed loop with both stages finishes the plan without an
   :class:`~psp_opt.errors.InfeasiblePlanError`.
 
+In both, the realised flywheel moment (single and dual support) must stay within the
+robot's limit.
+
 Both are monotone enough in ``dv`` for a bisection on ``[0, dv_max]``.
 
 Capturability comparison (Koolen et al. 2012, :func:`capturability_limits`), same limits:
@@ -50,6 +53,8 @@ def push_recovered(
         r = simulate_plan_closed_loop(plan, [Disturbance(dv, direction, step=step)], opt)
     except InfeasiblePlanError:
         return False
+    if r.max_flywheel_torque_nm > plan.robot.flywheel_torque_max_nm + 1e-9:
+        return False  # e.g. a dual-support phase that needs more than the flywheel has
     if replacement:
         return True
     outside = any(e["kind"] == "outside_R" for e in r.events)

@@ -92,7 +92,7 @@ def plot_sagittal_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
     ax_b.plot(result.nominal.samples.com_W[:, 0], result.nominal.samples.com_W[:, 1], "--", c="0.5")
     ax_b.plot(result.plan.samples.com_W[:, 0], result.plan.samples.com_W[:, 1], "-", c="k", lw=1)
     _feet(ax_b, result)
-    ax_b.set_aspect("equal", adjustable="datalim")
+    ax_b.set_ylim(-0.4, 0.4)
     ax_b.set_xlabel("x (m)")
     ax_b.set_ylabel("y (m)")
     ax_b.set_title("(b) CoM path and footholds")
@@ -113,34 +113,86 @@ def plot_sagittal_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
     return fig
 
 
-def plot_lateral_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
-    """Fig. 9: lateral CoM drift and velocity jump, nominal (dashed) vs closed loop (solid)."""
-    fig = Figure(figsize=(12, 3.8))
+def _lateral_apex_offsets(result_plan: Plan) -> np.ndarray:
+    """Measured lateral CoM offset from each foot as the CoM passes over it sagittally."""
+    s = result_plan.samples
+    out = []
+    for st in result_plan.steps[:-1]:
+        e = np.array([np.cos(st.heading_rad), np.sin(st.heading_rad)])
+        n = np.array([-e[1], e[0]])
+        m = np.array([c == (st.index,) for c in s.contacts])
+        ds = (s.com_W[m, :2] - st.foot_W[:2]) @ e
+        dl = (s.com_W[m, :2] - st.foot_W[:2]) @ n
+        ok = ds.size > 1 and ds[0] <= 1e-9 and ds[-1] > 0
+        out.append(float(np.interp(0.0, ds, dl)) if ok else np.nan)
+    return np.array(out)
+
+
+def plot_lateral_push(
+    result: PlanClosedLoopResult, *, reference: PlanClosedLoopResult | None = None, path=None
+) -> Figure:
+    """Fig. 9: lateral drift and recovery of the lateral quasi-limit cycle.
+
+    (a) lateral CoM vs sagittal position: nominal (dashed) inside its band (shaded), the
+    closed loop with lateral apex targeting (solid) and, if ``reference`` is given (the same
+    push with the one-step rule), that run (dotted); (b) measured lateral apex offsets per
+    step; (c) footholds.
+    """
+    fig = Figure(figsize=(13, 3.9))
     FigureCanvasAgg(fig)
     ax_a, ax_b, ax_c = (fig.add_subplot(1, 3, i) for i in (1, 2, 3))
-    for plan, style, lab in ((result.nominal, "--", "nominal"), (result.plan, "-", "closed loop")):
-        t = plan.samples.t_s
-        ax_a.plot(t, plan.samples.com_W[:, 1], style, lw=1.2, label=lab)
-        ax_b.plot(t, plan.samples.com_velocity_W[:, 1], style, lw=1.2, label=lab)
+    nom = result.nominal.samples.com_W
+    ax_a.fill_between(
+        [nom[:, 0].min(), nom[:, 0].max()],
+        nom[:, 1].min(),
+        nom[:, 1].max(),
+        color="0.9",
+        label="nominal band",
+    )
+    ax_a.plot(nom[:, 0], nom[:, 1], "--", c="0.4", lw=1.2, label="nominal")
+    if reference is not None:
+        q = reference.plan.samples.com_W
+        ax_a.plot(q[:, 0], q[:, 1], ":", c="tab:orange", lw=1.4, label="one-step lateral rule")
+    q = result.plan.samples.com_W
+    ax_a.plot(q[:, 0], q[:, 1], "-", c="tab:blue", lw=1.4, label="apex targeting")
     for d in result.plan.extra["disturbances"]:
-        for ax in (ax_a, ax_b):
-            ax.axvline(d["t"], color="k", lw=0.8, ls=":")
-    ax_a.set_xlabel("t (s)")
+        j = int(np.searchsorted(result.plan.samples.t_s, d["t"]))
+        ax_a.plot(q[j, 0], q[j, 1], "k>", ms=7)
+    ax_a.set_xlabel("x (m)")
     ax_a.set_ylabel("lateral CoM y (m)")
-    ax_a.set_title("(a) lateral CoM drift (dotted: push)")
-    ax_a.legend(fontsize=8)
-    ax_b.set_xlabel("t (s)")
-    ax_b.set_ylabel("y' (m/s)")
-    ax_b.set_title("(b) lateral velocity jump")
-    ax_c.plot(result.nominal.samples.com_W[:, 0], result.nominal.samples.com_W[:, 1], "--", c="0.5")
-    ax_c.plot(result.plan.samples.com_W[:, 0], result.plan.samples.com_W[:, 1], "-", c="k", lw=1)
+    ax_a.set_title("(a) lateral CoM (triangle: push)")
+    ax_a.legend(fontsize=7, loc="upper right")
+    k = np.arange(len(result.nominal.steps) - 1)
+    off_nom = _lateral_apex_offsets(result.nominal)
+    ax_b.fill_between(
+        k, 0.8 * np.abs(off_nom), 1.2 * np.abs(off_nom), color="0.88", label="nominal +-20 %"
+    )
+    ax_b.plot(k, np.abs(off_nom), "o--", c="0.4", label="nominal")
+    if reference is not None:
+        ax_b.plot(
+            k,
+            np.abs(_lateral_apex_offsets(reference.plan)),
+            "s:",
+            c="tab:orange",
+            label="one-step lateral rule",
+        )
+    ax_b.plot(
+        k, np.abs(_lateral_apex_offsets(result.plan)), "o-", c="tab:blue", label="apex targeting"
+    )
+    for d in result.plan.extra["disturbances"]:
+        ax_b.axvline(d["step"], color="k", lw=0.8, ls=":")
+    ax_b.set_xlabel("step")
+    ax_b.set_ylabel("|lateral apex offset| (m)")
+    ax_b.set_title("(b) lateral quasi-limit cycle per step (dotted: push)")
+    ax_b.legend(fontsize=7)
+    ax_c.plot(nom[:, 0], nom[:, 1], "--", c="0.5")
+    ax_c.plot(q[:, 0], q[:, 1], "-", c="k", lw=1)
     _feet(ax_c, result)
-    ax_c.set_aspect("equal", adjustable="datalim")
     ax_c.set_xlabel("x (m)")
     ax_c.set_ylabel("y (m)")
-    ax_c.set_title("(c) lateral feet re-placed by the lateral rule")
-    ax_c.legend(fontsize=8)
-    fig.suptitle("Example 5: lateral push, lateral foot re-placement")
+    ax_c.set_title("(c) footholds: re-placed, then back on the plan")
+    ax_c.legend(fontsize=7)
+    fig.suptitle("Example 5: lateral push; lateral foot re-placement restores the nominal cycle")
     fig.tight_layout()
     _save(fig, path)
     return fig
@@ -156,7 +208,7 @@ def plot_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
 
 def plot_robustness(rows: Sequence[RobustnessRow], *, path=None) -> Figure:
     """Bars: largest recovered push (first stage, with re-placement) vs capturability."""
-    fig = Figure(figsize=(9, 4))
+    fig = Figure(figsize=(max(9, 1.3 * len(rows)), 4))
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     x = np.arange(len(rows))
@@ -182,7 +234,11 @@ def plot_robustness(rows: Sequence[RobustnessRow], *, path=None) -> Figure:
 
 def main(argv: list[str] | None = None) -> int:
     """Write example4_push.png, example5_push.png and robustness.png into a folder."""
-    from psp_opt.control.closed_loop import Disturbance, simulate_plan_closed_loop
+    from psp_opt.control.closed_loop import (
+        ClosedLoopOptions,
+        Disturbance,
+        simulate_plan_closed_loop,
+    )
     from psp_opt.control.robustness import robustness_table
     from psp_opt.planning import plan_walk
     from psp_opt.terrain.generators import make_terrain
@@ -193,10 +249,16 @@ def main(argv: list[str] | None = None) -> int:
     flat = plan_walk(make_terrain("flat", 8, 0), 8)
     r4 = simulate_plan_closed_loop(flat, [Disturbance(0.5, "sagittal", step=2)])
     plot_sagittal_push(r4, path=os.path.join(out, "example4_push.png"))
-    r5 = simulate_plan_closed_loop(flat, [Disturbance(0.25, "lateral", step=2)])
-    plot_lateral_push(r5, path=os.path.join(out, "example5_push.png"))
-    rough = plan_walk(make_terrain("convex", 8, 0), 8)
-    rows = robustness_table({"flat": flat, "convex": rough}, iterations=8)
+    flat10 = plan_walk(make_terrain("flat", 10, 0), 10)
+    push = [Disturbance(0.25, "lateral", step=2)]
+    r5 = simulate_plan_closed_loop(flat10, push)
+    r5_old = simulate_plan_closed_loop(flat10, push, ClosedLoopOptions(lateral_targeting=False))
+    plot_lateral_push(r5, reference=r5_old, path=os.path.join(out, "example5_push.png"))
+    plans = {
+        kind: plan_walk(make_terrain(kind, 8, 0), 8)
+        for kind in ("flat", "convex", "inclined", "circular")
+    }
+    rows = robustness_table(plans, iterations=8)
     plot_robustness(rows, path=os.path.join(out, "robustness.png"))
     return 0
 
