@@ -832,7 +832,7 @@ def print_events(result):
         """\
 ## A small push: the DP alone
 
-A forward push of 0.05 m/s at mid-stance makes `sigma > 0` (faster than planned). It is
+A forward push of 0.03 m/s at mid-stance makes `sigma > 0` (faster than planned). It is
 inside `R`, so the first stage brings sigma back into `B(epsilon)` before the transition
 with the flywheel moment and omega; the second stage is never asked for and no foot moves
 along the heading. (The lateral rule may still trim a later foot by a few centimetres:
@@ -842,7 +842,7 @@ re-placement.)""",
     (
         "code",
         """\
-small = simulate_plan_closed_loop(plan, [Disturbance(0.05, "sagittal", step=PUSH_STEP)])
+small = simulate_plan_closed_loop(plan, [Disturbance(0.03, "sagittal", step=PUSH_STEP)])
 small_sag, small_lat = foot_changes(small)
 small_sigma = float(small.sigma_at_transitions[PUSH_STEP])
 print(

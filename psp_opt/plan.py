@@ -138,6 +138,9 @@ class PlanSamples:
         forces_W: N arrays (len(contacts[i]), 3) of ground reaction forces on the robot (N).
         flywheel_torque_W: (N, 3) torque of the flywheel on the body (N m).
         lam: (N,) share of the total force on the leading foot (1 in single support).
+        external_force_W: (N, 3) external force on the CoM (N), e.g. a push, or ``None``.
+            With it, ``sum f + external_force = m (p'' + g e_z)``; it acts at the CoM, so
+            the moment balance is unchanged.
     """
 
     t_s: np.ndarray
@@ -148,12 +151,13 @@ class PlanSamples:
     forces_W: tuple[np.ndarray, ...]
     flywheel_torque_W: np.ndarray
     lam: np.ndarray = field(default=None)  # type: ignore[assignment]
+    external_force_W: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.t_s.size)
 
     def to_dict(self) -> dict:
-        return {
+        d = {
             "t": self.t_s.tolist(),
             "com": self.com_W.tolist(),
             "com_velocity": self.com_velocity_W.tolist(),
@@ -162,6 +166,9 @@ class PlanSamples:
             "forces": [f.tolist() for f in self.forces_W],
             "flywheel_torque": self.flywheel_torque_W.tolist(),
         }
+        if self.external_force_W is not None:
+            d["external_force"] = np.asarray(self.external_force_W).tolist()
+        return d
 
     @staticmethod
     def from_dict(d: dict) -> PlanSamples:
@@ -173,6 +180,9 @@ class PlanSamples:
             contacts=tuple(tuple(int(k) for k in c) for c in d["contacts"]),
             forces_W=tuple(np.asarray(f, dtype=float).reshape(-1, 3) for f in d["forces"]),
             flywheel_torque_W=np.asarray(d["flywheel_torque"], dtype=float),
+            external_force_W=None
+            if d.get("external_force") is None
+            else np.asarray(d["external_force"], dtype=float),
         )
 
 

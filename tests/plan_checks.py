@@ -55,10 +55,12 @@ def check_plan_document(d: dict, nominal: bool = True, tol_force_n: float = 1e-6
     v = np.asarray(smp["com_velocity"], dtype=float)
     a = np.asarray(smp["com_acceleration"], dtype=float)
     fly = np.asarray(smp["flywheel_torque"], dtype=float)
+    # an external force on the CoM (a push), when the document lists one per sample
+    ext = np.asarray(smp.get("external_force") or np.zeros((len(smp["t"]), 3)), dtype=float)
     contacts = smp["contacts"]
     forces = smp["forces"]
     n = t.size
-    assert p.shape == v.shape == a.shape == fly.shape == (n, 3)
+    assert p.shape == v.shape == a.shape == fly.shape == ext.shape == (n, 3)
     assert len(contacts) == len(forces) == n
     gz = np.array([0.0, 0.0, g])
     worst = {
@@ -76,7 +78,7 @@ def check_plan_document(d: dict, nominal: bool = True, tol_force_n: float = 1e-6
         c = contacts[i]
         f = np.asarray(forces[i], dtype=float).reshape(-1, 3)
         assert len(c) in (1, 2) and f.shape[0] == len(c), f"sample {i}: contacts/forces mismatch"
-        total = m * (a[i] + gz)
+        total = m * (a[i] + gz) - ext[i]
         err_f = float(np.max(np.abs(f.sum(axis=0) - total)))
         worst["force"] = max(worst["force"], err_f)
         assert err_f < tol_force_n * max(1.0, m * g), f"sample {i}: sum of forces off by {err_f} N"

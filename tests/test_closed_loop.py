@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -16,6 +17,7 @@ from psp_opt.control.closed_loop import (
     split_at_disturbances,
 )
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.plan import Plan
 from psp_opt.planning import plan_walk
 from psp_opt.terrain.generators import TERRAIN_KINDS, make_terrain
 from tests.plan_checks import check_plan_document
@@ -281,6 +283,14 @@ def test_force_pulse_is_integrated_exactly_and_logged(flat_plan):
     _check_external_force_rule(d)
     for piece in _pieces_outside(d, log["t"], log["t"] + 0.1):
         check_plan_document(piece, nominal=False)
+    # the whole run, pulse included, with the external force in the force balance
+    check_plan_document(json.loads(json.dumps(d)), nominal=False)
+    without = json.loads(json.dumps(d))
+    del without["samples"]["external_force"]
+    with pytest.raises(AssertionError, match="sum of forces"):
+        check_plan_document(without, nominal=False)
+    back = Plan.from_dict(json.loads(json.dumps(d)))
+    np.testing.assert_allclose(back.samples.external_force_W, ext)
     # the velocity is continuous across the pulse; it gains about F T / m
     s = r.plan.samples
     assert np.abs(np.diff(s.com_velocity_W[:, 0])).max() < 0.01
@@ -305,6 +315,7 @@ def test_force_pulse_into_dual_support_and_on_slopes():
         r = simulate_plan_closed_loop(plan, [dist])
         d = r.to_dict()
         _check_external_force_rule(d)
+        check_plan_document(json.loads(json.dumps(d)), nominal=False)
         log = d["disturbances"][0]
         for piece in _pieces_outside(d, log["t"], log["t"] + log["duration"]):
             check_plan_document(piece, nominal=False)
@@ -334,7 +345,6 @@ def test_cli_push(tmp_path, capsys):
         ]
     )
     assert rc == 0 and out.is_file() and png.is_file()
-    import json
 
     doc = json.loads(out.read_text())
     assert doc["format"] == "psp-plan/1" and len(doc["disturbances"]) == 1

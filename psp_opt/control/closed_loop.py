@@ -260,24 +260,6 @@ DEFAULT_OPTIONS = ClosedLoopOptions()
 """The default :class:`ClosedLoopOptions`."""
 
 
-@dataclass(frozen=True)
-class ClosedLoopSamples(PlanSamples):
-    """:class:`PlanSamples` plus the external force on the CoM.
-
-    Attributes:
-        external_force_W: (N, 3) external force on the CoM (N) at every sample, or None
-            (no force pulse in the run; the field is then left out of the document).
-    """
-
-    external_force_W: np.ndarray | None = None
-
-    def to_dict(self) -> dict:
-        d = super().to_dict()
-        if self.external_force_W is not None:
-            d["external_force"] = self.external_force_W.tolist()
-        return d
-
-
 @dataclass
 class _Step:
     """Mutable working copy of one step during the run."""
@@ -1295,8 +1277,19 @@ class _Runner:
                         constraint="friction_cone",
                         step=int(kk),
                     )
+        # a foot that lands too soon after it lifted off has no time to swing: a push that
+        # needs such a step is not recoverable within the robot's limits
+        for j in range(2, len(self.steps)):
+            swing = self.steps[j].t_start - self.steps[j - 2].t_end
+            if math.isfinite(swing) and swing < r.min_swing_time_s - 1e-9:
+                raise InfeasiblePlanError(
+                    f"the foot of step {j} would swing {swing:.3f} s, less than the "
+                    f"{r.min_swing_time_s} s minimum swing time",
+                    constraint="min_swing_time",
+                    step=j,
+                )
         has_pulse = any("force" in d for d in self.dist_log)
-        samples = ClosedLoopSamples(
+        samples = PlanSamples(
             T,
             P,
             V,
