@@ -12,6 +12,9 @@ controller (gains overridden by ``--set name=value``), then per kind:
   being the foothold in force at touchdown (after any re-placement);
 * max friction ratio: largest ``|f_t| / f_n`` of any foot's point contact (from Drake's
   ``ContactResults``, normal force > 5 N) over all logged samples (mu = 1 at the ground);
+* loaded: the same over loaded contacts only (normal force > 5 % of m g), at every control
+  tick (500 Hz, ``SimulationResult.friction_ratio_ticks``): the largest ratio and the share
+  (%) of ticks above 0.95 mu (a loaded foot at the cone's edge is sliding);
 * RTF: simulated seconds / wall seconds of the closed loop (one process per run).
 """
 
@@ -69,6 +72,8 @@ def run_one(kind: str, seed: int, steps: int, overrides: dict) -> dict:
     res = simulate_plan(plan, config=SimulationConfig(gains=gains))
     errors = [float(np.linalg.norm(td.actual_W - td.planned_W)) for td in res.touchdowns]
     ratio = res.friction_ratio
+    ticks = res.friction_ratio_ticks
+    mu = plan.robot.friction_coefficient
     return {
         "kind": kind,
         "seed": seed,
@@ -77,6 +82,9 @@ def run_one(kind: str, seed: int, steps: int, overrides: dict) -> dict:
         "planned_touchdowns": len(plan.steps),  # steps 1.. plus the final support
         "max_td_error_m": max(errors) if errors else float("nan"),
         "max_friction_ratio": float(np.nanmax(ratio)) if ratio.size else float("nan"),
+        "max_loaded_ratio": float(np.max(ticks)) / mu if ticks.size else float("nan"),
+        "ticks": int(ticks.size),
+        "ticks_above_095": int(np.count_nonzero(ticks > 0.95 * mu)),
         "sim_s": res.sim_seconds,
         "wall_s": res.wall_seconds,
         "qp_failures": res.qp_failures,
@@ -89,11 +97,17 @@ def _row(kind: str, runs: list[dict]) -> str:
     skipped = [r["seed"] for r in runs if "skipped" in r]
     falls = [r["seed"] for r in done if r["fell"]]
     if not done:
-        return f"{kind:<10}{0:>6}{'-':>7}{'-':>10}{'-':>10}{'-':>7}  skipped {skipped}"
+        dashes = f"{'-':>7}{'-':>10}{'-':>10}{'-':>9}{'-':>11}{'-':>7}"
+        return f"{kind:<10}{0:>6}{dashes}  skipped {skipped}"
     td = max(r["max_td_error_m"] for r in done)
     fr = max(r["max_friction_ratio"] for r in done)
+    lr = max(r["max_loaded_ratio"] for r in done)
+    share = 100 * sum(r["ticks_above_095"] for r in done) / max(sum(r["ticks"] for r in done), 1)
     rtf = sum(r["sim_s"] for r in done) / sum(r["wall_s"] for r in done)
-    text = f"{kind:<10}{len(done):>6}{len(falls):>7}{100 * td:>10.2f}{fr:>10.3f}{rtf:>7.2f}"
+    text = (
+        f"{kind:<10}{len(done):>6}{len(falls):>7}{100 * td:>10.2f}{fr:>10.3f}{lr:>9.3f}"
+        f"{share:>11.3f}{rtf:>7.2f}"
+    )
     if falls:
         text += f"  fell: seeds {falls}"
     if skipped:
@@ -130,12 +144,17 @@ def main() -> int:
                     f"  {r['kind']} seed {r['seed']}: {'FELL' if r['fell'] else 'ok'} "
                     f"td {r['touchdowns']}/{r['planned_touchdowns']} "
                     f"err {100 * r['max_td_error_m']:.2f} cm "
-                    f"fric {r['max_friction_ratio']:.3f} rtf {r['sim_s'] / r['wall_s']:.2f}"
+                    f"fric {r['max_friction_ratio']:.3f} loaded {r['max_loaded_ratio']:.3f} "
+                    f"({r['ticks_above_095']} ticks > 0.95 mu) "
+                    f"rtf {r['sim_s'] / r['wall_s']:.2f}"
                     f" replaced {r['replacements']}",
                     flush=True,
                 )
     print(f"\n{args.steps} steps, seeds {args.seeds}, overrides {overrides or 'none'}")
-    print(f"{'kind':<10}{'seeds':>6}{'falls':>7}{'td cm':>10}{'|ft|/fn':>10}{'RTF':>7}")
+    print(
+        f"{'kind':<10}{'seeds':>6}{'falls':>7}{'td cm':>10}{'|ft|/fn':>10}{'loaded':>9}"
+        f"{'>0.95mu %':>11}{'RTF':>7}"
+    )
     for kind in kinds:
         print(_row(kind, [r for r in results if r["kind"] == kind]))
     print(f"total wall {time.perf_counter() - t0:.0f} s")

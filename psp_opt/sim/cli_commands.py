@@ -70,7 +70,7 @@ def _simulate(args: argparse.Namespace) -> int:
     pushes = [parse_push(spec, plan) for spec in args.push]
     gains = ControllerGains()
     if args.controller == "track":
-        gains = ControllerGains(robust_dp=False, replacement="dcm")
+        gains = ControllerGains(robust_dp=False, lateral_dp=False, replacement="dcm")
     config = SimulationConfig(gains=gains)
     result = simulate_plan(plan, pushes, config, record_html=args.record)
     result.write_json(args.out)

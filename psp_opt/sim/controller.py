@@ -37,7 +37,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES
 from psp_opt.sim.reference import SampledReference
-from psp_opt.sim.swing import SwingTrajectory, swing_apex_z
+from psp_opt.sim.swing import SwingTrajectory, earliest_apex, swing_apex_z
 
 
 @dataclass(frozen=True)
@@ -53,8 +53,18 @@ class ControllerGains:
         w_vdot, w_u, w_f: regularisation weights on vdot, u, f.
         wheel_kd: wheel speed damping (1/s) in the wheel task ``wdot = -kd w``.
         stance_kd: contact velocity damping (1/s) in the stance constraint.
-        mu_margin: fraction of the friction coefficient used by the pyramid (inner, < 1/sqrt 2).
+        mu_margin: fraction of the friction coefficient used by the QP's friction pyramid
+            (``pyramid_sides`` faces inscribed in the cone of ``mu_margin mu``: the largest
+            planned ``|f_t| / f_n`` is ``mu_margin mu / cos(pi / sides)``).
+        pyramid_sides: number of faces of that pyramid (4 or 8; 8 loses less of the cone and
+            bounds the diagonal ratio, which 4 faces let reach ``sqrt 2 mu_margin mu``).
         f_normal_min_n, f_normal_max_n: normal force bounds of a stance foot (N).
+        f_normal_hold_n: in double support the least normal force of each stance foot (N),
+            so that a lightly loaded foot does not chatter on its contact; it ramps down to
+            ``f_normal_min_n`` over ``liftoff_ramp_s`` before the foot's planned liftoff.
+        touchdown_ramp_s: a newly landed foot's friction limit grows from
+            ``touchdown_mu_scale`` of the pyramid's to all of it over this time (s) (the QP
+            does not ask the fresh contact for tangential force while its load builds up).
         touchdown_force_n: normal force that marks a touchdown (N) ...
         touchdown_height_m: ... or any contact force (> 1 N) with the foot centre less than
             this above its target (m).
@@ -69,6 +79,8 @@ class ControllerGains:
         robust_dp: apply the first stage of the robust controller (DP policy through the
             boundary layer, :mod:`psp_opt.sim.robust`) in single support, when the controller
             was given a recovery plan.
+        lateral_dp: apply the lateral DP (``tau_x`` through the boundary layer, roll wheel)
+            after the lateral turnaround of each step, like ``robust_dp`` for the sagittal one.
         replacement: ``"eq16"``: second stage of :mod:`psp_opt.sim.robust` (Eq. 16 when the
             state leaves the recoverability bundle, lateral rule beyond
             ``lateral_deadband_m``), falling back to the DCM rule on steps without a policy;
@@ -97,8 +109,13 @@ class ControllerGains:
     wheel_kd: float = 1.0
     stance_kd: float = 10.0
     mu_margin: float = 0.65
+    pyramid_sides: int = 8
     f_normal_min_n: float = 5.0
     f_normal_max_n: float = 1500.0
+    f_normal_hold_n: float = 25.0
+    liftoff_ramp_s: float = 0.04
+    touchdown_ramp_s: float = 0.04
+    touchdown_mu_scale: float = 0.3
     touchdown_force_n: float = 15.0
     touchdown_height_m: float = 0.003
     swing_clearance_m: float = 0.06
@@ -108,6 +125,7 @@ class ControllerGains:
     step_adjust_deadband_m: float = 0.08
     foothold_margin_m: float = 0.03
     robust_dp: bool = True
+    lateral_dp: bool = True
     replacement: str = "eq16"
     replacement_min_m: float = 0.01
     lateral_deadband_m: float = 0.08
@@ -127,6 +145,7 @@ class FootMode:
         normal_W: (3,) contact normal in stance.
         swing: the swing trajectory (swing), or None.
         replaced: the swing target is a re-placed foothold (second stage or DCM rule).
+        since_s: time the mode began (touchdown or liftoff) (s); -inf for the initial mode.
     """
 
     foot: str
@@ -136,6 +155,7 @@ class FootMode:
     normal_W: np.ndarray | None = None
     swing: SwingTrajectory | None = None
     replaced: bool = False
+    since_s: float = -math.inf
 
 
 @dataclass(frozen=True)
@@ -185,7 +205,12 @@ class ControllerStats:
 
     tick_wall_s: list = field(default_factory=list)
     robust: list = field(default_factory=list)
-    """First-stage log: ``(t, step, sigma, omega, tau_y, recoverable)`` per single-support tick."""
+    """First-stage log per single-support tick: ``(t, step, sigma, omega, tau_y, recoverable,
+    tau_x)`` (``omega_ref``, 0 while only the lateral DP acts)."""
+    loaded_normal_n: float = math.inf
+    """Contacts above this normal force (N) enter ``friction_ticks`` (set by the simulator)."""
+    friction_ticks: list = field(default_factory=list)
+    """Per tick, the largest ``|f_t| / f_n`` of the feet's loaded point contacts (0 if none)."""
 
 
 def foot_contact_forces_W(plant, contact_results, foot_bodies: dict) -> dict:
@@ -201,6 +226,22 @@ def foot_contact_forces_W(plant, contact_results, foot_bodies: dict) -> dict:
             out[index_to_foot[info.bodyB_index()]] += info.contact_force()
         elif info.bodyA_index() in index_to_foot:
             out[index_to_foot[info.bodyA_index()]] -= info.contact_force()
+    return out
+
+
+def loaded_friction_ratio(contact_results, foot_bodies: dict, min_normal_n: float) -> float:
+    """Largest ``|f_t| / f_n`` over the feet's point contacts with ``f_n >= min_normal_n``."""
+    feet = {body.index() for body in foot_bodies.values()}
+    out = 0.0
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        if info.bodyA_index() not in feet and info.bodyB_index() not in feet:
+            continue
+        f = np.asarray(info.contact_force())
+        n = np.asarray(info.point_pair().nhat_BA_W)
+        fn = abs(float(f @ n))
+        if fn >= min_normal_n:
+            out = max(out, float(np.linalg.norm(f - (f @ n) * n)) / fn)
     return out
 
 
@@ -301,7 +342,8 @@ class WholeBodyController(LeafSystem):
         g = self._gains
         t1 = max(iv.touchdown_time_s, t_s + g.min_swing_time_s)
         apex = swing_apex_z(self._terrain, start_W, target, g.swing_clearance_m, FOOT_RADIUS_M)
-        return SwingTrajectory(np.array(start_W), target, t_s, t1, apex)
+        traj = SwingTrajectory(np.array(start_W), target, t_s, t1, apex)
+        return earliest_apex(traj, self._terrain, g.swing_clearance_m, FOOT_RADIUS_M)
 
     def _update_modes(
         self, t, mem: ControllerMemory, forces_W, foot_pos_W, com=None
@@ -324,7 +366,7 @@ class WholeBodyController(LeafSystem):
             if progress > 0.5 and touching:
                 actual = foot_pos_W[foot] - FOOT_RADIUS_M * n
                 in_force = np.asarray(m.swing.target_W) - FOOT_RADIUS_M * n
-                feet[foot] = FootMode(foot, True, m.interval_index, actual, n)
+                feet[foot] = FootMode(foot, True, m.interval_index, actual, n, since_s=t)
                 touchdowns.append(
                     TouchdownRecord(
                         iv.step,
@@ -348,7 +390,11 @@ class WholeBodyController(LeafSystem):
                 nxt = m.interval_index + 1
                 start = foot_pos_W[foot]
                 feet[foot] = FootMode(
-                    foot, False, nxt, swing=self._make_swing(foot, nxt, start, t, mem.offset_W)
+                    foot,
+                    False,
+                    nxt,
+                    swing=self._make_swing(foot, nxt, start, t, mem.offset_W),
+                    since_s=t,
                 )
         # Step adjustment (second stage): retarget swing feet.
         if g.replacement != "none" and com is not None:
@@ -408,20 +454,41 @@ class WholeBodyController(LeafSystem):
         return out
 
     def _first_stage(self, t, mem, p_com, v_com) -> np.ndarray:
-        """First-stage CoM acceleration correction (3,) in single support, else zeros."""
+        """First-stage CoM acceleration correction (3,) in single support, else zeros.
+
+        Sagittal: the step's DP ``(omega, tau_y)``; lateral (``lateral_dp``): the step's
+        lateral DP ``tau_x`` after the lateral turnaround (:mod:`psp_opt.sim.robust`).
+        """
+        g = self._gains
         stance = [m for m in mem.feet if m.in_stance]
-        if not self._gains.robust_dp or len(stance) != 1 or not self._recovery:
+        if not (g.robust_dp or g.lateral_dp) or len(stance) != 1 or not self._recovery:
             return np.zeros(3)
         m = stance[0]
         rec = self._recovery.get(self._ref.intervals_of(m.foot)[m.interval_index].step)
         if rec is None:
             return np.zeros(3)
-        q, qd = rec.state(p_com - mem.offset_W, v_com)
-        if not rec.in_stages(q) or rec.policy.direction * qd <= 0:
-            return np.zeros(3)
         r = self._robot
-        da, om, tau, sig = rec.acceleration_correction_W(q, qd, r.mass_kg, r.gravity_mps2)
-        self.stats.robust.append((t, rec.step, sig, om, tau, float(rec.is_recoverable(q, qd))))
+        p = p_com - mem.offset_W
+        da = np.zeros(3)
+        q, qd = rec.state(p, v_com)
+        sag = None
+        if g.robust_dp and rec.in_stages(q) and rec.policy.direction * qd > 0:
+            d_s, om, tau, sig = rec.acceleration_correction_W(q, qd, r.mass_kg, r.gravity_mps2)
+            da += d_s
+            sag = (sig, om, tau, float(rec.is_recoverable(q, qd)))
+        tau_x = 0.0
+        lat = rec.lateral if g.lateral_dp else None
+        if lat is not None:
+            ll, lld = float(rec.n_W @ p[:2]), float(rec.n_W @ v_com[:2])
+            if lat.active(ll, lld):
+                d_l, tau_x, _ = lat.acceleration_correction(ll, lld, r.mass_kg, r.gravity_mps2)
+                da[:2] += d_l * rec.n_W
+                a, b = rec.surface_ab
+                da[2] += a * d_l * rec.n_W[0] + b * d_l * rec.n_W[1]
+        if sag is not None or tau_x != 0.0:
+            if sag is None:
+                sag = (rec.sigma(q, qd), rec.omega_ref, 0.0, float(rec.is_recoverable(q, qd)))
+            self.stats.robust.append((t, rec.step, *sag, tau_x))
         return da
 
     # ---- Drake callbacks ---------------------------------------------------------------------
@@ -436,6 +503,10 @@ class WholeBodyController(LeafSystem):
         self._plant.SetPositionsAndVelocities(self._ctx, x)
         contact = self._contact_port.Eval(context)
         forces = foot_contact_forces_W(self._plant, contact, self._feet)
+        if math.isfinite(self.stats.loaded_normal_n):
+            self.stats.friction_ticks.append(
+                loaded_friction_ratio(contact, self._feet, self.stats.loaded_normal_n)
+            )
         foot_pos = {
             f: self._plant.EvalBodyPoseInWorld(self._ctx, b).translation()
             for f, b in self._feet.items()
@@ -503,17 +574,28 @@ class WholeBodyController(LeafSystem):
                 t1 = np.cross(n, [1.0, 0.0, 0.0])
             t1 /= np.linalg.norm(t1)
             t2 = np.cross(n, t1)
-            for tj in (t1, t2):
+            age = t - m.since_s
+            mu_k = mu * min(
+                1.0, g.touchdown_mu_scale + (1.0 - g.touchdown_mu_scale) * age / g.touchdown_ramp_s
+            )
+            for j in range(max(g.pyramid_sides // 2, 2)):
+                th = math.pi * j / max(g.pyramid_sides // 2, 2)
+                tj = math.cos(th) * t1 + math.sin(th) * t2
                 for sgn in (1.0, -1.0):
                     row = np.zeros(nx)
-                    row[cols] = mu * n - sgn * tj
+                    row[cols] = mu_k * n - sgn * tj
                     A_fric.append(row)
                     lb_fric.append(0.0)
                     ub_fric.append(np.inf)
+            f_lo = g.f_normal_min_n
+            if len(stance) == 2:
+                t_lo = self._ref.intervals_of(m.foot)[m.interval_index].liftoff_time_s
+                hold = min(1.0, max(0.0, (t_lo - t) / g.liftoff_ramp_s))
+                f_lo = max(f_lo, g.f_normal_hold_n * hold)
             row = np.zeros(nx)
             row[cols] = n
             A_fric.append(row)
-            lb_fric.append(g.f_normal_min_n)
+            lb_fric.append(f_lo)
             ub_fric.append(g.f_normal_max_n)
         A_eq.insert(0, A_dyn)
         b_eq.insert(0, tau_g - Cv)

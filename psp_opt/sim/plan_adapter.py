@@ -183,7 +183,8 @@ def simulate_plan(
     Args:
         plan: a :class:`psp_opt.plan.Plan` (its terrain is simulated).
         pushes: :class:`~psp_opt.sim.simulate.Push` pulses.
-        config: settings (gains ``robust_dp`` / ``replacement`` select the robust stages).
+        config: settings (gains ``robust_dp`` / ``lateral_dp`` / ``replacement`` select the
+            robust stages).
         record_html, meshcat: see :func:`~psp_opt.sim.simulate.simulate`.
         robust: build the DP policies and bundles (:func:`psp_opt.sim.robust.build_recovery`);
             default: if the gains use either stage.
@@ -194,12 +195,12 @@ def simulate_plan(
     config = config or SimulationConfig()
     g = config.gains
     if robust is None:
-        robust = g.robust_dp or g.replacement == "eq16"
+        robust = g.robust_dp or g.lateral_dp or g.replacement == "eq16"
     recovery = None
     if robust:
         from psp_opt.sim.robust import build_recovery
 
-        recovery = build_recovery(plan)
+        recovery = build_recovery(plan, lateral=g.lateral_dp)
     return simulate(
         reference_from_plan(plan),
         plan.terrain,

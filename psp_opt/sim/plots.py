@@ -45,7 +45,7 @@ def plot_simulation(result, plan=None, path: str | Path | None = None):
 
 
 def plot_first_stage(result, path: str | Path | None = None):
-    """The robust layer of a run: sigma (Eq. 12), the DP's omega and tau_y vs time.
+    """The robust layer of a run: sigma (Eq. 12), the DP's omega, tau_y and tau_x vs time.
 
     Marks the ticks outside the recoverability bundle and the touchdowns on a re-placed
     foothold (Eq. 16). Returns the figure; saved to ``path`` if given.
@@ -55,7 +55,8 @@ def plot_first_stage(result, path: str | Path | None = None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fs = np.asarray(result.first_stage).reshape(-1, 6)
+    fs = np.asarray(result.first_stage)
+    fs = fs.reshape(-1, fs.shape[-1] if fs.ndim == 2 and fs.shape[-1] >= 6 else 6)
     fig, axes = plt.subplots(3, 1, figsize=(8, 7), sharex=True)
     t = fs[:, 0]
     out = fs[:, 5] < 0.5
@@ -64,8 +65,11 @@ def plot_first_stage(result, path: str | Path | None = None):
     axes[0].set_ylabel("sigma (m^4/s^2)")
     axes[1].plot(t, fs[:, 3], ".", ms=1.5)
     axes[1].set_ylabel("omega (1/s)")
-    axes[2].plot(t, fs[:, 4], ".", ms=1.5)
-    axes[2].set_ylabel("tau_y (N m)")
+    axes[2].plot(t, fs[:, 4], ".", ms=1.5, label="tau_y (sagittal DP)")
+    if fs.shape[1] > 6:
+        axes[2].plot(t, fs[:, 6], ".", ms=1.5, label="tau_x (lateral DP)")
+        axes[2].legend(loc="best", fontsize=7)
+    axes[2].set_ylabel("flywheel moment (N m)")
     axes[2].set_xlabel("t (s)")
     for td in result.touchdowns:
         if getattr(td, "replaced", False):

@@ -44,7 +44,7 @@ correcting the lateral CoM during the rest of the swing, which the open-loop rul
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -53,6 +53,7 @@ from psp_opt.control import (
     DPParameters,
     Policy,
     StepSpec,
+    build_policy,
     build_step_policies,
     compute_bundles,
     n_step_replacement,
@@ -60,6 +61,51 @@ from psp_opt.control import (
 )
 from psp_opt.control.closed_loop_1d import simulate_closed_loop
 from psp_opt.errors import PspError
+
+
+@dataclass(frozen=True, eq=False)
+class LateralRecovery:
+    """Lateral first stage of one step: the lateral DP policy (``tau_x``) after the turnaround.
+
+    Attributes:
+        policy: the lateral DP policy (:mod:`psp_opt.control.dp` axis ``"lateral"``, omega
+            fixed at the step's planned omega, control ``tau_x``), ``q = n_k . p``.
+        start_m, stop_m: its stage range (m): from just after the lateral turnaround (the
+            planned orbit's lateral speed 0.05 m/s) to the lateral position at the planned
+            transition.
+    """
+
+    policy: Policy
+    start_m: float
+    stop_m: float
+    controller: BoundaryLayerController = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "controller", BoundaryLayerController(self.policy))
+
+    @property
+    def foot_l(self) -> float:
+        return self.policy.parameters.foot_m
+
+    def active(self, l: float, ldot: float) -> bool:
+        """True inside the stage range, moving away from the foot (the policy's direction)."""
+        d = self.policy.direction
+        return bool(d * (l - self.start_m) >= 0.0 and d * (self.stop_m - l) > 0.0 and d * ldot > 0)
+
+    def sigma(self, l: float, ldot: float) -> float:
+        """Lateral manifold value w.r.t. the planned lateral orbit (m^4/s^2)."""
+        return float(self.policy.sigma(l, ldot))
+
+    def acceleration_correction(self, l: float, ldot: float, mass_kg: float, g: float):
+        """``(delta a_l (m/s^2, along n_k), tau_x (N m), sigma)`` through the boundary layer.
+
+        The lateral pendulum under ``tau_x`` pivots about ``l_f - tau_x / (m g)`` (paper sign
+        convention, k = -1): ``l'' = w^2 (l - l_f) + w^2 tau_x / (m g)``; the change from the
+        plan's ``w^2 (l - l_f)`` is ``w^2 tau_x / (m g)``.
+        """
+        _, tau = self.controller(l, ldot)
+        w = self.policy.parameters.omega_ref
+        return w * w * tau / (mass_kg * g), float(tau), self.sigma(l, ldot)
 
 
 @dataclass(frozen=True, eq=False)
@@ -77,6 +123,7 @@ class StepRecovery:
         next_apex_velocity_mps, next_omega: the next step's planned apex velocity and omega.
         lateral_T_s: time from this step's transition to the next step's sagittal apex (s).
         transition_time_s: planned transition time (s).
+        lateral: the lateral first stage (:class:`LateralRecovery`), or None.
     """
 
     step: int
@@ -90,6 +137,7 @@ class StepRecovery:
     next_omega: float
     lateral_T_s: float
     transition_time_s: float
+    lateral: LateralRecovery | None = None
     controller: BoundaryLayerController = field(init=False)
 
     def __post_init__(self) -> None:
@@ -194,12 +242,64 @@ def _apex_time_after(plan, k: int) -> float:
     return float(S.t_s[after[0]] - st.transition_time_s)
 
 
-def build_recovery(plan, base: DPParameters | None = None) -> dict[int, StepRecovery]:
+def lateral_recovery(plan, k: int, base: DPParameters) -> LateralRecovery | None:
+    """Step k's lateral DP (as :mod:`psp_opt.control.closed_loop` builds it), or None.
+
+    The policy acts on ``l = n_k . p`` after the lateral turnaround: stages from where the
+    planned lateral orbit (offset ``lateral_apex_offset_m`` from the foot at the sagittal
+    apex, zero lateral velocity there) moves away from the foot at 0.05 m/s, to the planned
+    transition; omega fixed at the step's, control ``tau_x`` over ``base``'s torque range.
+    The weights are moved to the lateral manifold's scale: ``beta (c_sag / off^2)^2`` and
+    ``epsilon off^2 / c_sag`` with ``c_sag = v_apex^2 / w^2``. None for steps with an offset
+    below 1 mm or a stage range shorter than 1 cm.
+    """
+    st = plan.steps[k]
+    off = float(st.lateral_apex_offset_m)
+    if abs(off) < 1e-3:
+        return None
+    e = np.array([math.cos(st.heading_rad), math.sin(st.heading_rad)])
+    n = np.array([-e[1], e[0]])
+    w, v = float(st.omega), float(st.apex_velocity_mps)
+    l_f = float(n @ st.foot_W[:2])
+    sgn = 1.0 if off > 0 else -1.0
+    start = l_f + sgn * math.sqrt(off * off + (0.05 / w) ** 2)
+    stop = float(n @ st.transition_com_W[:2])
+    if sgn * (stop - start) < 0.01:
+        return None
+    c_sag = v * v / (w * w)
+    params = replace(
+        base,
+        axis="lateral",
+        foot_m=l_f,
+        omega_ref=w,
+        omega_range=(w, w),
+        control_resolution=(1, base.control_resolution[1]),
+        apex_offset_m=off,
+        apex_velocity_mps=v,
+        stage_start_m=start,
+        stage_stop_m=stop,
+        stage_step_m=0.002,
+        state_min_mps=0.01,
+        state_max_mps=1.2,
+        state_step_mps=0.01,
+        beta=base.beta * (c_sag / (off * off)) ** 2,
+        epsilon=base.epsilon * (off * off) / c_sag,
+    )
+    try:
+        return LateralRecovery(build_policy(params), start, stop)
+    except PspError:
+        return None
+
+
+def build_recovery(
+    plan, base: DPParameters | None = None, lateral: bool = True
+) -> dict[int, StepRecovery]:
     """``{step index: StepRecovery}`` for every step with a forward orbit and a next step.
 
     Args:
         plan: a :class:`psp_opt.plan.Plan`.
         base: DP parameters before :func:`scaled_to_robot` (default Table I).
+        lateral: also build each step's lateral DP (:func:`lateral_recovery`).
 
     Steps without a transition (the last), turnarounds and steps whose orbit has no forward
     speed over the stage range are left out (the QP tracks the plan there).
@@ -242,5 +342,6 @@ def build_recovery(plan, base: DPParameters | None = None) -> dict[int, StepReco
             next_omega=float(nxt.omega),
             lateral_T_s=_apex_time_after(plan, k),
             transition_time_s=float(st.transition_time_s),
+            lateral=lateral_recovery(plan, k, base) if lateral else None,
         )
     return out

@@ -10,17 +10,20 @@ psp-sim/1 (JSON)::
     {"format": "psp-sim/1", "mass": kg,
      "samples": {"t": [s], "com": [[x,y,z]], "com_velocity": [[..]], "torso_rpy": [[r,p,y]],
                  "contact_forces": {"left": [[fx,fy,fz]], "right": [..]},
-                 "friction_ratio": [r]},
+                 "friction_ratio": [r], "friction_ratio_loaded": [r]},
      "touchdowns": [{"step", "foot", "t", "planned": [x,y,z], "actual": [x,y,z],
                      "plan_foothold": [x,y,z], "replaced": bool}],
      "pushes": [{"t", "force": [fx,fy,fz], "duration"}],
-     "first_stage": {"t", "step", "sigma", "omega", "tau_y", "recoverable"} (lists, 100 Hz),
+     "first_stage": {"t", "step", "sigma", "omega", "tau_y", "recoverable", "tau_x"}
+                    (lists, 100 Hz),
      "fell": bool, "sim_seconds": s, "wall_seconds": s}
 
 ``contact_forces`` are the net forces of the ground on each foot, world frame (N).
 ``friction_ratio`` is, per sample, the largest ``|f_t| / f_n`` over the feet's point contacts
 in Drake's ``ContactResults`` (normal and tangential parts along each contact's own normal;
-contacts with ``f_n`` below :data:`FRICTION_RATIO_MIN_NORMAL_N` ignored; 0 if none).
+contacts with ``f_n`` below :data:`FRICTION_RATIO_MIN_NORMAL_N` ignored; 0 if none);
+``friction_ratio_loaded`` the same over loaded contacts (``f_n`` above
+:data:`LOADED_CONTACT_FRACTION` of the weight).
 ``planned`` of a touchdown is the foothold in force when the foot landed: the plan's, or the
 re-placed one after a step adjustment (see :mod:`psp_opt.sim.controller`).
 """
@@ -54,6 +57,7 @@ from psp_opt.sim.controller import (
     ControllerGains,
     WholeBodyController,
     foot_contact_forces_W,
+    loaded_friction_ratio,
     torso_rpy,
 )
 from psp_opt.sim.reference import SampledReference
@@ -65,22 +69,16 @@ SIM_FORMAT = "psp-sim/1"
 FRICTION_RATIO_MIN_NORMAL_N = 5.0
 """Contacts with a smaller normal force are left out of the friction ratio (N)."""
 
+LOADED_CONTACT_FRACTION = 0.05
+"""A contact counts as loaded above this fraction of the weight (``friction_ratio_loaded``)."""
 
-def friction_ratio(plant, contact_results, foot_bodies: dict) -> float:
-    """Largest ``|f_t| / f_n`` over the feet's point contacts (0 if none carries load)."""
-    feet = {body.index() for body in foot_bodies.values()}
-    out = 0.0
-    for i in range(contact_results.num_point_pair_contacts()):
-        info = contact_results.point_pair_contact_info(i)
-        if info.bodyA_index() not in feet and info.bodyB_index() not in feet:
-            continue
-        f = np.asarray(info.contact_force())
-        n = np.asarray(info.point_pair().nhat_BA_W)
-        fn = abs(float(f @ n))
-        if fn < FRICTION_RATIO_MIN_NORMAL_N:
-            continue
-        out = max(out, float(np.linalg.norm(f - (f @ n) * n)) / fn)
-    return out
+
+def friction_ratio(
+    plant, contact_results, foot_bodies: dict, min_normal_n: float = FRICTION_RATIO_MIN_NORMAL_N
+) -> float:
+    """Largest ``|f_t| / f_n`` over the feet's point contacts with ``f_n >= min_normal_n``
+    (0 if none carries that load)."""
+    return loaded_friction_ratio(contact_results, foot_bodies, min_normal_n)
 
 
 @dataclass(frozen=True)
@@ -150,8 +148,13 @@ class SimulationResult:
     qp_failures: int = 0
     friction_ratio: np.ndarray = field(compare=False, default_factory=lambda: np.zeros(0))
     replacements: int = 0
-    first_stage: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 6)))
-    """(M, 6) per single-support tick: t, step, sigma, omega, tau_y, recoverable (0/1)."""
+    friction_ratio_loaded: np.ndarray = field(compare=False, default_factory=lambda: np.zeros(0))
+    """Per log sample, the friction ratio over loaded contacts only (``f_n`` above
+    :data:`LOADED_CONTACT_FRACTION` of the weight)."""
+    friction_ratio_ticks: np.ndarray = field(compare=False, default_factory=lambda: np.zeros(0))
+    """The same at every control tick (the controller's contact results, 500 Hz)."""
+    first_stage: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 7)))
+    """(M, 7) per single-support tick: t, step, sigma, omega, tau_y, recoverable (0/1), tau_x."""
 
     def to_dict(self) -> dict:
         """The psp-sim/1 document."""
@@ -165,6 +168,7 @@ class SimulationResult:
                 "torso_rpy": self.torso_rpy.tolist(),
                 "contact_forces": {f: self.contact_forces_W[f].tolist() for f in SIDES},
                 "friction_ratio": np.asarray(self.friction_ratio).tolist(),
+                "friction_ratio_loaded": np.asarray(self.friction_ratio_loaded).tolist(),
             },
             "touchdowns": [
                 {
@@ -181,7 +185,9 @@ class SimulationResult:
             "pushes": [p.to_dict() for p in self.pushes],
             "first_stage": {
                 name: self.first_stage[::5, j].tolist()
-                for j, name in enumerate(("t", "step", "sigma", "omega", "tau_y", "recoverable"))
+                for j, name in enumerate(
+                    ("t", "step", "sigma", "omega", "tau_y", "recoverable", "tau_x")
+                )
             },
             "fell": bool(self.fell),
             "sim_seconds": float(self.sim_seconds),
@@ -421,7 +427,9 @@ def simulate(
     feet_bodies = {f: plant.GetBodyByName(f"{f}_shin") for f in SIDES}
     log_t, log_com, log_vcom, log_rpy = [], [], [], []
     log_f = {f: [] for f in SIDES}
-    log_ratio = []
+    log_ratio, log_loaded = [], []
+    loaded_n = LOADED_CONTACT_FRACTION * float(plant.CalcTotalMass(plant_ctx)) * 9.81
+    controller.stats.loaded_normal_n = loaded_n
     fell = False
     wall0 = time.perf_counter()
     n_log = int(math.floor(duration / config.log_period_s + 1e-9))
@@ -436,6 +444,7 @@ def simulate(
         contact = plant.get_contact_results_output_port().Eval(plant_ctx)
         forces = foot_contact_forces_W(plant, contact, feet_bodies)
         log_ratio.append(friction_ratio(plant, contact, feet_bodies))
+        log_loaded.append(friction_ratio(plant, contact, feet_bodies, loaded_n))
         log_t.append(root.get_time())
         log_com.append(com)
         log_vcom.append(vcom)
@@ -477,6 +486,8 @@ def simulate(
         qp_tick_wall_s=np.array(controller.stats.tick_wall_s),
         qp_failures=mem.qp_failures,
         friction_ratio=np.array(log_ratio),
+        friction_ratio_loaded=np.array(log_loaded),
+        friction_ratio_ticks=np.array(controller.stats.friction_ticks),
         replacements=mem.replacements,
-        first_stage=np.array(controller.stats.robust, dtype=float).reshape(-1, 6),
+        first_stage=np.array(controller.stats.robust, dtype=float).reshape(-1, 7),
     )

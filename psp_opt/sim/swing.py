@@ -4,13 +4,20 @@ The foot rises to an apex height ``clearance_m`` above the highest terrain point
 straight line between the footholds (block edges included, sampled), moves horizontally only
 while it is high enough (between 15 % and 85 % of the swing), then comes down onto the target,
 aiming ``sink_m`` below it so that touchdown is detected by the contact force rather than by the
-clock. After the planned touchdown time the target keeps descending at ``late_descent_mps``.
+clock. The apex is reached at ``apex_at`` of the swing (0.5; earlier when the path still
+clears the terrain, :func:`earliest_apex`, which lengthens the descent of a step down). The
+descent is a quintic from the apex (at rest) that ends, at ``approach_start`` of the swing,
+moving down at ``late_descent_mps`` with zero acceleration; from there the foot descends
+straight at that speed, which continues after the planned touchdown time while no contact is
+detected. The foot thus meets the ground at about ``late_descent_mps`` (the smoothstep it
+replaced reached the ground at 2-3 m/s on long steps: the foot bounced and, lightly loaded,
+slid at the friction-cone edge).
 All positions are of the foot-sphere centre in the world frame (m).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -30,6 +37,20 @@ def _smooth(s: float) -> tuple[float, float, float]:
     )
 
 
+def _hermite_v1(u: float) -> tuple[float, float, float]:
+    """Quintic Hermite basis of the end velocity on [0, 1] (zero ends, zero end accelerations,
+    unit end slope): value, first and second derivative wrt u."""
+    if u <= 0.0:
+        return 0.0, 0.0, 0.0
+    if u >= 1.0:
+        return 0.0, 1.0, 0.0
+    return (
+        -4 * u**3 + 7 * u**4 - 3 * u**5,
+        -12 * u**2 + 28 * u**3 - 15 * u**4,
+        -24 * u + 84 * u**2 - 60 * u**3,
+    )
+
+
 @dataclass(frozen=True)
 class SwingTrajectory:
     """Foot-centre path from ``start_W`` (at ``t0_s``) to ``target_W`` (at ``t1_s``).
@@ -38,8 +59,11 @@ class SwingTrajectory:
         start_W, target_W: (3,) foot-sphere centre at liftoff and at touchdown (m).
         t0_s, t1_s: liftoff and planned touchdown times (s).
         apex_z_m: highest foot-centre height (m).
-        sink_m: how far below ``target_W`` the descent aims (m).
-        late_descent_mps: descent speed after ``t1_s`` while no contact is detected (m/s).
+        sink_m: how far below ``target_W`` the descent aims at ``t1_s`` (m).
+        late_descent_mps: speed of the final straight descent, from ``approach_start`` of the
+            swing on and after ``t1_s`` while no contact is detected (m/s).
+        approach_start: swing fraction (``apex_at``..1) where the final straight descent starts.
+        apex_at: swing fraction (0..``approach_start``) at the apex.
     """
 
     start_W: np.ndarray
@@ -48,11 +72,15 @@ class SwingTrajectory:
     t1_s: float
     apex_z_m: float
     sink_m: float = 0.01
-    late_descent_mps: float = 0.2
+    late_descent_mps: float = 0.3
+    approach_start: float = 1.0
+    apex_at: float = 0.5
 
     def __post_init__(self) -> None:
         if not self.t1_s > self.t0_s:
             raise InvalidParameterError("swing needs t1_s > t0_s")
+        if not 0.0 < self.apex_at < self.approach_start <= 1.0:
+            raise InvalidParameterError("need 0 < apex_at < approach_start <= 1")
 
     def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Foot-centre position, velocity, acceleration (3,) each at ``t_s``."""
@@ -68,21 +96,29 @@ class SwingTrajectory:
         p[:2] = p0[:2] + d * h
         v[:2] = d * dh / (0.7 * T)
         a[:2] = d * ddh / (0.7 * T) ** 2
-        # Vertical: up to the apex over [0, 0.5], down to target - sink over [0.5, 1].
+        # Vertical: up to the apex over [0, apex_at]; down over [apex_at, approach_start] to the
+        # start of the straight final descent (quintic Hermite, end velocity -late_descent_mps).
         z1 = p1[2] - self.sink_m
-        if s < 0.5:
-            z, dz, ddz = _smooth(s / 0.5)
+        vd = self.late_descent_mps
+        sa, s0 = self.approach_start, self.apex_at
+        z_app = z1 + vd * (1.0 - sa) * T
+        if s < s0:
+            z, dz, ddz = _smooth(s / s0)
             span = self.apex_z_m - p0[2]
             p[2] = p0[2] + span * z
+            v[2] = span * dz / (s0 * T)
+            a[2] = span * ddz / (s0 * T) ** 2
+        elif s < sa:
+            Td = (sa - s0) * T
+            z, dz, ddz = _smooth((s - s0) / (sa - s0))
+            h, dh, ddh = _hermite_v1((s - s0) / (sa - s0))
+            span = z_app - self.apex_z_m
+            p[2] = self.apex_z_m + span * z - vd * Td * h
+            v[2] = (span * dz - vd * Td * dh) / Td
+            a[2] = (span * ddz - vd * Td * ddh) / Td**2
         else:
-            z, dz, ddz = _smooth((s - 0.5) / 0.5)
-            span = z1 - self.apex_z_m
-            p[2] = self.apex_z_m + span * z
-        v[2] = span * dz / (0.5 * T)
-        a[2] = span * ddz / (0.5 * T) ** 2
-        if s > 1.0:
-            p[2] = z1 - self.late_descent_mps * (t_s - self.t1_s)
-            v[2] = -self.late_descent_mps
+            p[2] = z1 - vd * (t_s - self.t1_s)
+            v[2] = -vd
             a[2] = 0.0
         return p, v, a
 
@@ -106,3 +142,30 @@ def swing_apex_z(
         if np.any(np.isfinite(heights)):
             z = max(z, float(np.nanmax(heights)) + foot_radius_m)
     return z + clearance_m
+
+
+def earliest_apex(
+    trajectory: SwingTrajectory,
+    terrain,
+    clearance_m: float,
+    foot_radius_m: float,
+    candidates=(0.3, 0.4),
+    n_samples: int = 40,
+) -> SwingTrajectory:
+    """``trajectory`` with the earliest ``apex_at`` among ``candidates`` whose path keeps the
+    foot sphere ``clearance_m / 2`` above the terrain between 15 % and 85 % of the swing
+    (unchanged if none does, or without a terrain)."""
+    if terrain is None:
+        return trajectory
+    T = trajectory.t1_s - trajectory.t0_s
+    ss = np.linspace(0.15, 0.85, n_samples)
+    for c in sorted(candidates):
+        if not c < trajectory.apex_at:
+            continue
+        cand = replace(trajectory, apex_at=c)
+        pts = np.array([cand.evaluate(trajectory.t0_s + si * T)[0] for si in ss])
+        ground = terrain.height_profile(pts[:, 0], pts[:, 1])
+        ok = ~np.isfinite(ground) | (pts[:, 2] - foot_radius_m >= ground + 0.5 * clearance_m)
+        if np.all(ok):
+            return cand
+    return trajectory
