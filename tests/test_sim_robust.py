@@ -82,6 +82,9 @@ def _check_log_physics(res, push=None):
     # Coulomb cone of mu = 1 at every loaded contact, and (almost) never at its edge (sliding).
     assert res.friction_ratio.max() <= 1.0 + 1e-6
     assert (res.friction_ratio > 0.99).mean() < 0.02
+    # Loaded contacts (> 5 % of m g) never slide, at any control tick (soft landings).
+    assert res.friction_ratio_ticks.size > 100
+    assert res.friction_ratio_ticks.max() < 0.95
     for td in res.touchdowns:
         assert np.linalg.norm(td.actual_W - td.planned_W) < 0.03
 
@@ -130,3 +133,32 @@ def test_lateral_push_on_rough_terrain_replaces_next_foot_sideways(push_plan):
     td = next(td for td in res.touchdowns if td.step == 3)
     n = np.array([-_heading(plan, 2)[1], _heading(plan, 2)[0]])
     assert td.replaced and float(n @ (td.planned_W - td.plan_W)[:2]) > 0.05
+    # The lateral DP acted on the pushed step (tau_x on the roll wheel, within its limit).
+    fs = res.first_stage
+    tau_x = fs[fs[:, 1] == 2, 6]
+    assert np.abs(tau_x).max() > 1.0
+    assert np.abs(fs[:, 6]).max() <= plan.robot.flywheel_torque_max_nm + 1e-9
+
+
+def test_lateral_dp_policies_follow_the_planned_lateral_orbit(convex_plan):
+    """Each step's lateral DP starts after the lateral turnaround and is neutral on the plan."""
+    plan = convex_plan
+    rec = build_recovery(plan)
+    S = plan.samples
+    assert all(r.lateral is not None for r in rec.values())
+    for k, r in rec.items():
+        lat, st = r.lateral, plan.steps[k]
+        off = st.lateral_apex_offset_m
+        assert lat.policy.parameters.axis == "lateral"
+        assert np.sign(lat.stop_m - lat.start_m) == np.sign(off)
+        # On the plan's single-support samples inside the stage range: no correction.
+        t_ss = plan.steps[k - 1].liftoff_time_s if k > 0 else 0.0
+        on = (S.t_s > t_ss) & (S.t_s < st.transition_time_s - 0.05)
+        hits = 0
+        for i in np.nonzero(on)[0]:
+            ll = float(r.n_W @ S.com_W[i, :2])
+            lld = float(r.n_W @ S.com_velocity_W[i, :2])
+            if lat.active(ll, lld):
+                assert abs(lat.sigma(ll, lld)) < lat.policy.parameters.epsilon
+                hits += 1
+        assert hits > 0
