@@ -1001,9 +1001,12 @@ blocks; legs, friction cones, step length and width, swing time, swing clearance
 vertical-velocity jump at each switch are constrained. The objective asks for the mean
 apex speed goal, smooth apex velocities and heights, CoM surfaces that follow the
 terrain (Remark 1), footholds near the path, and, with `robustness_weight`, a large
-recoverability margin: the Theorem's tube radius `sigma_0^max` before each transition,
-for a disturbance at apex,
-`sigma_0^max = eps + 2 v_apex^2 s_trans tau_max / (m g)`.
+recoverability margin before each transition: the Theorem's tube radius for a disturbance
+at apex, `sigma_0^max = eps + 2 v_apex^2 s_trans tau_max / (m g)`, expressed as the largest
+apex-speed push the flywheel alone absorbs,
+`dv = sqrt(v_apex^2 + 2 s_trans tau_max / (m h)) - v_apex` (m/s). (Maximising `sigma_0^max`
+itself would reward walking faster, since sigma's scale grows with `v_apex^2`, although a
+faster walk absorbs smaller velocity pushes.)
 
 The NLP is warm-started from the heuristic plan, and its solution goes through the same
 `plan_from_steps` and checks as the planner's. At the end, a direct-collocation baseline
@@ -1023,6 +1026,7 @@ from psp_opt.optim.keyframe_nlp import (
     optimize_plan,
     optimize_plan_details,
     recoverability_sigma,
+    recoverable_push,
 )
 from psp_opt.planning import check_plan_limits, footholds_from_terrain
 from psp_opt.viz.plan_plots import plot_plan_summary
@@ -1083,17 +1087,14 @@ for name, p in (("heuristic", heuristic), ("optimised", optimised)):
         """\
 ## Keyframes and recoverability per step
 
-Apex velocities and apex heights (CoM surface height above each foot) of both plans, and
-the Theorem's `sigma_0^max` before each transition: for the optimised plan it is
+Apex velocities and apex heights (CoM surface height above each foot) of both plans, the
+Theorem's `sigma_0^max` before each transition (for the optimised plan
 `plan.extra["optimizer"]["recoverability_sigma_max"]`; for the heuristic plan the same
-formula is evaluated on the warm-start design (its apex velocities and transition
-positions). The speed goal is on the *mean* apex speed: the optimised plan starts a
-little faster and slows down smoothly towards the final stop, instead of the heuristic's
-height-driven speed changes, and keeps its apex heights close to the nominal one. The
-deceleration lowers `sigma_0^max` over the last transitions (the smallest margin is the
-heuristic's advantage here) while the margins of the first steps grow; the robustness
-term raises the margins a little compared with `robustness_weight=0`. Objective values
-with different weights are not comparable (the term is a reward).""",
+formula on the warm-start design), and the recoverable apex-speed push `dv` that the
+optimiser maximises. The speed goal is on the *mean* apex speed; the robustness term
+(default weight 5) lifts the smallest push margin above the heuristic plan's, which
+`robustness_weight=0` does not. Objective values with different weights are not
+comparable (the term is a reward).""",
     ),
     (
         "code",
@@ -1108,6 +1109,22 @@ sigma_heuristic = recoverability_sigma(
 sigma_optimised = np.array(summary["recoverability_sigma_max"])
 no_robustness = optimize_plan(terrain, N_STEPS, speed_mps=0.6, robustness_weight=0.0)
 sigma_no_robustness = np.array(no_robustness.extra["optimizer"]["recoverability_sigma_max"])
+
+
+def push_margin(plan):
+    # largest apex-speed push (m/s) the flywheel absorbs before each transition
+    v = np.array([st.apex_velocity_mps for st in plan.steps[:-1]])
+    h = np.array([st.apex_height_m for st in plan.steps[:-1]])
+    e = [np.array([np.cos(st.heading_rad), np.sin(st.heading_rad)]) for st in plan.steps]
+    s_after = np.array(
+        [e[k] @ (st.transition_com_W[:2] - st.foot_W[:2]) for k, st in enumerate(plan.steps[:-1])]
+    )
+    return recoverable_push(v, h, s_after, plan.robot)
+
+
+dv_heuristic = push_margin(heuristic)
+dv_optimised = push_margin(optimised)
+dv_no_robustness = push_margin(no_robustness)
 v_h = np.array([st.apex_velocity_mps for st in heuristic.steps])
 v_o = np.array([st.apex_velocity_mps for st in optimised.steps])
 h_h = np.array([st.apex_height_m for st in heuristic.steps])
@@ -1124,6 +1141,12 @@ for name, s in (
     ("optimised, robustness_weight=0", sigma_no_robustness),
 ):
     print(f"sigma_0^max {name:30s}: min {s.min():.4f}, mean {s.mean():.4f}")
+for name, s in (
+    ("heuristic", dv_heuristic),
+    ("optimised", dv_optimised),
+    ("optimised, robustness_weight=0", dv_no_robustness),
+):
+    print(f"recoverable push {name:25s}: min {s.min():.3f} m/s, mean {s.mean():.3f} m/s")
 
 steps = np.arange(N_STEPS)
 fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), layout="constrained")
@@ -1134,10 +1157,12 @@ axes[0].set(xlabel="step", ylabel="apex velocity (m/s)", title="apex velocities"
 axes[1].plot(steps, h_h, "o--", label="heuristic")
 axes[1].plot(steps, h_o, "s-", label="optimised")
 axes[1].set(xlabel="step", ylabel="apex height above the foot (m)", title="apex heights")
-axes[2].semilogy(steps[:-1], sigma_heuristic, "o--", label="heuristic")
-axes[2].semilogy(steps[:-1], sigma_optimised, "s-", label="optimised")
-axes[2].semilogy(steps[:-1], sigma_no_robustness, "^:", label="optimised, robustness_weight=0")
-axes[2].set(xlabel="transition after step", ylabel="sigma_0^max", title="recoverability")
+axes[2].plot(steps[:-1], dv_heuristic, "o--", label="heuristic")
+axes[2].plot(steps[:-1], dv_optimised, "s-", label="optimised")
+axes[2].plot(steps[:-1], dv_no_robustness, "^:", label="optimised, robustness_weight=0")
+axes[2].set(
+    xlabel="transition after step", ylabel="recoverable apex push (m/s)", title="robustness"
+)
 for ax in axes:
     ax.legend(fontsize=8)
 fig

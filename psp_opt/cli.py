@@ -154,13 +154,16 @@ def cmd_demo(args) -> int:
         ("com_accelerations", plot_com_accelerations),
     ]:
         save_figure(fn(plan), out / f"{name}.png")
-    opt = optimize_plan(terrain, 25, robustness_weight=args.robustness_weight)
+    weights = (
+        {} if args.robustness_weight is None else {"robustness_weight": args.robustness_weight}
+    )
+    opt = optimize_plan(terrain, 25, **weights)
     info = opt.extra["optimizer"]
     opt.to_json(out / "plan_optimized.json")
     save_figure(plot_plan_summary(opt), out / "summary_optimized.png")
     print(
         f"2/4 optimised keyframes and CoM surfaces (robustness weight "
-        f"{args.robustness_weight:g}): {info['status']}, "
+        f"{info['robustness_weight']:g}): {info['status']}, "
         f"{info['iterations']} iterations, {info['solve_seconds'] * 1e3:.0f} ms -> "
         f"{out / 'plan_optimized.json'}"
     )
@@ -223,8 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument(
         "--robustness-weight",
         type=finite_float,
-        default=20.0,
-        help="weight of the recoverability margin in the optimiser (default 20)",
+        default=None,
+        help="weight of the recoverable-push margin in the optimiser (default: psp optimize's)",
     )
     d.set_defaults(func=cmd_demo)
 
@@ -255,6 +258,8 @@ def main(argv: list[str] | None = None) -> int:
     except PspError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the output was piped into a command that stopped reading
+        return 0
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130

@@ -187,3 +187,21 @@ def test_cli_optimize(tmp_path, capsys):
 def test_bad_sizes_are_rejected():
     with pytest.raises(Exception, match="at least 2 steps"):
         KeyframeNlp(1)
+
+
+def test_recoverable_push_is_exactly_what_the_flywheel_absorbs():
+    """A push of dv at apex, braked by tau_max up to the transition, lands on the nominal orbit."""
+    from psp_opt.model import orbital_energy, propagate_1d, time_to_position
+    from psp_opt.optim.keyframe_nlp import recoverable_push
+    from psp_opt.robot import DEFAULT_ROBOT as R
+
+    v, h, s_after = 0.55, 0.97, 0.21
+    w = np.sqrt(R.gravity_mps2 / h)
+    dv = float(recoverable_push(v, h, s_after, R))
+    pivot = R.flywheel_torque_max_nm / R.weight_n  # tau_y = tau_max shifts the pivot forward
+    t = time_to_position(0.0, v + dv, s_after, pivot, w)
+    st = propagate_1d(0.0, v + dv, pivot, w, [t])
+    e_end = float(orbital_energy(st.position[0], st.velocity[0], 0.0, w))
+    assert abs(e_end - v * v) < 1e-10
+    # and it shrinks with speed: faster walking absorbs smaller velocity pushes
+    assert recoverable_push(0.8, h, s_after, R) < dv < recoverable_push(0.3, h, s_after, R)

@@ -13,6 +13,7 @@ import time
 
 from psp_opt.cli import finite_float, positive_int
 from psp_opt.errors import InvalidParameterError
+from psp_opt.optim.keyframe_nlp import DEFAULT_ROBUSTNESS_WEIGHT
 
 
 def cmd_optimize(args) -> int:
@@ -76,8 +77,8 @@ def add_commands(subparsers) -> None:
     p.add_argument(
         "--robustness-weight",
         type=finite_float,
-        default=1.0,
-        help="weight of the recoverability margin (default 1, 0 switches it off)",
+        default=DEFAULT_ROBUSTNESS_WEIGHT,
+        help="weight of the recoverable-push margin (default 5, 0 switches it off)",
     )
     p.add_argument("--out", required=True, help="output plan JSON")
     p.add_argument("--plot", help="write a summary figure (PNG)")

@@ -34,6 +34,7 @@ from psp_opt.errors import InvalidParameterError
 from psp_opt.optim.keyframe_nlp import (
     DEFAULT_NLP_OPTIONS,
     DEFAULT_PLANNER_OPTIONS,
+    DEFAULT_ROBUSTNESS_WEIGHT,
     FOOT_SCALE_M,
     H_SCALE_M,
     SLOPE_SCALE,
@@ -42,7 +43,7 @@ from psp_opt.optim.keyframe_nlp import (
     KeyframeNlpOptions,
     _inward_edges,
     orbit_time,
-    recoverability_sigma,
+    recoverable_push,
 )
 from psp_opt.planning.keyframes import FootholdHint
 from psp_opt.planning.planner import PlannerOptions
@@ -197,13 +198,10 @@ class CollocationNlp:
             opti.subject_to(x[i] <= f[k] - 0.01)
         opti.subject_to(x[N * M] <= f[N - 1])
         opti.subject_to(xd >= 0)
-        sig = ca.vertcat(
-            *[
-                recoverability_sigma(v[k], x[(k + 1) * M] - f[k], r, o.sigma_epsilon)
-                for k in range(N - 1)
-            ]
+        dvs = ca.vertcat(
+            *[recoverable_push(v[k], h[k], x[(k + 1) * M] - f[k], r) for k in range(N - 1)]
         )
-        opti.subject_to(sig - rmin >= 0)
+        opti.subject_to(dvs - rmin >= 0)
         vref = P["v_ref"]
         vfull = ca.vertcat(v, 0.0)
         J = o.speed_weight * ((ca.sum1(v) / (N - 1) - vref) / V_SCALE_MPS) ** 2
@@ -214,8 +212,8 @@ class CollocationNlp:
         J += o.slope_weight * ca.sumsqr((sl - P["slope_ref"]) / SLOPE_SCALE) / N
         J += o.foothold_weight * ca.sumsqr(u / FOOT_SCALE_M) / N
         J += o.slope_smoothness_weight * ca.sumsqr(ca.diff(sl) / SLOPE_SCALE) / (N - 1)
-        sigma_ref = recoverability_sigma(vref, 0.2, r, o.sigma_epsilon)
-        J -= P["w_rob"] * (0.5 * rmin + 0.5 * ca.sum1(sig) / (N - 1)) / sigma_ref
+        dv_ref = recoverable_push(vref, r.apex_height_m, 0.2, r)
+        J -= P["w_rob"] * (0.5 * rmin + 0.5 * ca.sum1(dvs) / (N - 1)) / dv_ref
         opti.minimize(J)
         self._J = J
         self._defects = ca.vertcat(*defects, *heights)
@@ -238,7 +236,7 @@ class CollocationNlp:
         warm_start: KeyframeDesign,
         *,
         speed_mps: float = 0.6,
-        robustness_weight: float = 1.0,
+        robustness_weight: float = DEFAULT_ROBUSTNESS_WEIGHT,
         stretch_s: np.ndarray | None = None,
         slope_ref: np.ndarray | None = None,
     ) -> CollocationResult:
@@ -361,7 +359,7 @@ def solve_collocation(
     *,
     intervals: int = 10,
     speed_mps: float = 0.6,
-    robustness_weight: float = 1.0,
+    robustness_weight: float = DEFAULT_ROBUSTNESS_WEIGHT,
     robot: RobotDescription = DEFAULT_ROBOT,
     planner_options: PlannerOptions = DEFAULT_PLANNER_OPTIONS,
     options: KeyframeNlpOptions = DEFAULT_NLP_OPTIONS,

@@ -73,10 +73,14 @@ before each transition, for a disturbance at apex (``x0`` = foot)::
     sigma_0^max_k = eps + (sqrt2/2) mu (x_trans - x0) |tau_min|,  mu = 2 sqrt2 v_k^2 / (m g)
                   = eps + 2 v_k^2 s+_k tau_max / (m g)
 
-(it equals ``(v^2/w^2)`` times the exact largest orbital-energy change the flywheel can make
-between apex and transition, ``2 w^2 tau_max s+ / (m g)``). The objective rewards the
-smallest one (epigraph variable) and the mean, both over ``sigma_ref`` (the value at
-``speed_mps`` and ``s+ = 0.2 m``).
+which is ``(v^2/w^2)`` times the exact largest orbital-energy change the flywheel can make
+between apex and transition, ``2 w^2 tau_max s+ / (m g)``. Because sigma's scale grows with
+``v^2``, maximising ``sigma_0^max`` itself would reward walking faster although a faster
+walk absorbs *smaller* velocity pushes; the objective therefore uses the same bundle radius
+expressed as the largest apex-speed push it absorbs, :func:`recoverable_push`
+``dv_k = sqrt(v_k^2 + 2 s+_k tau_max / (m h_k)) - v_k`` (m/s), and rewards the smallest one
+(epigraph variable) and the mean, both over ``dv_ref`` (the value at ``speed_mps``,
+the nominal apex height and ``s+ = 0.2 m``). ``sigma_0^max`` is still reported.
 
 The NLP is built once per (number of steps, robot, options) and cached; terrain, path,
 stance sides, speed goal, robustness weight and tightening margins are parameters. Every
@@ -118,6 +122,11 @@ from psp_opt.planning.transition import NextOrbit, find_transition, time_to_apex
 from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
 from psp_opt.terrain.blocks import Terrain
 from psp_opt.validation import finite, non_negative, positive
+
+DEFAULT_ROBUSTNESS_WEIGHT = 5.0
+"""Default weight of the recoverable-push margin. Measured on convex, inclined and circular
+25-step terrains: 0 lets the smallest margin fall below the heuristic plan's, 5 lifts it by
+30-40 % above the heuristic's at a 3 % lower mean apex speed, 20 slows the walk by 20 %."""
 
 V_SCALE_MPS = 0.1
 """Velocity scale of the objective's squared terms (m/s)."""
@@ -342,6 +351,21 @@ def recoverability_sigma(v, s_after, robot: RobotDescription, epsilon: float):
     return epsilon + 2.0 * v * v * s_after * robot.flywheel_torque_max_nm / robot.weight_n
 
 
+def recoverable_push(v, h, s_after, robot: RobotDescription):
+    """Largest apex-speed push (m/s) the flywheel alone absorbs before the transition.
+
+    The flywheel at ``tau_max`` changes the orbital energy between apex and transition by at
+    most ``2 w^2 s+ tau_max / (m g) = 2 s+ tau_max / (m h)``; a push from ``v`` to ``v + dv``
+    at apex adds ``(v + dv)^2 - v^2`` to it, so ``dv = sqrt(v^2 + 2 s+ tau_max/(m h)) - v``.
+    This is the Theorem's bundle radius expressed as a velocity: unlike ``sigma_0^max``, whose
+    scale grows with ``v^2``, it does not reward walking faster (it shrinks with ``v``).
+    Works on floats, numpy arrays and CasADi expressions.
+    """
+    gain = 2.0 * s_after * robot.flywheel_torque_max_nm / (robot.mass_kg * h)
+    sqrt = ca.sqrt if isinstance(v, ca.MX | ca.SX | ca.DM) else np.sqrt
+    return sqrt(v * v + gain) - v
+
+
 # ---------------------------------------------------------------------------------------
 # the NLP
 # ---------------------------------------------------------------------------------------
@@ -478,7 +502,7 @@ class KeyframeNlp:
         eq_rows, eq_steps, z_rows = [], [], []
         leg_rows, leg_steps, leg_hi = [], [], []
         fr_rows, fr_steps, pos_rows = [], [], []
-        sigma, jump_rows = [], []
+        sigma, push, jump_rows = [], [], []
         lmin = r.leg_length_min_m + o.leg_margin_m
         lmax = r.leg_length_max_m - o.leg_margin_m
         mu = r.friction_coefficient * (1.0 - o.friction_margin)
@@ -534,6 +558,7 @@ class KeyframeNlp:
                 pos_rows.append(dn)
                 fr_steps.append(f)
             sigma.append(recoverability_sigma(v[k], sp[k], r, o.sigma_epsilon))
+            push.append(recoverable_push(v[k], h[k], sp[k], r))
             jump_rows.append((sl[j] - sl[k]) * v[k] * ck / P["jump_max"][k])
         add("orbit_intersection", eq_steps, eq_rows, 0.0, 0.0)
         add("com_height_continuity", range(1, N), z_rows, 0.0, 0.0)
@@ -594,7 +619,8 @@ class KeyframeNlp:
 
         # ---- robustness epigraph ---------------------------------------------------------------
         sig = ca.vertcat(*sigma)
-        add("recoverability_epigraph", range(N - 1), sig - X["rmin"], 0.0, np.inf)
+        dvs = ca.vertcat(*push)
+        add("recoverability_epigraph", range(N - 1), dvs - X["rmin"], 0.0, np.inf)
 
         # ---- objective -----------------------------------------------------------------------
         vref = P["v_ref"]
@@ -608,11 +634,12 @@ class KeyframeNlp:
         J += o.slope_weight * ca.sumsqr((X["slope"] - P["slope_ref"]) / SLOPE_SCALE) / N
         J += o.foothold_weight * ca.sumsqr(X["u"] / FOOT_SCALE_M) / N
         J += o.slope_smoothness_weight * ca.sumsqr(ca.diff(X["slope"]) / SLOPE_SCALE) / (N - 1)
-        sigma_ref = recoverability_sigma(vref, 0.2, r, o.sigma_epsilon)
-        J -= P["w_rob"] * (0.5 * X["rmin"] + 0.5 * ca.sum1(sig) / (N - 1)) / sigma_ref
+        dv_ref = recoverable_push(vref, r.apex_height_m, 0.2, r)
+        J -= P["w_rob"] * (0.5 * X["rmin"] + 0.5 * ca.sum1(dvs) / (N - 1)) / dv_ref
         opti.minimize(J)
         self._J = J
         self._sigma = sig
+        self._push = dvs
         opti.solver(
             "ipopt",
             {
@@ -677,7 +704,7 @@ class KeyframeNlp:
         hints: list[FootholdHint],
         *,
         speed_mps: float = 0.6,
-        robustness_weight: float = 1.0,
+        robustness_weight: float = DEFAULT_ROBUSTNESS_WEIGHT,
         first_stance: str = "right",
         stretch_s: np.ndarray | None = None,
         leg_extra_m: np.ndarray | None = None,
@@ -750,13 +777,13 @@ class KeyframeNlp:
     def _x_args(self, d: KeyframeDesign, rmin: float | None = None) -> list:
         nv = self.n_steps - 1 if self.options.stop_at_end else self.n_steps
         if rmin is None:
-            sig = recoverability_sigma(
+            dv = recoverable_push(
                 d.apex_velocity_mps[:-1],
+                d.apex_height_m[:-1],
                 d.transition_after_m,
                 self.robot,
-                self.options.sigma_epsilon,
             )
-            rmin = float(np.min(sig))
+            rmin = float(np.min(dv))
         return [
             d.apex_velocity_mps[:nv],
             d.apex_height_m,
@@ -1094,7 +1121,7 @@ def optimize_plan_details(
     n_steps: int | None = None,
     *,
     speed_mps: float = 0.6,
-    robustness_weight: float = 1.0,
+    robustness_weight: float = DEFAULT_ROBUSTNESS_WEIGHT,
     robot: RobotDescription = DEFAULT_ROBOT,
     options: PlannerOptions = DEFAULT_PLANNER_OPTIONS,
     nlp_options: KeyframeNlpOptions = DEFAULT_NLP_OPTIONS,
@@ -1219,7 +1246,7 @@ def optimize_plan(
     n_steps: int | None = None,
     *,
     speed_mps: float = 0.6,
-    robustness_weight: float = 1.0,
+    robustness_weight: float = DEFAULT_ROBUSTNESS_WEIGHT,
     robot: RobotDescription = DEFAULT_ROBOT,
     options: PlannerOptions = DEFAULT_PLANNER_OPTIONS,
     nlp_options: KeyframeNlpOptions = DEFAULT_NLP_OPTIONS,

@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 DEMO_STEPS = 25
-DEMO_PUSH = "step=8,force=150,direction=sagittal,duration=0.1"
-"""The demo's push: 15 N s along the heading at mid-stance of step 8."""
+DEMO_PUSH = "step=8,force=120,direction=sagittal,duration=0.1"
+"""The demo's push: 12 N s along the heading at mid-stance of step 8."""
 
 
 def run_sim_demo(out_dir: Path, seed: int, plan=None) -> dict:
