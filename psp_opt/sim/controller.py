@@ -62,6 +62,9 @@ class ControllerGains:
         f_normal_hold_n: in double support the least normal force of each stance foot (N),
             so that a lightly loaded foot does not chatter on its contact; it ramps down to
             ``f_normal_min_n`` over ``liftoff_ramp_s`` before the foot's planned liftoff.
+            Off by default (= ``f_normal_min_n``): with the soft landings it is not needed for
+            the friction cone, and 15-25 N cost push margin (the demo plan fell at 130 N with
+            it, recovered without).
         touchdown_ramp_s: a newly landed foot's friction limit grows from
             ``touchdown_mu_scale`` of the pyramid's to all of it over this time (s) (the QP
             does not ask the fresh contact for tangential force while its load builds up).
@@ -112,7 +115,7 @@ class ControllerGains:
     pyramid_sides: int = 8
     f_normal_min_n: float = 5.0
     f_normal_max_n: float = 1500.0
-    f_normal_hold_n: float = 25.0
+    f_normal_hold_n: float = 5.0
     liftoff_ramp_s: float = 0.04
     touchdown_ramp_s: float = 0.04
     touchdown_mu_scale: float = 0.3
