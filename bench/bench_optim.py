@@ -43,6 +43,7 @@ import casadi  # noqa: E402
 from psp_opt.errors import InfeasiblePlanError  # noqa: E402
 from psp_opt.optim.collocation import solve_collocation  # noqa: E402
 from psp_opt.optim.keyframe_nlp import (  # noqa: E402
+    DEFAULT_ROBUSTNESS_WEIGHT,
     optimize_plan_details,
     swing_clearance_margins,
 )
@@ -81,7 +82,7 @@ def main(argv=None) -> int:
         "--n-collocation", type=int, default=20, help="terrains per kind for the baseline"
     )
     ap.add_argument("--intervals", type=int, default=10, help="collocation intervals per step")
-    ap.add_argument("--robustness-weight", type=float, default=1.0)
+    ap.add_argument("--robustness-weight", type=float, default=DEFAULT_ROBUSTNESS_WEIGHT)
     args = ap.parse_args(argv)
     N = args.steps
     rows = []
