@@ -172,6 +172,29 @@ class PlanSamples:
 
     @staticmethod
     def from_dict(d: dict) -> PlanSamples:
+        """Read the ``samples`` object of psp-plan/1, checking that every series has N rows."""
+        n = len(d["t"])
+        for key, width in (
+            ("com", 3),
+            ("com_velocity", 3),
+            ("com_acceleration", 3),
+            ("flywheel_torque", 3),
+            ("contacts", None),
+            ("forces", None),
+            ("external_force", 3),
+        ):
+            if key == "external_force" and d.get(key) is None:
+                continue
+            rows = d[key]
+            if len(rows) != n:
+                raise FileFormatError(f"samples.{key} has {len(rows)} rows for {n} times")
+            if width is not None and np.shape(rows) != (n, width):
+                raise FileFormatError(
+                    f"samples.{key} must be {n} rows of {width} numbers, got shape {np.shape(rows)}"
+                )
+        for i, (c, f) in enumerate(zip(d["contacts"], d["forces"], strict=True)):
+            if len(c) != len(f):
+                raise FileFormatError(f"sample {i}: {len(c)} contacts but {len(f)} forces")
         return PlanSamples(
             t_s=np.asarray(d["t"], dtype=float),
             com_W=np.asarray(d["com"], dtype=float),
@@ -293,6 +316,17 @@ class Plan:
             )
         except (KeyError, TypeError, ValueError) as exc:
             raise FileFormatError(f"malformed {PLAN_FORMAT} document: {exc!r}") from exc
+        n_steps = len(steps)
+        if any(s.index != k for k, s in enumerate(steps)):
+            raise FileFormatError("steps must be listed in order, with index 0, 1, 2, ...")
+        bad = [c for c in samples.contacts if any(not 0 <= k < n_steps for k in c)]
+        if bad:
+            raise FileFormatError(f"samples name contacts {bad[0]} outside the {n_steps} steps")
+        bad_blocks = [
+            s.index for s in steps if not -1 <= s.block_index < len(terrain.blocks)
+        ]  # -1: the document does not say (the field is optional)
+        if bad_blocks:
+            raise FileFormatError(f"step {bad_blocks[0]} names a block the terrain lacks")
         known = {
             "format",
             "gravity",

@@ -225,3 +225,19 @@ def test_contact_forces_are_smooth_across_dual_support():
         assert np.all(np.diff(idx) == 1), f"foot {k} contact is not one interval"
         # no jumps: 5 ms apart the force changes by a few percent of the weight at most
         assert np.abs(np.diff(f, axis=0)).max() < 0.1 * weight, k
+
+
+def test_malformed_plan_documents_are_rejected_with_a_clear_error(tmp_path):
+    from psp_opt.errors import FileFormatError
+
+    doc = plan_walk(make_terrain("flat", 4, 0), 4).to_dict()
+    short = json.loads(json.dumps(doc))
+    short["samples"]["com"] = short["samples"]["com"][:5]
+    with pytest.raises(FileFormatError, match="samples.com has 5 rows"):
+        Plan.from_dict(short)
+    wrong = json.loads(json.dumps(doc))
+    wrong["samples"]["contacts"][10] = [7]
+    with pytest.raises(FileFormatError, match="contacts \\[7\\] outside the 4 steps"):
+        Plan.from_dict(wrong)
+    with pytest.raises(FileFormatError, match="not a psp-plan/1"):
+        Plan.from_dict({"format": "psp-sim/1"})
