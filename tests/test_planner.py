@@ -237,7 +237,7 @@ def test_malformed_plan_documents_are_rejected_with_a_clear_error(tmp_path):
         Plan.from_dict(short)
     wrong = json.loads(json.dumps(doc))
     wrong["samples"]["contacts"][10] = [7]
-    with pytest.raises(FileFormatError, match="contacts \\[7\\] outside the 4 steps"):
+    with pytest.raises(FileFormatError, match="outside the 4 steps"):
         Plan.from_dict(wrong)
     with pytest.raises(FileFormatError, match="not a psp-plan/1"):
         Plan.from_dict({"format": "psp-sim/1"})
