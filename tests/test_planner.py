@@ -241,3 +241,16 @@ def test_malformed_plan_documents_are_rejected_with_a_clear_error(tmp_path):
         Plan.from_dict(wrong)
     with pytest.raises(FileFormatError, match="not a psp-plan/1"):
         Plan.from_dict({"format": "psp-sim/1"})
+
+
+def test_heuristic_apex_is_lowered_when_a_leg_would_overstretch():
+    t = make_terrain("convex", 25, 9)  # a 0.3 m step down onto the final stop
+    plan = plan_walk(t, 25)
+    assert any("apex height lowered" in w for w in plan.warnings)
+    check_plan_document(json.loads(json.dumps(plan.to_dict())))
+    # explicit keyframes are never changed: the same walk given explicitly stays infeasible
+    from psp_opt.planning import footholds_from_terrain, heuristic_keyframes
+
+    kfs = heuristic_keyframes(t, footholds_from_terrain(t, 25))
+    with pytest.raises(InfeasiblePlanError, match="leg_length at step 24"):
+        plan_walk(t, keyframes=kfs)

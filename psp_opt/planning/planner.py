@@ -129,15 +129,46 @@ def plan_walk(
         raise InvalidParameterError(f"{n_steps} steps asked but only {len(hints)} foothold hints")
     if n_steps is not None:
         hints = hints[:n_steps]
-    if keyframes is None:
+    heuristic = keyframes is None
+    if heuristic:
         keyframes = heuristic_keyframes(terrain, hints, speed_mps, robot, stop_at_end, backward)
     if len(keyframes) != len(hints):
         raise InvalidParameterError(
             f"{len(keyframes)} keyframes for {len(hints)} footholds: give one keyframe per step"
         )
     _check_keyframe_sequence(keyframes)
-    designs = _design_steps(terrain, hints, keyframes, robot, options, first_stance)
-    return assemble_plan(terrain, designs, robot, options, first_stance)
+    lowered: list[str] = []
+    for attempt in range(HEURISTIC_APEX_RETRIES + 1):
+        try:
+            designs = _design_steps(terrain, hints, keyframes, robot, options, first_stance)
+            plan = assemble_plan(terrain, designs, robot, options, first_stance)
+            break
+        except InfeasiblePlanError as exc:
+            # heuristic keyframes only: a leg too long at a step (after a big step down)
+            # is repaired by a lower apex there; explicit keyframes are never changed
+            if not heuristic or exc.constraint != "leg_length" or exc.step is None:
+                raise
+            if attempt == HEURISTIC_APEX_RETRIES:
+                raise
+            kf = keyframes[exc.step]
+            h = kf.apex_height_m - HEURISTIC_APEX_STEP_M
+            if h <= robot.leg_length_min_m:
+                raise
+            keyframes = list(keyframes)
+            keyframes[exc.step] = replace(kf, apex_height_m=h)
+            lowered.append(
+                f"step {exc.step}: heuristic apex height lowered to {h:.2f} m to keep the "
+                f"leg within {robot.leg_length_max_m} m"
+            )
+    if lowered:
+        plan = replace(plan, warnings=plan.warnings + tuple(lowered))
+    return plan
+
+
+HEURISTIC_APEX_RETRIES = 4
+"""How often :func:`plan_walk` may lower a heuristic keyframe's apex height after a leg-length
+violation, by :data:`HEURISTIC_APEX_STEP_M` each time (m)."""
+HEURISTIC_APEX_STEP_M = 0.05
 
 
 @dataclass(frozen=True)
