@@ -37,6 +37,7 @@ from psp_opt.control.closed_loop_1d import ClosedLoopResult, simulate_closed_loo
 from psp_opt.control.dp import DPParameters
 from psp_opt.control.policy import Policy, build_policy, load_policy
 from psp_opt.errors import FileFormatError, InvalidParameterError
+from psp_opt.validation import finite
 
 RECOVERY_FORMAT = "psp-recovery/1"
 
@@ -124,14 +125,11 @@ def _cmd_recover(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parse_number(name: str, text: str, kind=float):
+def _parse_int(name: str, text: str) -> int:
     try:
-        v = kind(text)
+        return int(text)
     except (TypeError, ValueError) as exc:
-        raise InvalidParameterError(f"{name} must be a number, got {text!r}") from exc
-    if not math.isfinite(v):
-        raise InvalidParameterError(f"{name} must be finite, got {text!r}")
-    return v
+        raise InvalidParameterError(f"{name} must be an integer, got {text!r}") from exc
 
 
 def _cmd_push(args: argparse.Namespace) -> int:
@@ -139,10 +137,10 @@ def _cmd_push(args: argparse.Namespace) -> int:
     from psp_opt.planning import plan_walk
     from psp_opt.terrain.generators import make_terrain
 
-    n = _parse_number("--steps", args.steps, int)
+    n = _parse_int("--steps", args.steps)
     if n < 2:
         raise InvalidParameterError(f"--steps must be an integer >= 2, got {args.steps!r}")
-    k = _parse_number("--push-step", args.push_step, int)
+    k = _parse_int("--push-step", args.push_step)
     if not 0 <= k <= n - 2:
         raise InvalidParameterError(
             f"--push-step {k} out of range: a {n}-step walk can be pushed at steps 0..{n - 2}"
@@ -152,8 +150,8 @@ def _cmd_push(args: argparse.Namespace) -> int:
     if args.force is not None:
         if args.duration is None:
             raise InvalidParameterError("--force needs --duration D (s)")
-        force = _parse_number("--force", args.force)
-        duration = _parse_number("--duration", args.duration)
+        force = finite("--force", args.force)
+        duration = finite("--duration", args.duration)
         if duration <= 0.0:
             raise InvalidParameterError(f"--duration must be > 0, got {args.duration!r}")
         dist = Disturbance.force_pulse(force, duration, args.direction, step=k)
@@ -161,10 +159,10 @@ def _cmd_push(args: argparse.Namespace) -> int:
     else:
         if args.duration is not None:
             raise InvalidParameterError("--duration goes with --force, not --delta-v")
-        dv = _parse_number("--delta-v", args.delta_v)
+        dv = finite("--delta-v", args.delta_v)
         dist = Disturbance(dv, args.direction, step=k)
         what = f"{dv:+.3f} m/s"
-    seed = _parse_number("--seed", args.seed, int)
+    seed = _parse_int("--seed", args.seed)
     plan = plan_walk(make_terrain(args.terrain, n, seed), n)
     t0 = time.perf_counter()
     result = simulate_plan_closed_loop(plan, [dist])

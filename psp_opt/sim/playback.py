@@ -45,29 +45,6 @@ def foot_centers_at(reference: SampledReference, t_s: float, terrain=None) -> di
     return out
 
 
-def pose_biped(plant, plant_context, com_W, heading_rad: float, feet_W: dict, robot) -> None:
-    """Set ``plant_context``'s positions: CoM at ``com_W``, foot centres at ``feet_W``."""
-    from pydrake.math import RigidTransform, RotationMatrix
-
-    from psp_opt.sim.simulate import leg_ik
-
-    R_WT = RotationMatrix.MakeZRotation(heading_rad)
-    torso = plant.GetBodyByName("torso")
-    half_w = 0.5 * robot.hip_width_m
-    p_torso = np.asarray(com_W, float).copy()
-    for _ in range(6):
-        plant.SetFreeBodyPose(plant_context, torso, RigidTransform(R_WT, p_torso))
-        for foot in SIDES:
-            y = half_w if foot == "left" else -half_w
-            p_hip = p_torso + R_WT.matrix() @ np.array([0.0, y, 0.0])
-            roll, pitch, L = leg_ik(p_hip, R_WT.matrix(), feet_W[foot])
-            L = float(np.clip(L, robot.leg_length_min_m, robot.leg_length_max_m))
-            plant.GetJointByName(f"{foot}_hip_roll").set_angle(plant_context, roll)
-            plant.GetJointByName(f"{foot}_hip_pitch").set_angle(plant_context, pitch)
-            plant.GetJointByName(f"{foot}_leg_length").set_translation(plant_context, L)
-        p_torso = p_torso + (com_W - plant.CalcCenterOfMassPositionInWorld(plant_context))
-
-
 def playback(plan, record_html: str | Path | None = None, meshcat=None, frame_period_s=0.02):
     """Pose the biped along ``plan`` and record it; returns the CoM error (m) of the poses.
 
@@ -85,7 +62,7 @@ def playback(plan, record_html: str | Path | None = None, meshcat=None, frame_pe
     from pydrake.systems.framework import DiagramBuilder
 
     from psp_opt.sim.plan_adapter import reference_from_plan
-    from psp_opt.sim.simulate import add_biped, draw_reference
+    from psp_opt.sim.simulate import add_biped, draw_reference, pose_biped
     from psp_opt.sim.terrain_geometry import register_terrain
 
     reference = reference_from_plan(plan)

@@ -257,6 +257,33 @@ def leg_ik(p_hip_W, R_WT: np.ndarray, p_foot_center_W) -> tuple[float, float, fl
     return roll, pitch, L
 
 
+def pose_biped(
+    plant, plant_context, com_W, heading_rad: float, feet_W: dict, robot, iterations: int = 6
+) -> None:
+    """Set ``plant_context``'s positions: upright torso along ``heading_rad``, CoM at ``com_W``
+    (3,) (m), foot centres at ``feet_W`` ({"left", "right"} -> (3,)) (m).
+
+    Alternates leg IK for the torso pose and a shift of the torso by the remaining CoM error,
+    ``iterations`` times.
+    """
+    R_WT = RotationMatrix.MakeZRotation(heading_rad)
+    torso = plant.GetBodyByName("torso")
+    half_w = 0.5 * robot.hip_width_m
+    com_W = np.asarray(com_W, float)
+    p_torso = com_W.copy()
+    for _ in range(iterations):
+        plant.SetFreeBodyPose(plant_context, torso, RigidTransform(R_WT, p_torso))
+        for foot in SIDES:
+            y = half_w if foot == "left" else -half_w
+            p_hip = p_torso + R_WT.matrix() @ np.array([0.0, y, 0.0])
+            roll, pitch, L = leg_ik(p_hip, R_WT.matrix(), feet_W[foot])
+            L = float(np.clip(L, robot.leg_length_min_m, robot.leg_length_max_m))
+            plant.GetJointByName(f"{foot}_hip_roll").set_angle(plant_context, roll)
+            plant.GetJointByName(f"{foot}_hip_pitch").set_angle(plant_context, pitch)
+            plant.GetJointByName(f"{foot}_leg_length").set_translation(plant_context, L)
+        p_torso = p_torso + (com_W - plant.CalcCenterOfMassPositionInWorld(plant_context))
+
+
 def set_initial_state(plant, plant_context, reference: SampledReference, robot) -> None:
     """Upright torso with the CoM at the reference's, stance feet on their contact points.
 
@@ -264,25 +291,11 @@ def set_initial_state(plant, plant_context, reference: SampledReference, robot) 
     stance feet do not move; swing legs move with the torso).
     """
     ref = reference.sample(0.0)
-    R_WT = RotationMatrix.MakeZRotation(ref.heading_rad)
-    torso = plant.GetBodyByName("torso")
-    half_w = 0.5 * robot.hip_width_m
     feet = {}
     for foot in SIDES:
         p = reference.initial_foot_W(foot) + np.array([0.0, 0.0, FOOT_RADIUS_M])
         feet[foot] = p
-    p_torso = ref.com_W.copy()
-    for _ in range(8):
-        plant.SetFreeBodyPose(plant_context, torso, RigidTransform(R_WT, p_torso))
-        for foot in SIDES:
-            y = half_w if foot == "left" else -half_w
-            p_hip = p_torso + R_WT.matrix() @ np.array([0.0, y, 0.0])
-            roll, pitch, L = leg_ik(p_hip, R_WT.matrix(), feet[foot])
-            L = float(np.clip(L, robot.leg_length_min_m, robot.leg_length_max_m))
-            plant.GetJointByName(f"{foot}_hip_roll").set_angle(plant_context, roll)
-            plant.GetJointByName(f"{foot}_hip_pitch").set_angle(plant_context, pitch)
-            plant.GetJointByName(f"{foot}_leg_length").set_translation(plant_context, L)
-        p_torso = p_torso + (ref.com_W - plant.CalcCenterOfMassPositionInWorld(plant_context))
+    pose_biped(plant, plant_context, ref.com_W, ref.heading_rad, feet, robot, iterations=8)
     # Velocities: base translates with the reference CoM velocity; stance legs keep feet still.
     from pydrake.multibody.tree import JacobianWrtVariable
 
