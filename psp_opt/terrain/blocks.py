@@ -75,6 +75,12 @@ class Block:
         return n / np.linalg.norm(n)
 
     @property
+    def half_planes(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(inward (4, 2), offsets (4,))``: a point xy is on the face iff
+        ``inward @ xy >= offsets`` (inward unit edge normals, m)."""
+        return self._inward.copy(), self._offset.copy()
+
+    @property
     def normal_W(self) -> np.ndarray:
         """Unit upward normal of the top face (3,)."""
         return self._normal.copy()

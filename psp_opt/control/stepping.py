@@ -1,0 +1,416 @@
+"""Terrain-aware N-step foot re-placement: the second stage of the robust controller.
+
+When a push takes the state outside the recoverability bundle R, the controller re-plans the
+next N footholds *and* their touchdown (switch) times, so that after N steps the walk is back on
+the planned gait: the orbital energy about the N-th foot along its heading equals the planned
+one (paper Eq. 16 generalised to N steps), and the lateral capture-point offset from that foot
+is the planned one. The planned footholds and step durations are the cost's anchors, so an
+unpushed state reproduces the plan and a pushed one rejoins it.
+
+The chain model (world frame, horizontal plane; exact, no integration)
+----------------------------------------------------------------------
+Stance j on foot ``u_j`` (m) with ``w_j = sqrt(g / h_j)``, ``h_j`` the height of step j's planned
+CoM surface above the foot (the foot's height from its block's top plane), moves as the linear
+inverted pendulum ``P'' = w_j^2 (P - u_j)`` in closed form. Stance 0 is the current one, from
+the state at the decision time ``t0``; stance j >= 1 starts at switch time ``T_j`` (the guard
+crossing at the centre of the dual-support phase, whose half duration is ``half_ds_s``).
+Decisions: ``T_1 < ... < T_N`` and ``u_1 .. u_N`` (the last one's energy is fixed by the terminal
+condition).
+
+Constraints (those of the planner and of the closed loop):
+
+* the swing leg needs ``min_swing_time_s``: foot 1 lifted off at ``swing_liftoff_s`` and lands
+  at ``T_1 - half``; later feet lift off at ``T_{j-1} + half`` and land at ``T_j - half``;
+* step width ``side_j n_j . (u_j - u_{j-1})`` in ``[step_width_min, step_width_max]`` (no
+  crossing), step length ``|u_j - u_{j-1}| <= step_length_max``;
+* leg length within the robot's range for the landing foot at ``T_j - half`` and ``T_j``, the
+  trailing foot at ``T_j`` and ``T_j + half`` (the dual-support ends: the pendulum's distance
+  to a foot is largest at the ends of a stance), CoM heights from the planned CoM surfaces;
+* each foot inside the top face of a terrain block (``margin_m`` from its edges): a foot may go
+  to any block, chosen by solving once with free feet and snapping each foot to the block it
+  landed on, and once on the planned blocks; the cheaper feasible one is kept;
+* the CoM keeps moving forward along each heading at the switches (the reduced-order loop
+  switches by position);
+* terminal: ``(e_N . V)^2 - w_N^2 (e_N . (P - u_N))^2 = v_N^2`` at ``T_N`` (hard) with the CoM
+  behind foot N; lateral capture-point offset ``n_N . (P + V / w_N - u_N)`` near the planned one
+  (a heavily weighted cost).
+
+Cost: squared foothold deviations from the planned footholds (weights growing along the
+horizon), squared stance-duration deviations, the terminal lateral term. Solved by IPOPT
+(CasADi Opti, built once per horizon length, warm-started from the plan). Every solution is
+re-checked in numpy (:func:`check_recovery`); ``RecoveryPlan.feasible`` is that check.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from psp_opt.errors import InvalidParameterError
+from psp_opt.robot import RobotDescription
+
+_FAR_M = 1e3
+"""Offset of the half-planes of a foot that may go anywhere (m)."""
+_SWING_MARGIN_S = 0.03
+"""Extra swing time over the minimum (the closed loop retimes dual-support phases) (s)."""
+_LEG_MARGIN_M = 0.01
+"""Leg-length margin inside the robot's range (m)."""
+_MIN_FORWARD_MPS = 0.05
+"""Least forward CoM speed at a switch (m/s)."""
+
+
+@dataclass(frozen=True, eq=False)
+class StepTarget:
+    """What the plan asks of one step of the horizon.
+
+    Attributes:
+        side: +1 for a left foot, -1 for a right one.
+        heading_rad: the step's heading (rad); ``e = (cos, sin)``, ``n = z x e``.
+        planned_foot_W: (3,) the plan's foothold (m).
+        surface: (a, b, c) of the step's CoM surface ``z = a x + b y + c``.
+        planned_duration_s: planned time from this step's switch to the next one (s); for the
+            terminal step unused.
+        block_index: the plan's block of this foothold.
+    """
+
+    side: float
+    heading_rad: float
+    planned_foot_W: np.ndarray
+    surface: tuple[float, float, float]
+    planned_duration_s: float
+    block_index: int
+
+    @property
+    def e(self) -> np.ndarray:
+        return np.array([math.cos(self.heading_rad), math.sin(self.heading_rad)])
+
+    @property
+    def n(self) -> np.ndarray:
+        return np.array([-math.sin(self.heading_rad), math.cos(self.heading_rad)])
+
+
+@dataclass(frozen=True, eq=False)
+class RecoveryProblem:
+    """The state at decision time and the horizon of planned steps (see module docstring).
+
+    Attributes:
+        t0_s: decision time (s).
+        com_W, com_velocity_W: (3,) CoM position and velocity at ``t0_s`` (m, m/s).
+        stance_foot_W: (3,) current stance foot (m); ``stance_surface`` its CoM surface.
+        stance_heading_rad: heading of the current step (rad).
+        swing_liftoff_s: time the swinging foot (the horizon's first) lifted off (s).
+        steps: the horizon, N :class:`StepTarget` (N >= 1), the last is the terminal step.
+        terminal_apex_velocity_mps: planned apex velocity of the terminal step (0: a stop).
+        terminal_lateral_dcm_m: planned lateral capture-point offset from the terminal foot at
+            its switch (m, along its ``n``).
+        half_ds_s: half duration of a dual-support phase (s).
+        earliest_switch_s: no switch before this time (s) (the dual support must start after
+            the decision).
+    """
+
+    t0_s: float
+    com_W: np.ndarray
+    com_velocity_W: np.ndarray
+    stance_foot_W: np.ndarray
+    stance_surface: tuple[float, float, float]
+    stance_heading_rad: float
+    swing_liftoff_s: float
+    steps: tuple[StepTarget, ...]
+    terminal_apex_velocity_mps: float
+    terminal_lateral_dcm_m: float
+    half_ds_s: float
+    earliest_switch_s: float
+
+    def __post_init__(self) -> None:
+        if not self.steps:
+            raise InvalidParameterError("a recovery problem needs at least one step")
+        for name in ("com_W", "com_velocity_W", "stance_foot_W"):
+            a = np.asarray(getattr(self, name), float)
+            if a.shape != (3,) or not np.all(np.isfinite(a)):
+                raise InvalidParameterError(f"{name} must be 3 finite numbers, got {a}")
+
+
+@dataclass(frozen=True, eq=False)
+class RecoveryPlan:
+    """A solved horizon.
+
+    Attributes:
+        switch_times_s: (N,) switch (guard) times ``T_1..T_N`` (s).
+        footholds_W: (N, 3) footholds (m), on ``blocks``.
+        blocks: (N,) block index of each foothold.
+        cost: the optimum's cost.
+        feasible: every constraint holds (numpy re-check, tolerance 1e-5).
+        violations: ``{constraint name: largest violation}`` of the re-check.
+        status: the solver's return status.
+    """
+
+    switch_times_s: np.ndarray
+    footholds_W: np.ndarray
+    blocks: tuple[int, ...]
+    cost: float
+    feasible: bool
+    violations: dict = field(default_factory=dict)
+    status: str = ""
+
+    @property
+    def worst_constraint(self) -> str:
+        """Name of the most violated constraint ("" if feasible)."""
+        if not self.violations:
+            return ""
+        return max(self.violations, key=self.violations.get)
+
+
+def _pendulum(lib, P, V, u, w, d):
+    """Closed-form LIP about u for d seconds: (P, V) (2-vectors as lists of scalars)."""
+    ch, sh = lib.cosh(w * d), lib.sinh(w * d)
+    Pn = [u[i] + (P[i] - u[i]) * ch + V[i] / w * sh for i in range(2)]
+    Vn = [(P[i] - u[i]) * w * sh + V[i] * ch for i in range(2)]
+    return Pn, Vn
+
+
+def _leg_sq(P, surf, u, zu):
+    z = surf[0] * P[0] + surf[1] * P[1] + surf[2]
+    return (P[0] - u[0]) ** 2 + (P[1] - u[1]) ** 2 + (z - zu) ** 2
+
+
+def _chain(lib, T, U, prm):
+    """Constraint expressions of the chain: ``{name: list of (expr >= 0)}``, terminal, cost.
+
+    ``T`` (N,) switch times, ``U`` (N, 2) footholds (sequences of scalars); ``prm`` a dict of
+    numbers (see :func:`_parameters`). Works with numpy and with CasADi symbols.
+    """
+    N = len(T)
+    g = prm["g"]
+    half = prm["half"]
+    P, V = list(prm["p0"]), list(prm["v0"])
+    u_prev, z_prev = list(prm["u0"]), prm["z0"]
+    surf_prev, w_prev = prm["surf0"], prm["w0"]
+    t_prev = prm["t0"]
+    lmin2, lmax2 = prm["lmin"] ** 2, prm["lmax"] ** 2
+    c: dict[str, list] = {k: [] for k in ("swing", "width", "length", "leg", "block", "forward")}
+    cost = 0.0
+    out = {}
+    for j in range(N):
+        st = prm["steps"][j]
+        u = [U[j][0], U[j][1]]
+        zu = st["plane"][0] * u[0] + st["plane"][1] * u[1] + st["plane"][2]
+        # stance j-1 up to the dual support's start and to the switch
+        Pa, Va = _pendulum(lib, P, V, u_prev, w_prev, T[j] - half - t_prev)
+        Pb, Vb = _pendulum(lib, P, V, u_prev, w_prev, T[j] - t_prev)
+        lift = prm["t_lo"] if j == 0 else t_prev + half
+        c["swing"].append(T[j] - half - lift - prm["t_swing"])
+        if j == 0:
+            c["swing"].append(T[0] - prm["t_first"])
+        du = [u[0] - u_prev[0], u[1] - u_prev[1]]
+        wdt = st["side"] * (st["n"][0] * du[0] + st["n"][1] * du[1])
+        c["width"] += [wdt - prm["wmin"], prm["wmax"] - wdt]
+        c["length"].append(prm["lstep"] ** 2 - du[0] ** 2 - du[1] ** 2)
+        for i in range(4):
+            a = st["inward"][i]
+            c["block"].append(a[0] * u[0] + a[1] * u[1] - st["offset"][i])
+        e_prev = prm["e0"] if j == 0 else prm["steps"][j - 1]["e"]
+        for Pv in (Va, Vb):
+            c["forward"].append(e_prev[0] * Pv[0] + e_prev[1] * Pv[1] - _MIN_FORWARD_MPS)
+        h = (st["surf"][0] * u[0] + st["surf"][1] * u[1] + st["surf"][2]) - zu
+        w = lib.sqrt(g / h)
+        Pc, _ = _pendulum(lib, Pb, Vb, u, w, half)
+        for leg in (
+            _leg_sq(Pa, surf_prev, u, zu),
+            _leg_sq(Pb, surf_prev, u, zu),
+            _leg_sq(Pb, surf_prev, u_prev, z_prev),
+            _leg_sq(Pc, st["surf"], u_prev, z_prev),
+        ):
+            c["leg"] += [lmax2 - leg, leg - lmin2]
+        cost = cost + st["wfoot"] * ((u[0] - st["u_plan"][0]) ** 2 + (u[1] - st["u_plan"][1]) ** 2)
+        if j > 0:
+            d_prev = prm["steps"][j - 1]["dur"]
+            cost = cost + prm["wdur"] * (T[j] - t_prev - d_prev) ** 2
+        if j == N - 1:
+            e, n = st["e"], st["n"]
+            q = e[0] * (Pb[0] - u[0]) + e[1] * (Pb[1] - u[1])
+            qd = e[0] * Vb[0] + e[1] * Vb[1]
+            out["energy"] = qd * qd - w * w * q * q - prm["v_term"] ** 2
+            out["behind"] = -q
+            zeta = n[0] * (Pb[0] + Vb[0] / w - u[0]) + n[1] * (Pb[1] + Vb[1] / w - u[1])
+            cost = cost + prm["wlat"] * (zeta - prm["zeta_term"]) ** 2
+        P, V, u_prev, z_prev, surf_prev, w_prev, t_prev = Pb, Vb, u, zu, st["surf"], w, T[j]
+    return c, out, cost
+
+
+def _block_geometry(terrain, index: int | None, margin_m: float):
+    """(plane (3,), inward normals (4, 2), offsets (4,)) of a block; free if index is None."""
+    if index is None:
+        return (0.0, 0.0, 0.0), np.zeros((4, 2)), np.full(4, -_FAR_M)
+    b = terrain.blocks[index]
+    inward, offset = b.half_planes
+    return b.plane, inward, offset + margin_m
+
+
+def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, blocks, margin_m):
+    """The numbers of :func:`_chain` for the given block of each step (None: free)."""
+    p0, v0, u0 = problem.com_W, problem.com_velocity_W, problem.stance_foot_W
+    h0 = float(np.dot(problem.stance_surface[:2], u0[:2]) + problem.stance_surface[2] - u0[2])
+    N = len(problem.steps)
+    weights = np.linspace(1.0, 10.0, N) if N > 1 else np.array([10.0])
+    steps = []
+    for j, st in enumerate(problem.steps):
+        plane, inward, offset = _block_geometry(terrain, blocks[j], margin_m)
+        steps.append(
+            {
+                "side": st.side,
+                "e": st.e,
+                "n": st.n,
+                "surf": tuple(st.surface),
+                "plane": plane,
+                "inward": inward,
+                "offset": offset,
+                "u_plan": st.planned_foot_W[:2],
+                "dur": st.planned_duration_s,
+                "wfoot": float(weights[j]),
+            }
+        )
+    th0 = problem.stance_heading_rad
+    return {
+        "g": robot.gravity_mps2,
+        "half": problem.half_ds_s,
+        "p0": p0[:2],
+        "v0": v0[:2],
+        "u0": u0[:2],
+        "z0": float(u0[2]),
+        "surf0": tuple(problem.stance_surface),
+        "w0": math.sqrt(robot.gravity_mps2 / h0),
+        "e0": np.array([math.cos(th0), math.sin(th0)]),
+        "t0": problem.t0_s,
+        "t_lo": problem.swing_liftoff_s,
+        "t_swing": robot.min_swing_time_s + _SWING_MARGIN_S,
+        "t_first": problem.earliest_switch_s,
+        "lmin": robot.leg_length_min_m + _LEG_MARGIN_M,
+        "lmax": robot.leg_length_max_m - _LEG_MARGIN_M,
+        "wmin": robot.step_width_min_m,
+        "wmax": robot.step_width_max_m,
+        "lstep": robot.step_length_max_m,
+        "wdur": 1.0,
+        "wlat": 200.0,
+        "v_term": problem.terminal_apex_velocity_mps,
+        "zeta_term": problem.terminal_lateral_dcm_m,
+        "steps": steps,
+    }
+
+
+def _violations(T, U, prm) -> dict[str, float]:
+    c, out, _ = _chain(np, list(T), [list(u) for u in U], prm)
+    viol = {k: max(0.0, -min(float(x) for x in v)) for k, v in c.items() if v}
+    viol["energy"] = abs(float(out["energy"]))
+    viol["behind"] = max(0.0, -float(out["behind"]))
+    viol["order"] = max(0.0, -min(np.diff(np.concatenate([[prm["t0"]], T]))))
+    return {k: v for k, v in viol.items() if v > 1e-5}
+
+
+class _Solver:
+    """An Opti problem for one horizon length, its parameters set per solve."""
+
+    def __init__(self, n: int):
+        import casadi as ca
+
+        self.n = n
+        self.ca = ca
+
+    def solve(self, prm: dict, T0: np.ndarray, U0: np.ndarray):
+        ca = self.ca
+        opti = ca.Opti()
+        T = opti.variable(self.n)
+        U = opti.variable(self.n, 2)
+        Ts = [T[j] for j in range(self.n)]
+        Us = [[U[j, 0], U[j, 1]] for j in range(self.n)]
+        c, out, cost = _chain(ca, Ts, Us, prm)
+        for exprs in c.values():
+            for x in exprs:
+                if isinstance(x, ca.MX) and not x.is_constant():
+                    opti.subject_to(x >= 0)
+        opti.subject_to(out["energy"] == 0)
+        opti.subject_to(out["behind"] >= 0)
+        opti.subject_to(T[0] >= prm["t0"])
+        for j in range(1, self.n):
+            opti.subject_to(T[j] >= T[j - 1] + 0.05)
+        opti.subject_to(opti.bounded(prm["t0"], T, prm["t0"] + 4.0))
+        opti.minimize(cost)
+        opti.set_initial(T, T0)
+        opti.set_initial(U, U0)
+        opti.solver(
+            "ipopt",
+            {"expand": True, "print_time": False},
+            {"print_level": 0, "sb": "yes", "max_iter": 600, "tol": 1e-8},
+        )
+        try:
+            sol = opti.solve()
+            status = "Solve_Succeeded"
+            Tv, Uv, cv = sol.value(T), sol.value(U), float(sol.value(cost))
+        except RuntimeError:
+            status = str(opti.stats().get("return_status", "failed"))
+            Tv, Uv, cv = opti.debug.value(T), opti.debug.value(U), math.inf
+        return (
+            np.atleast_1d(np.asarray(Tv, float)),
+            np.asarray(Uv, float).reshape(self.n, 2),
+            cv,
+            status,
+        )
+
+
+_SOLVERS: dict[int, _Solver] = {}
+
+
+def _initial_guess(problem: RecoveryProblem):
+    T0 = np.empty(len(problem.steps))
+    t = max(problem.earliest_switch_s, problem.swing_liftoff_s + 0.3, problem.t0_s + 0.15)
+    for j, st in enumerate(problem.steps):
+        T0[j] = t
+        t += max(st.planned_duration_s, 0.45) if math.isfinite(st.planned_duration_s) else 0.5
+    U0 = np.array([st.planned_foot_W[:2] for st in problem.steps])
+    return T0, U0
+
+
+def _block_of(terrain, xy, planned: int) -> int:
+    i = terrain.block_index_at(float(xy[0]), float(xy[1]))
+    if i is not None:
+        return int(i)
+    margins = [b.signed_margin(float(xy[0]), float(xy[1])) for b in terrain.blocks]
+    best = int(np.argmax(margins))
+    return best if margins[best] > -0.3 else planned
+
+
+def solve_recovery(
+    problem: RecoveryProblem, robot: RobotDescription, terrain, margin_m: float = 0.03
+) -> RecoveryPlan:
+    """Best horizon for ``problem`` (see the module docstring), on any reachable block.
+
+    Returns the feasible plan of least cost among: the feet on the plan's blocks, and the feet
+    on the blocks a block-free solve puts them on. If neither is feasible, the plan with the
+    smallest violation is returned with ``feasible = False`` (the caller reports it).
+    """
+    n = len(problem.steps)
+    solver = _SOLVERS.setdefault(n, _Solver(n))
+    T0, U0 = _initial_guess(problem)
+    planned = tuple(st.block_index for st in problem.steps)
+    prm_free = _parameters(problem, robot, terrain, (None,) * n, margin_m)
+    Tf, Uf, _, _ = solver.solve(prm_free, T0, U0)
+    snapped = tuple(_block_of(terrain, Uf[j], planned[j]) for j in range(n))
+    tries = [(planned, (T0, U0))]
+    if snapped != planned:
+        tries.append((snapped, (Tf, Uf)))
+    candidates = []
+    for blocks, guess in tries:
+        prm = _parameters(problem, robot, terrain, blocks, margin_m)
+        T, U, cost, status = solver.solve(prm, *guess)
+        viol = _violations(T, U, prm)
+        candidates.append((not viol, cost, T, U, blocks, viol, status))
+    candidates.sort(key=lambda c: (not c[0], c[1] if c[0] else sum(c[5].values())))
+    ok, cost, T, U, blocks, viol, status = candidates[0]
+    feet = np.array(
+        [
+            [U[j, 0], U[j, 1], terrain.blocks[blocks[j]].height_at(U[j, 0], U[j, 1])]
+            for j in range(n)
+        ]
+    )
+    return RecoveryPlan(T, feet, blocks, cost, ok, viol, status)
