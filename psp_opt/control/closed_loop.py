@@ -98,28 +98,30 @@ from __future__ import annotations
 
 import copy
 import math
-from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from psp_opt.control.boundary_layer import BoundaryLayerController
-from psp_opt.control.dp import DPParameters, scaled_to_robot, stage_transition, table_one_parameters
-from psp_opt.control.policy import Policy, build_policy
-from psp_opt.control.replacement import foot_replacement, n_step_replacement
+from psp_opt.control.robust_controller import (
+    DEFAULT_OPTIONS,
+    ControllerOptions,
+    RobustController,
+    _Step,
+)
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
-from psp_opt.model.pendulum import CoMSurface, propagate_1d, time_to_position
-from psp_opt.plan import Plan, PlanSamples, PlanStep
+from psp_opt.model.pendulum import propagate_1d, time_to_position
+from psp_opt.plan import Plan, PlanSamples
 from psp_opt.planning.arc import SingleSupportArc
-from psp_opt.planning.lateral import clamp_step_width, lateral_apex_offset, lateral_foot
 from psp_opt.planning.multicontact import (
     quintic_coefficients,
     quintic_eval,
     split_contact_forces,
 )
-from psp_opt.planning.transition import time_to_apex
 from psp_opt.validation import finite, positive
 
+ClosedLoopOptions = ControllerOptions
+"""The options of :func:`simulate_plan_closed_loop` are the controller's."""
 DIRECTIONS = ("sagittal", "lateral")
 _EVENT_GAP_S = 1e-9
 """Time between the left- and right-limit samples of an event (s)."""
@@ -200,99 +202,6 @@ class Disturbance:
         return cls(0.0, direction, step, t_s, force_n, duration_s)
 
 
-@dataclass(frozen=True)
-class ClosedLoopOptions:
-    """Tuning of :func:`simulate_plan_closed_loop`.
-
-    Attributes:
-        control_period_s: policy lookup period (s).
-        torque_share: share of the robot's flywheel limit given to the DP's own torque
-            range (the rest covers the moment omega modulation costs at fixed height).
-        omega_span: half-width of the DP's omega range around each step's omega (1/s).
-        replacement: enable the second stage (foot re-placement).
-        lateral_dp: enable the lateral DP policies (else tau_x = 0; the lateral rule alone).
-        lateral_targeting: two-step lateral apex targeting (restores the planned lateral
-            quasi-limit cycle); False: the planner's one-step rule (zero lateral velocity at
-            the next apex).
-        lateral_tolerance_m: the lateral rule moves a planned foot only when its foot
-            differs from the planned one by more than this (m), the step is re-placed, or
-            the previous foot was moved.
-        max_recovery_steps: largest number of consecutive steps whose re-placed foot may be
-            clipped by a limit before the push counts as unrecoverable.
-        retime_dual_support: pick the duration of a perturbed dual-support phase by the
-            least flywheel moment (else ``tau_guard + half`` plus the plan's stretch).
-        stop_distance_m: the final stop ends this close to its foot (m).
-        stop_speed_tolerance_mps: the run fails (``final_stop``) if the CoM arrives there
-            faster than its capture orbit ``w |s - s_f|`` by more than this (m/s).
-        base: DP parameters moved to each step (default: Table I).
-    """
-
-    control_period_s: float = 0.002
-    torque_share: float = 0.5
-    omega_span: float = 0.15
-    replacement: bool = True
-    lateral_dp: bool = True
-    lateral_targeting: bool = True
-    lateral_tolerance_m: float = 0.01
-    max_recovery_steps: int = 3
-    retime_dual_support: bool = True
-    stop_distance_m: float = 0.02
-    stop_speed_tolerance_mps: float = 0.1
-    base: DPParameters | None = None
-
-    def __post_init__(self) -> None:
-        positive("control_period_s", self.control_period_s)
-        if self.control_period_s > 0.05:
-            raise InvalidParameterError(
-                f"control_period_s must be <= 0.05 s, got {self.control_period_s}"
-            )
-        if not 0.0 < self.torque_share <= 1.0:
-            raise InvalidParameterError(f"torque_share must be in (0, 1], got {self.torque_share}")
-        for name in ("omega_span", "lateral_tolerance_m"):
-            if finite(name, getattr(self, name)) < 0.0:
-                raise InvalidParameterError(f"{name} must be >= 0")
-        positive("stop_distance_m", self.stop_distance_m)
-        if int(self.max_recovery_steps) != self.max_recovery_steps or self.max_recovery_steps < 1:
-            raise InvalidParameterError("max_recovery_steps must be an integer >= 1")
-
-
-DEFAULT_OPTIONS = ClosedLoopOptions()
-"""The default :class:`ClosedLoopOptions`."""
-
-
-@dataclass
-class _Step:
-    """Mutable working copy of one step during the run."""
-
-    plan: PlanStep
-    foot: np.ndarray
-    block: int
-    surface: CoMSurface
-    omega: float
-    e: np.ndarray
-    n: np.ndarray
-    s_trans: float | None  # sagittal transition position (None: final step)
-    s_ds: float | None = None  # sagittal position where the next dual support starts
-    start_s: float = math.nan
-    binding: list[str] = field(default_factory=list)
-    replaced: bool = False
-    moved: bool = False
-    t_start: float = math.nan
-    t_end: float = math.nan
-    t_guard: float = math.nan
-    trans_p: np.ndarray | None = None
-    trans_v: np.ndarray | None = None
-    lateral_offset: float = 0.0
-
-    @property
-    def s_f(self) -> float:
-        return float(self.e @ self.foot[:2])
-
-    @property
-    def l_f(self) -> float:
-        return float(self.n @ self.foot[:2])
-
-
 @dataclass(frozen=True, eq=False)
 class PlanClosedLoopResult:
     """A closed-loop run along a plan.
@@ -325,57 +234,6 @@ class PlanClosedLoopResult:
         return self.plan.to_dict()
 
 
-@lru_cache(maxsize=512)
-def _cached_policy(params: DPParameters) -> Policy:
-    return build_policy(params)
-
-
-def _r(x: float) -> float:
-    """Round for cache keys (1e-9 m, 1e-9 1/s)."""
-    return round(float(x), 9)
-
-
-def _heading(th: float) -> tuple[np.ndarray, np.ndarray]:
-    return np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
-
-
-def _lateral_chain(l, ld, feet, omegas, durations) -> tuple[float, float]:
-    """Lateral offset from the last foot and lateral velocity after a chain of stances.
-
-    From lateral state (l, ld) (m, m/s), the lateral pendulum about ``feet[j]`` with
-    ``omegas[j]`` for ``durations[j]`` s, in turn.
-    """
-    for u, w, d in zip(feet, omegas, durations, strict=True):
-        x = l - u
-        ch, sh = math.cosh(w * d), math.sinh(w * d)
-        l, ld = u + x * ch + ld / w * sh, w * x * sh + ld * ch
-    return l - feet[-1], ld
-
-
-def _chain_timing(P, V, e, feet, omegas, speeds, offsets) -> list[float]:
-    """Durations (s) of the stances of a chain of steps, the last one up to its apex.
-
-    The first stance runs from the transition state (P, V) (frame ``e``); the others from
-    their transition ``offsets[j-1]`` past the previous foot on the previous nominal orbit
-    (apex speed ``speeds[j-1]``); each non-last stance ends at its guard ``offsets[j]``
-    past its foot. ``feet`` (3,) each; headings taken as ``e`` throughout.
-    """
-    out = []
-    s0, sd0 = float(e @ (P[:2] - feet[0][:2])), float(e @ V[:2])
-    last = len(feet) - 1
-    for j in range(len(feet)):
-        w, v = omegas[j], speeds[j]
-        t_apex = time_to_apex(s0, sd0, w, v * v)
-        if j == last:
-            out.append(t_apex)
-            break
-        x_tr = offsets[j]
-        out.append(t_apex + math.asinh(w * x_tr / v) / w)
-        s0 = x_tr - float(e @ (feet[j + 1][:2] - feet[j][:2]))
-        sd0 = math.sqrt(v * v + (w * x_tr) ** 2)
-    return out
-
-
 class _Runner:
     def __init__(self, plan: Plan, disturbances, options: ClosedLoopOptions):
         self.nom = plan
@@ -406,148 +264,17 @@ class _Runner:
                 )
         self.applied = [False] * len(self.dist)
         self.pulses: list[tuple[float, float, np.ndarray]] = []  # (t0, t1, F_W)
-        base = options.base if options.base is not None else table_one_parameters()
-        share_robot = replace(
-            plan.robot,
-            flywheel_torque_max_nm=options.torque_share * plan.robot.flywheel_torque_max_nm,
-        )
-        self.base = scaled_to_robot(base, share_robot)
-        self.eps = self.base.epsilon
-        # the plan's dual-support phases: half (guard - start) and duration
-        self.half = [0.1] * (n - 1)
-        self.ds_plan: list[float | None] = [None] * (n - 1)
-        for mode, ta, tb, ks in plan.modes:
-            if mode == "dual" and len(ks) == 2 and ks[1] == ks[0] + 1 and ks[0] < n - 1:
-                k = ks[0]
-                tt = plan.steps[k].transition_time_s
-                if math.isfinite(tt) and ta < tt < tb:
-                    self.half[k] = tt - ta
-                    self.ds_plan[k] = tb - ta
-        self.normals = [b.normal_W for b in self.terrain.blocks]
-        self.steps: list[_Step] = []
-        for st in plan.steps:
-            e, nn = _heading(st.heading_rad)
-            s_tr = None if math.isnan(st.transition_time_s) else float(e @ st.transition_com_W[:2])
-            self.steps.append(
-                _Step(st, st.foot_W.copy(), st.block_index, st.surface, st.omega, e, nn, s_tr)
-            )
-        for k in range(n - 1):
-            self.steps[k].s_ds = self.ds_start_position(k)
+        self.ctl = RobustController(plan, options)
+        ctl = self.ctl
+        self.base, self.eps, self.half, self.ds_plan = ctl.base, ctl.eps, ctl.half, ctl.ds_plan
+        self.normals, self.steps, self.events = ctl.normals, ctl.steps, ctl.events
         # samples: (t, p, v, a, contacts, external force, forces or None, flywheel or None, lam)
         self.rows: list[tuple] = []
         self.ctrl_log: list[tuple[float, int, float, float, float]] = []
-        self.events: list[dict] = []
         self.dist_log: list[dict] = []
         self.ds_log: list[dict] = []
         self.warnings: list[str] = []
         self.sigma_tr: list[float] = []
-        self.clipped_run = 0
-
-    # ---- policies -------------------------------------------------------------------
-    def sagittal_policy(self, k: int) -> Policy | None:
-        st = self.steps[k]
-        if st.s_trans is None or st.plan.apex_velocity_mps <= 0.0:
-            return None
-        w = st.omega
-        lo = max(w - self.opt.omega_span, 1e-3)
-        res = (
-            self.base.control_resolution
-            if self.opt.omega_span > 0
-            else (1, self.base.control_resolution[1])
-        )
-        params = replace(
-            self.base,
-            axis="sagittal",
-            foot_m=_r(st.s_f),
-            omega_ref=_r(w),
-            omega_range=(_r(lo), _r(w + self.opt.omega_span)),
-            apex_velocity_mps=_r(st.plan.apex_velocity_mps),
-            stage_start_m=_r(st.start_s),
-            stage_stop_m=_r(st.s_ds),
-            control_resolution=res,
-        )
-        if params.stage_stop_m - params.stage_start_m < 2 * params.stage_step_m:
-            return None
-        return _cached_policy(params)
-
-    def lateral_policy(self, k: int) -> tuple[Policy, float, float] | None:
-        if not self.opt.lateral_dp:
-            return None
-        st = self.steps[k]
-        off = st.lateral_offset
-        if st.s_trans is None or abs(off) < 1e-3:
-            return None
-        w, v = st.omega, st.plan.apex_velocity_mps
-        sgn = 1.0 if off > 0 else -1.0
-        start = st.l_f + sgn * math.sqrt(off * off + (0.05 / w) ** 2)
-        t2 = math.asinh(w * (st.s_ds - st.s_f) / v) / w
-        stop = st.l_f + off * math.cosh(w * t2)
-        if sgn * (stop - start) < 0.01:
-            return None
-        c_sag = v * v / (w * w)
-        params = replace(
-            self.base,
-            axis="lateral",
-            foot_m=_r(st.l_f),
-            omega_ref=_r(w),
-            omega_range=(_r(w), _r(w)),
-            control_resolution=(1, self.base.control_resolution[1]),
-            apex_offset_m=_r(off),
-            apex_velocity_mps=_r(v),
-            stage_start_m=_r(start),
-            stage_stop_m=_r(stop),
-            stage_step_m=0.002,
-            state_min_mps=0.01,
-            state_max_mps=1.2,
-            state_step_mps=0.01,
-            beta=self.base.beta * (c_sag / (off * off)) ** 2,
-            epsilon=self.eps * (off * off) / c_sag,
-        )
-        return _cached_policy(params), start, stop
-
-    # ---- helpers --------------------------------------------------------------------
-    def frame_state(self, st: _Step, p, v):
-        return (
-            float(st.e @ p[:2]),
-            float(st.e @ v[:2]),
-            float(st.n @ p[:2]),
-            float(st.n @ v[:2]),
-        )
-
-    def sigma_sag(self, st: _Step, s: float, sd: float) -> float:
-        vv = st.plan.apex_velocity_mps
-        w = st.omega
-        return vv * vv / (w * w) * (sd * sd - vv * vv - w * w * (s - st.s_f) ** 2)
-
-    def ds_start_position(self, k: int) -> float:
-        """Sagittal position ``half`` seconds before the guard on step k's nominal orbit."""
-        st = self.steps[k]
-        v, w = st.plan.apex_velocity_mps, st.omega
-        x = st.s_trans - st.s_f
-        sd = math.sqrt(v * v + (w * x) ** 2)
-        h = self.half[k]
-        return st.s_f + x * math.cosh(w * h) - sd / w * math.sinh(w * h)
-
-    def speed_at_guard(self, st: _Step, s: float, sd: float) -> float:
-        """Speed at the transition of the unforced continuation from (s, sd) (energy)."""
-        w = st.omega
-        return math.sqrt(
-            max(sd * sd + w * w * ((st.s_trans - st.s_f) ** 2 - (s - st.s_f) ** 2), 0.0)
-        )
-
-    def predict(self, pol: Policy, s: float, sd: float) -> tuple[bool, float]:
-        """(completes, speed at the policy's last stage) under the raw policy (exact)."""
-        p = pol.parameters
-        qs = pol.stages_m
-        pts = [s, *qs[qs > s + 1e-9].tolist()]
-        v = sd
-        for i in range(len(pts) - 1):
-            w, t = pol(pts[i], v)
-            v1, ok = stage_transition(pts[i], pts[i + 1], v, w, p.pivot(t))
-            if not bool(ok):
-                return False, math.nan
-            v = float(v1)
-        return True, v
 
     def ext_force(self, t: float) -> np.ndarray:
         """Sum of the force pulses active at time t (N)."""
@@ -563,294 +290,6 @@ class _Runner:
     def next_pulse_end(self, t: float) -> float:
         ends = [t1 for _, t1, _ in self.pulses if t1 > t]
         return min(ends) if ends else math.inf
-
-    # ---- second stage ---------------------------------------------------------------
-    def lateral_targeting(self, k1: int, P, V) -> float | None:
-        """Lateral apex targeting for step k1 from its transition state (P, V).
-
-        Feet k1 and k1+1 are solved for so that at the sagittal apex of step k1+2 (with its
-        foot where the plan put it) the lateral state is the one the same pendulum model
-        gives for the plan's own transition state and feet: the planned lateral path and
-        quasi-limit cycle in three steps. With only one apex step left it targets the apex
-        of step k1+1 (cycle only). Returns foot k1's lateral coordinate (frame of k1), or
-        None when the model does not apply (the final stop comes next).
-        """
-        n = len(self.steps)
-        if not self.opt.lateral_targeting or k1 < 1 or k1 + 1 > n - 2:
-            return None
-        horizon = 3 if k1 + 2 <= n - 2 else 2
-        idx = list(range(k1, k1 + horizon))
-        nom = self.nom.steps
-        P_nom = nom[k1 - 1].transition_com_W
-        V_nom = nom[k1 - 1].transition_com_velocity_W
-        if np.isnan(P_nom).any() or any(np.isnan(nom[j].transition_com_W).any() for j in idx):
-            return None
-        a = self.steps[k1]
-        e, nrm = a.e, a.n
-        h_a = a.surface.apex_height(a.foot)
-        if not h_a > 0.0:
-            return None
-        speeds = [nom[j].apex_velocity_mps for j in idx]
-        offsets = [
-            float(self.steps[j].e @ (nom[j].transition_com_W[:2] - nom[j].foot_W[:2])) for j in idx
-        ]
-        feet_nom = [nom[j].foot_W for j in idx]
-        feet_act = [a.foot] + [self.steps[j].foot for j in idx[1:]]
-        w_nom = [nom[j].omega for j in idx]
-        w_act = [math.sqrt(self.g / h_a)] + [self.steps[j].omega for j in idx[1:]]
-        try:
-            d_nom = _chain_timing(P_nom, V_nom, e, feet_nom, w_nom, speeds, offsets)
-            d_act = _chain_timing(P, V, e, feet_act, w_act, speeds, offsets)
-        except (ValueError, OverflowError, ZeroDivisionError):
-            return None
-        if not all(math.isfinite(x) and x > 0.0 for x in d_nom + d_act):
-            return None
-        u_nom = [float(nrm @ f[:2]) for f in feet_nom]
-        target = np.array(
-            _lateral_chain(float(nrm @ P_nom[:2]), float(nrm @ V_nom[:2]), u_nom, w_nom, d_nom)
-        )
-        l0, ld0 = float(nrm @ P[:2]), float(nrm @ V[:2])
-
-        def f(u1, u2):
-            u = [u1, u2, *u_nom[2:]]
-            return np.array(_lateral_chain(l0, ld0, u, w_act, d_act))
-
-        f0 = f(u_nom[0], u_nom[1])
-        J = np.column_stack([f(u_nom[0] + 1.0, u_nom[1]) - f0, f(u_nom[0], u_nom[1] + 1.0) - f0])
-        if abs(np.linalg.det(J)) < 1e-9:
-            return None
-        du = np.linalg.solve(J, target - f0)
-        return u_nom[0] + float(du[0])
-
-    def place_lateral(self, k1: int, P, V, binding: list[str]) -> float:
-        """Lateral rule for step k1 at transition state (P, V): lateral coordinate (m)."""
-        nxt, prev = self.steps[k1], self.steps[k1 - 1]
-        l_f = self.lateral_targeting(k1, P, V)
-        if l_f is None:
-            s0 = float(nxt.e @ (P[:2] - nxt.foot[:2]))
-            T = time_to_apex(s0, float(nxt.e @ V[:2]), nxt.omega, nxt.plan.orbital_energy)
-            l_f = lateral_foot(float(nxt.n @ P[:2]), float(nxt.n @ V[:2]), nxt.omega, T)
-        r = self.robot
-        l_f, lim = clamp_step_width(
-            l_f,
-            float(nxt.n @ prev.foot[:2]),
-            nxt.plan.stance,
-            r.step_width_min_m,
-            r.step_width_max_m,
-        )
-        binding.extend(lim)
-        return l_f
-
-    def plan_replacement(self, k, t, s, sd, ok, v_t, sig_t):
-        """Second stage at detection time: decide and pre-place foot k+1 (final at switch)."""
-        st, nxt = self.steps[k], self.steps[k + 1]
-        if not ok:
-            raise InfeasiblePlanError(
-                f"after the push the CoM turns back before the transition of step {k} "
-                f"(no forward recovery by stepping)",
-                constraint="orbit",
-                step=k,
-            )
-        width = abs(nxt.l_f - float(nxt.n @ st.foot[:2]))
-        lim = self.robot.step_length_max_m
-        lim_s = math.sqrt(max(lim * lim - width * width, 1e-6))
-        remaining = len(self.steps) - 1 - k
-        if nxt.plan.apex_velocity_mps > 0.0:
-            feet = n_step_replacement(
-                st.s_trans,
-                v_t,
-                nxt.plan.apex_velocity_mps,
-                nxt.omega,
-                float(nxt.e @ st.foot[:2]),
-                lim_s,
-                min(self.opt.max_recovery_steps, remaining),
-            )
-        else:
-            feet = [foot_replacement(st.s_trans, v_t, 0.0, nxt.omega)]
-            if feet[0] - float(nxt.e @ st.foot[:2]) > lim_s:
-                raise InfeasiblePlanError(
-                    f"the final stop needs a step of {feet[0] - float(nxt.e @ st.foot[:2]):.3f} m "
-                    f"> step_length_max {lim} m",
-                    constraint="step_length_max",
-                    step=k + 1,
-                )
-        nxt.replaced = True
-        self.events.append(
-            {
-                "t": t,
-                "step": k,
-                "kind": "outside_R",
-                "sigma": self.sigma_sag(st, s, sd),
-                "predicted_transition_sigma": sig_t,
-                "predicted_transition_speed": v_t,
-                "n_step_feet_sagittal": feet,
-            }
-        )
-
-    def switch(self, k: int, P, V, t) -> bool:
-        """Finalise step k+1 at the (virtual) transition state; True if its foot moved."""
-        cur, nxt = self.steps[k], self.steps[k + 1]
-        binding: list[str] = []
-        old_foot = nxt.foot.copy()
-        s_new = float(nxt.e @ nxt.foot[:2])
-        if nxt.replaced:
-            s_t, sd_t = float(nxt.e @ P[:2]), float(nxt.e @ V[:2])
-            s_new = self.sagittal_replacement(k, s_t, sd_t, binding)
-        l_rule = self.place_lateral_at(k + 1, s_new, P, V, binding)
-        l_new = nxt.l_f
-        dl = abs(l_rule - nxt.l_f)
-        if nxt.replaced or dl > self.opt.lateral_tolerance_m or (cur.moved and dl > 1e-4):
-            l_new = l_rule
-        else:
-            binding = [b for b in binding if not b.startswith("step_width")]
-        if nxt.replaced or l_new != nxt.l_f:
-            self.set_foot(k + 1, s_new, l_new, binding)
-        moved = float(np.max(np.abs(nxt.foot - old_foot)))
-        # the planned surface is kept
-        h = nxt.surface.apex_height(nxt.foot)
-        r = self.robot
-        if not r.leg_length_min_m < h < r.leg_length_max_m:
-            raise InfeasiblePlanError(
-                f"the re-placed foot puts the apex {h:.3f} m below the CoM surface",
-                constraint="apex_height",
-                step=k + 1,
-            )
-        w_new = math.sqrt(self.g / h)
-        if abs(w_new - nxt.omega) > 1e-9 or moved > 1e-9:
-            nxt.omega = w_new if abs(w_new - nxt.plan.omega) > 1e-9 else nxt.plan.omega
-            if nxt.s_trans is not None:
-                nxt.s_trans = self.transition_position(k + 1)
-                nxt.s_ds = self.ds_start_position(k + 1)
-        dist = float(np.linalg.norm(nxt.foot[:2] - cur.foot[:2]))
-        if dist > r.step_length_max_m + 1e-6:
-            raise InfeasiblePlanError(
-                f"step length {dist:.3f} m exceeds the {r.step_length_max_m} m limit",
-                constraint="step_length_max",
-                step=k + 1,
-            )
-        nxt.binding = binding
-        if moved > 1e-9:
-            nxt.moved = True
-            clipped = any(
-                b in ("step_length_max", "foothold_on_block", "step_width_max") for b in binding
-            )
-            self.clipped_run = self.clipped_run + 1 if clipped else 0
-            self.events.append(
-                {
-                    "t": t,
-                    "step": k + 1,
-                    "kind": "replaced" if nxt.replaced else "lateral_rule",
-                    "foot_before": old_foot.tolist(),
-                    "foot_after": nxt.foot.tolist(),
-                    "binding": list(binding),
-                }
-            )
-            if self.clipped_run > self.opt.max_recovery_steps:
-                raise InfeasiblePlanError(
-                    f"{self.clipped_run} consecutive re-placed steps were clipped by "
-                    f"{', '.join(binding)}: no recovery within the limits",
-                    constraint=binding[0],
-                    step=k + 1,
-                )
-        else:
-            self.clipped_run = 0
-        T = time_to_apex(
-            float(nxt.e @ P[:2]) - nxt.s_f,
-            float(nxt.e @ V[:2]),
-            nxt.omega,
-            nxt.plan.orbital_energy,
-        )
-        off, _ = lateral_apex_offset(
-            float(nxt.n @ P[:2]), float(nxt.n @ V[:2]), nxt.l_f, nxt.omega, T
-        )
-        nxt.lateral_offset = off
-        return moved > 1e-9
-
-    def place_lateral_at(self, k1, s_new, P, V, binding):
-        nxt = self.steps[k1]
-        saved = nxt.foot.copy()
-        xy = s_new * nxt.e + nxt.l_f * nxt.n
-        nxt.foot = np.array([xy[0], xy[1], saved[2]])
-        try:
-            return self.place_lateral(k1, P, V, binding)
-        finally:
-            nxt.foot = saved
-
-    def set_foot(self, k1: int, s_new: float, l_new: float, binding: list[str]) -> None:
-        """Move foot k1 to heading-frame coords (s_new, l_new), clipped to its block."""
-        st = self.steps[k1]
-        base_xy = st.plan.foot_W[:2]
-        xy = s_new * st.e + l_new * st.n
-        block = self.terrain.blocks[st.block]
-        margin = 0.03
-        if not block.contains(xy[0], xy[1], margin):
-            # clip along the segment from the planned foot (inside) to the wanted one
-            lo, hi = 0.0, 1.0
-            for _ in range(40):
-                mid = 0.5 * (lo + hi)
-                q = base_xy + mid * (xy - base_xy)
-                if block.contains(q[0], q[1], margin):
-                    lo = mid
-                else:
-                    hi = mid
-            xy = base_xy + lo * (xy - base_xy)
-            binding.append("foothold_on_block")
-        z = block.height_at(xy[0], xy[1])
-        st.foot = np.array([xy[0], xy[1], z])
-
-    def sagittal_replacement(self, k: int, s_t: float, sd_t: float, binding: list[str]) -> float:
-        """Eq. (16) foot for step k+1 (sagittal coord in its frame), step-length clipped."""
-        cur, nxt = self.steps[k], self.steps[k + 1]
-        v_next = nxt.plan.apex_velocity_mps
-        w = nxt.omega
-        if sd_t < v_next:
-            raise InfeasiblePlanError(
-                f"transition speed {sd_t:.3f} m/s below the next apex velocity {v_next:.3f} m/s",
-                constraint="apex_velocity",
-                step=k + 1,
-            )
-        s_new = foot_replacement(s_t, sd_t, v_next, w)
-        width = abs(nxt.l_f - float(nxt.n @ cur.foot[:2]))
-        lim = self.robot.step_length_max_m
-        lim_s = math.sqrt(max(lim * lim - width * width, 1e-6))
-        s_prev = float(nxt.e @ cur.foot[:2])
-        if s_new - s_prev > lim_s:
-            s_new = s_prev + lim_s
-            binding.append("step_length_max")
-        return s_new
-
-    def transition_position(self, k: int) -> float | None:
-        """Closed-form intersection of the orbits of steps k and k+1 (frame of step k)."""
-        a = self.steps[k]
-        if k + 1 >= len(self.steps):
-            return None
-        b = self.steps[k + 1]
-        fa, fb = a.s_f, float(a.e @ b.foot[:2])
-        wa, wb = a.omega, b.omega
-        ea, eb = a.plan.apex_velocity_mps**2, b.plan.orbital_energy
-        # ea + wa^2 (x - fa)^2 = eb + wb^2 (x - fb)^2
-        qa = wa * wa - wb * wb
-        qb = -2 * wa * wa * fa + 2 * wb * wb * fb
-        qc = wa * wa * fa * fa - wb * wb * fb * fb + ea - eb
-        if abs(qa) < 1e-12:
-            roots = [-qc / qb]
-        else:
-            disc = qb * qb - 4 * qa * qc
-            if disc < 0:
-                raise InfeasiblePlanError(
-                    "the orbits of the re-placed feet do not meet",
-                    constraint="orbit_intersection",
-                    step=k + 1,
-                )
-            roots = [(-qb + sg * math.sqrt(disc)) / (2 * qa) for sg in (1.0, -1.0)]
-        between = [x for x in roots if fa - 1e-9 <= x <= fb + 1e-9]
-        if not between:
-            raise InfeasiblePlanError(
-                "the orbits of the re-placed feet do not meet between the feet",
-                constraint="orbit_intersection",
-                step=k + 1,
-            )
-        return between[0]
 
     # ---- samples --------------------------------------------------------------------
     def record(self, t, p, v, a, contacts, f_ext, forces=None, fly=None, lam=1.0):
@@ -928,8 +367,8 @@ class _Runner:
         when the final stop is reached."""
         n = len(self.steps)
         st = self.steps[k]
-        sag = self.sagittal_policy(k)
-        lat = self.lateral_policy(k)
+        sag = self.ctl.sagittal_policy(k)
+        lat = self.ctl.lateral_policy(k)
         ctrl_s = BoundaryLayerController(sag) if sag is not None else None
         ctrl_l = BoundaryLayerController(lat[0]) if lat is not None else None
         checked_replacement = k + 1 >= n or self.steps[k + 1].replaced
@@ -939,7 +378,7 @@ class _Runner:
         t_limit = self.nom.duration_s + 5.0
         pending = True
         while True:
-            s, sd, l, ld = self.frame_state(st, p, v)
+            s, sd, l, ld = self.ctl.frame_state(st, p, v)
             w = st.omega
             if ctrl_s is not None:
                 ws, ts = ctrl_s(s, sd)
@@ -970,14 +409,14 @@ class _Runner:
                 self.opt.replacement
                 and not checked_replacement
                 and sag is not None
-                and abs(self.sigma_sag(st, s, sd)) > self.eps
+                and abs(self.ctl.sigma_sag(st, s, sd)) > self.eps
             ):
-                ok, v_ds = self.predict(sag, s, sd)
+                ok, v_ds = self.ctl.predict(sag, s, sd)
                 s_end = sag.stages_m[-1]
-                sig_t = self.sigma_sag(st, s_end, v_ds) if ok else math.nan
-                v_t = self.speed_at_guard(st, s_end, v_ds) if ok else math.nan
+                sig_t = self.ctl.sigma_sag(st, s_end, v_ds) if ok else math.nan
+                v_t = self.ctl.speed_at_guard(st, s_end, v_ds) if ok else math.nan
                 if not ok or abs(sig_t) > self.eps:
-                    self.plan_replacement(k, t, s, sd, ok, v_t, sig_t)
+                    self.ctl.plan_replacement(k, t, s, sd, ok, v_t, sig_t)
                     checked_replacement = True
                 elif not self.pulse_active(t):
                     checked_replacement = True
@@ -1047,7 +486,7 @@ class _Runner:
             self.record(t, p, v, a, (k,), fw)  # left limit of the event
             if ev == "end":
                 st.t_end = t
-                s_end, sd_end = self.frame_state(st, p, v)[:2]
+                s_end, sd_end = self.ctl.frame_state(st, p, v)[:2]
                 excess = sd_end - st.omega * abs(s_end - st.s_f)
                 if excess > self.opt.stop_speed_tolerance_mps:
                     raise InfeasiblePlanError(
@@ -1099,7 +538,7 @@ class _Runner:
     def dual_support(self, k: int, t_a: float, pa, va, aa):
         """Dual-support phase k -> k+1 from the DS-start state; returns (t, p, v) after it."""
         cur, nxt = self.steps[k], self.steps[k + 1]
-        s, sd, l, ld = self.frame_state(cur, pa, va)
+        s, sd, l, ld = self.ctl.frame_state(cur, pa, va)
         w = cur.omega
         tau_g = time_to_position(s, sd, cur.s_trans, cur.s_f, w)
         if not math.isfinite(tau_g):
@@ -1120,8 +559,8 @@ class _Runner:
         t_g = t_a + tau_g
         cur.t_guard = t_g
         cur.trans_p, cur.trans_v = P.copy(), V.copy()
-        self.sigma_tr.append(self.sigma_sag(cur, float(xs.position), float(xs.velocity)))
-        moved = self.switch(k, P, V, t_g)
+        self.sigma_tr.append(self.ctl.sigma_sag(cur, float(xs.position), float(xs.velocity)))
+        moved = self.ctl.switch(k, P, V, t_g)
         sb = nxt.surface
         p1 = np.array([P[0], P[1], sb.a * P[0] + sb.b * P[1] + sb.c])
         v1 = np.array([V[0], V[1], sb.a * V[0] + sb.b * V[1]])
