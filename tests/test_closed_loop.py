@@ -96,9 +96,22 @@ def test_larger_push_replaces_the_foot_and_keeps_walking(kind):
     plan = _plan(kind)
     r = simulate_plan_closed_loop(plan, [Disturbance(0.4, "sagittal", step=2)])
     assert 3 in r.replaced_steps
+    # the second stage planned a horizon that steps sooner and/or further forward ...
+    rec = [e for e in r.events if e["kind"] == "recovery"]
+    assert len(rec) == 1 and rec[0]["step"] == 3
     e = np.array([math.cos(plan.steps[3].heading_rad), math.sin(plan.steps[3].heading_rad)])
     moved = float(e @ (r.plan.steps[3].foot_W[:2] - plan.steps[3].foot_W[:2]))
-    assert moved > 0.02  # the foot steps further forward
+    sooner = plan.steps[2].transition_time_s - r.plan.steps[2].transition_time_s
+    assert moved > 0.01 and sooner > 0.05
+    # ... and its terminal step (2 + 3) is back on the planned orbit: apex speed from the
+    # run's own transition state and foot
+    end = rec[0]["terminal_step"]
+    st, prev = r.plan.steps[end], r.plan.steps[end - 1]
+    e = np.array([math.cos(st.heading_rad), math.sin(st.heading_rad)])
+    q = float(e @ (prev.transition_com_W[:2] - st.foot_W[:2]))
+    qd = float(e @ prev.transition_com_velocity_W[:2])
+    v_apex = math.sqrt(max(qd * qd - st.omega**2 * q * q, 0.0))
+    assert abs(v_apex - plan.steps[end].apex_velocity_mps) < 0.03
     d = r.to_dict()
     pieces = split_at_disturbances(d)
     assert len(pieces) == 2
@@ -223,7 +236,7 @@ def test_lateral_push_restores_the_nominal_limit_cycle(kind):
         old = simulate_plan_closed_loop(
             plan,
             [Disturbance(0.25, "lateral", step=2)],
-            ClosedLoopOptions(lateral_targeting=False),
+            ClosedLoopOptions(lateral_targeting=False, replacement=False),
         )
         ratio = np.abs(_measured_lateral_apex_offsets(old)[5:]) / np.abs(nominal[5:])
         assert ratio.max() > 1.5

@@ -102,10 +102,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from psp_opt.control.boundary_layer import BoundaryLayerController
 from psp_opt.control.robust_controller import (
     DEFAULT_OPTIONS,
     ControllerOptions,
+    ControllerState,
     RobustController,
     _Step,
 )
@@ -365,13 +365,7 @@ class _Runner:
     def single_support(self, k: int, t: float, p, v):
         """Run step k's stance from (t, p, v); returns the DS-start (t, p, v, a), or None
         when the final stop is reached."""
-        n = len(self.steps)
         st = self.steps[k]
-        sag = self.ctl.sagittal_policy(k)
-        lat = self.ctl.lateral_policy(k)
-        ctrl_s = BoundaryLayerController(sag) if sag is not None else None
-        ctrl_l = BoundaryLayerController(lat[0]) if lat is not None else None
-        checked_replacement = k + 1 >= n or self.steps[k + 1].replaced
         final = st.s_trans is None
         a_z = st.surface
         mg = self.m * self.g
@@ -380,16 +374,10 @@ class _Runner:
         while True:
             s, sd, l, ld = self.ctl.frame_state(st, p, v)
             w = st.omega
-            if ctrl_s is not None:
-                ws, ts = ctrl_s(s, sd)
-            else:
-                ws, ts = w, 0.0
-            tl = 0.0
-            if ctrl_l is not None:
-                _, l0, l1 = lat
-                d = 1.0 if l1 > l0 else -1.0
-                if d * (l - l0) >= 0.0 and d * (l1 - l) > 0.0 and d * ld > 0:
-                    _, tl = ctrl_l(l, ld)
+            lift = self.steps[k - 1].t_end if k > 0 else -math.inf
+            cmd = self.ctl.update(ControllerState(t, k, p, v, lift))
+            ws, ts, tl = cmd.omega, cmd.tau_sagittal_nm, cmd.tau_lateral_nm
+            final = st.s_trans is None
             self.ctrl_log.append((t, k, float(ws), float(ts), float(tl)))
             # external force over this period (pulse ends cut the period)
             fw = self.ext_force(t)
@@ -404,22 +392,6 @@ class _Runner:
             Ws, Wl = ws * sk, w * sk
             piv_s = st.s_f + ts / mg - float(st.e @ fw[:2]) / (self.m * Ws * Ws)
             piv_l = st.l_f - tl / mg - float(st.n @ fw[:2]) / (self.m * Wl * Wl)
-            # second stage: is the state outside R?
-            if (
-                self.opt.replacement
-                and not checked_replacement
-                and sag is not None
-                and abs(self.ctl.sigma_sag(st, s, sd)) > self.eps
-            ):
-                ok, v_ds = self.ctl.predict(sag, s, sd)
-                s_end = sag.stages_m[-1]
-                sig_t = self.ctl.sigma_sag(st, s_end, v_ds) if ok else math.nan
-                v_t = self.ctl.speed_at_guard(st, s_end, v_ds) if ok else math.nan
-                if not ok or abs(sig_t) > self.eps:
-                    self.ctl.plan_replacement(k, t, s, sd, ok, v_t, sig_t)
-                    checked_replacement = True
-                elif not self.pulse_active(t):
-                    checked_replacement = True
             # events within this period
             dt = self.opt.control_period_s
             ev = None
@@ -500,14 +472,6 @@ class _Runner:
                 return t, p, v, a
             if isinstance(ev, tuple):
                 v = self.trigger(ev[1], t, k, p, v)
-                if not self.dist[ev[1]].is_force_pulse:
-                    if k + 1 < n and not self.steps[k + 1].replaced:
-                        checked_replacement = False
-                    for c in (ctrl_s, ctrl_l):
-                        if c is not None:
-                            c.reset()
-                elif k + 1 < n and not self.steps[k + 1].replaced:
-                    checked_replacement = False
             t += _EVENT_GAP_S
             pending = True
 

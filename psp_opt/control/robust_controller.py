@@ -19,11 +19,13 @@ from functools import lru_cache
 
 import numpy as np
 
+from psp_opt.control.boundary_layer import BoundaryLayerController
 from psp_opt.control.dp import DPParameters, scaled_to_robot, stage_transition, table_one_parameters
 from psp_opt.control.policy import Policy, build_policy
 from psp_opt.control.replacement import foot_replacement, n_step_replacement
+from psp_opt.control.stepping import RecoveryPlan, RecoveryProblem, StepTarget, solve_recovery
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
-from psp_opt.model.pendulum import CoMSurface
+from psp_opt.model.pendulum import CoMSurface, time_to_position
 from psp_opt.plan import Plan, PlanStep
 from psp_opt.planning.lateral import clamp_step_width, lateral_apex_offset, lateral_foot
 from psp_opt.planning.transition import time_to_apex
@@ -48,7 +50,12 @@ class ControllerOptions:
             differs from the planned one by more than this (m), the step is re-placed, or
             the previous foot was moved.
         max_recovery_steps: largest number of consecutive steps whose re-placed foot may be
-            clipped by a limit before the push counts as unrecoverable.
+            clipped by a limit before the push counts as unrecoverable (Eq. 16 fallback).
+        recovery_steps: horizon N of the terrain-aware re-placement
+            (:mod:`psp_opt.control.stepping`): the walk is back on its planned orbit N steps
+            after the push.
+        lateral_recovery_m: the state also counts as outside R when the lateral capture point
+            predicted at the next switch is this far from the planned one (m).
         retime_dual_support: pick the duration of a perturbed dual-support phase by the
             least flywheel moment (else ``tau_guard + half`` plus the plan's stretch).
         stop_distance_m: the final stop ends this close to its foot (m).
@@ -65,6 +72,8 @@ class ControllerOptions:
     lateral_targeting: bool = True
     lateral_tolerance_m: float = 0.01
     max_recovery_steps: int = 3
+    recovery_steps: int = 3
+    lateral_recovery_m: float = 0.03
     retime_dual_support: bool = True
     stop_distance_m: float = 0.02
     stop_speed_tolerance_mps: float = 0.1
@@ -90,6 +99,88 @@ DEFAULT_OPTIONS = ControllerOptions()
 """The default :class:`ControllerOptions`."""
 
 
+@dataclass(frozen=True, eq=False)
+class ControllerState:
+    """What the controller is told every control period.
+
+    Attributes:
+        t_s: time (s).
+        step: plan index of the stance step (single support).
+        com_W, com_velocity_W: (3,) CoM position (m) and velocity (m/s), world frame.
+        swing_liftoff_s: time the swinging foot (of step ``step + 1``) lifted off (s).
+    """
+
+    t_s: float
+    step: int
+    com_W: np.ndarray
+    com_velocity_W: np.ndarray
+    swing_liftoff_s: float = -math.inf
+
+
+@dataclass(frozen=True)
+class ControllerEvent:
+    """A decision or a failure of the controller.
+
+    Attributes:
+        t_s: time (s).
+        step: plan step the event is about.
+        kind: ``outside_R`` (the state left the recoverability bundle), ``recovery`` (a
+            horizon of footholds and switch times was planned), ``replanned`` (re-solved from
+            a new state), ``replaced`` / ``lateral_rule`` (a foothold moved at a switch),
+            ``no_recovery`` (no admissible horizon: ``detail["constraint"]`` names the most
+            violated constraint), ``fallback`` (Eq. 16 and the lateral rule used instead).
+        detail: JSON-ready numbers of the decision.
+    """
+
+    t_s: float
+    step: int
+    kind: str
+    detail: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """``{"t", "step", "kind", **detail}`` (the psp-plan/1 ``recovery`` entries)."""
+        return {"t": float(self.t_s), "step": int(self.step), "kind": self.kind, **self.detail}
+
+
+@dataclass(frozen=True, eq=False)
+class Command:
+    """The controller's output for one control period.
+
+    Attributes:
+        step: stance step.
+        omega: commanded phase-space slope (1/s) of the sagittal pendulum.
+        tau_sagittal_nm, tau_lateral_nm: flywheel moments (N m, paper sign convention:
+            ``tau_y`` along the heading's lateral axis, ``tau_x`` along the heading).
+        sigma: sagittal manifold value w.r.t. the orbit steered to (m^4/s^2).
+        recovering: a re-placement horizon is being executed.
+        next_foothold_W: (3,) foothold of step ``step + 1`` decided so far (m).
+        next_switch_time_s: planned time of the next switch (s); NaN when position-driven.
+        events: the events of this period.
+    """
+
+    step: int
+    omega: float
+    tau_sagittal_nm: float
+    tau_lateral_nm: float
+    sigma: float
+    recovering: bool
+    next_foothold_W: np.ndarray | None
+    next_switch_time_s: float
+    events: tuple[ControllerEvent, ...] = ()
+
+
+@dataclass
+class _Recovery:
+    """The horizon being executed: from stance ``stance`` to the terminal step ``end``."""
+
+    stance: int
+    end: int
+    t_solved: float
+    com_W: np.ndarray
+    com_velocity_W: np.ndarray
+    plan: RecoveryPlan
+
+
 @dataclass
 class _Step:
     """Mutable working copy of one step during the run."""
@@ -113,6 +204,15 @@ class _Step:
     trans_p: np.ndarray | None = None
     trans_v: np.ndarray | None = None
     lateral_offset: float = 0.0
+    target_apex_mps: float | None = None  # recovery orbit's apex velocity (None: the plan's)
+    recovery_foot: np.ndarray | None = None  # foothold decided by the second stage
+    recovery_block: int | None = None
+    recovery_dp: bool = True  # the DP first stage may act (off on non-terminal recovery steps)
+
+    @property
+    def apex_velocity_mps(self) -> float:
+        """Apex velocity the first stage steers to (m/s)."""
+        return self.plan.apex_velocity_mps if self.target_apex_mps is None else self.target_apex_mps
 
     @property
     def s_f(self) -> float:
@@ -214,11 +314,17 @@ class RobustController:
             self.steps[k].s_ds = self.ds_start_position(k)
         self.events: list[dict] = []
         self.clipped_run = 0
+        self.recovery: _Recovery | None = None
+        self._k = -1
+        self._bl_s: BoundaryLayerController | None = None
+        self._bl_l: BoundaryLayerController | None = None
+        self._lat: tuple[Policy, float, float] | None = None
+        self._new: list[ControllerEvent] = []
 
     # ---- policies -------------------------------------------------------------------
     def sagittal_policy(self, k: int) -> Policy | None:
         st = self.steps[k]
-        if st.s_trans is None or st.plan.apex_velocity_mps <= 0.0:
+        if st.s_trans is None or st.apex_velocity_mps <= 0.0 or not st.recovery_dp:
             return None
         w = st.omega
         lo = max(w - self.opt.omega_span, 1e-3)
@@ -233,7 +339,7 @@ class RobustController:
             foot_m=_r(st.s_f),
             omega_ref=_r(w),
             omega_range=(_r(lo), _r(w + self.opt.omega_span)),
-            apex_velocity_mps=_r(st.plan.apex_velocity_mps),
+            apex_velocity_mps=_r(st.apex_velocity_mps),
             stage_start_m=_r(st.start_s),
             stage_stop_m=_r(st.s_ds),
             control_resolution=res,
@@ -243,9 +349,9 @@ class RobustController:
         return _cached_policy(params)
 
     def lateral_policy(self, k: int) -> tuple[Policy, float, float] | None:
-        if not self.opt.lateral_dp:
-            return None
         st = self.steps[k]
+        if not self.opt.lateral_dp or not st.recovery_dp or st.target_apex_mps is not None:
+            return None
         off = st.lateral_offset
         if st.s_trans is None or abs(off) < 1e-3:
             return None
@@ -287,7 +393,7 @@ class RobustController:
         )
 
     def sigma_sag(self, st: _Step, s: float, sd: float) -> float:
-        vv = st.plan.apex_velocity_mps
+        vv = st.apex_velocity_mps
         w = st.omega
         return vv * vv / (w * w) * (sd * sd - vv * vv - w * w * (s - st.s_f) ** 2)
 
@@ -447,6 +553,8 @@ class RobustController:
     def switch(self, k: int, P, V, t) -> bool:
         """Finalise step k+1 at the (virtual) transition state; True if its foot moved."""
         cur, nxt = self.steps[k], self.steps[k + 1]
+        if nxt.recovery_foot is not None:
+            return self._switch_recovery(k, P, V, t)
         binding: list[str] = []
         old_foot = nxt.foot.copy()
         s_new = float(nxt.e @ nxt.foot[:2])
@@ -608,3 +716,258 @@ class RobustController:
                 step=k + 1,
             )
         return between[0]
+
+    # ---- the one interface -------------------------------------------------------------
+    def update(self, state: ControllerState) -> Command:
+        """Controls of this period and the second stage's decisions (see the module doc)."""
+        k = int(state.step)
+        if not 0 <= k < len(self.steps):
+            raise InvalidParameterError(f"stance step {k} is not a step of the plan")
+        if k != self._k:
+            self._begin_stance(k)
+        st = self.steps[k]
+        p, v = np.asarray(state.com_W, float), np.asarray(state.com_velocity_W, float)
+        s, sd, l, ld = self.frame_state(st, p, v)
+        ws, ts, tl = st.omega, 0.0, 0.0
+        if self._bl_s is not None and st.recovery_dp:
+            ws, ts = self._bl_s(s, sd)
+        if self._bl_l is not None and st.recovery_dp:
+            _, l0, l1 = self._lat
+            d = 1.0 if l1 > l0 else -1.0
+            if d * (l - l0) >= 0.0 and d * (l1 - l) > 0.0 and d * ld > 0:
+                _, tl = self._bl_l(l, ld)
+        if self.opt.replacement and st.s_trans is not None:
+            self._second_stage(state, k, p, v, s, sd)
+        nxt = self.steps[k + 1] if k + 1 < len(self.steps) else None
+        rec = self.recovery is not None and self.recovery.stance == k
+        foot = None
+        if nxt is not None:
+            foot = (nxt.recovery_foot if nxt.recovery_foot is not None else nxt.foot).copy()
+        events, self._new = tuple(self._new), []
+        return Command(
+            k,
+            float(ws),
+            float(ts),
+            float(tl),
+            self.sigma_sag(st, s, sd),
+            rec,
+            foot,
+            float(self.recovery.plan.switch_times_s[0]) if rec else math.nan,
+            events,
+        )
+
+    def _begin_stance(self, k: int) -> None:
+        self._k = k
+        sag = self.sagittal_policy(k)
+        self._lat = self.lateral_policy(k)
+        self._bl_s = BoundaryLayerController(sag) if sag is not None else None
+        self._bl_l = BoundaryLayerController(self._lat[0]) if self._lat is not None else None
+
+    def _event(self, t: float, step: int, kind: str, **detail) -> None:
+        ev = ControllerEvent(float(t), int(step), kind, detail)
+        self._new.append(ev)
+        self.events.append(ev.to_dict())
+
+    def _second_stage(self, state: ControllerState, k: int, p, v, s: float, sd: float) -> None:
+        rec = self.recovery
+        if rec is not None and rec.stance == k:
+            if state.t_s - rec.t_solved < 0.01 or self._on_prediction(rec, state.t_s, p, v):
+                return
+            self._plan_recovery(state, k, p, v, "replanned")
+            return
+        if k + 1 >= len(self.steps) or self.steps[k + 1].replaced:
+            return
+        st = self.steps[k]
+        sag = self._bl_s.policy if self._bl_s is not None else None
+        outside = False
+        if sag is not None and abs(self.sigma_sag(st, s, sd)) > self.eps:
+            ok, v_ds = self.predict(sag, s, sd)
+            outside = not ok or abs(self.sigma_sag(st, sag.stages_m[-1], v_ds)) > self.eps
+        if not outside and not self._lateral_outside(k, p, v, s, sd):
+            return
+        self._event(state.t_s, k, "outside_R", sigma=self.sigma_sag(st, s, sd))
+        self._plan_recovery(state, k, p, v, "recovery")
+
+    def _on_prediction(self, rec: _Recovery, t: float, p, v) -> bool:
+        """True while the state is where the horizon's first stance predicts it."""
+        st = self.steps[rec.stance]
+        w, u = st.omega, st.foot[:2]
+        d = t - rec.t_solved
+        ch, sh = math.cosh(w * d), math.sinh(w * d)
+        x = rec.com_W[:2] - u
+        pp = u + x * ch + rec.com_velocity_W[:2] / w * sh
+        vv = x * w * sh + rec.com_velocity_W[:2] * ch
+        return bool(np.linalg.norm(pp - p[:2]) < 0.005 and np.linalg.norm(vv - v[:2]) < 0.02)
+
+    def _lateral_outside(self, k: int, p, v, s: float, sd: float) -> bool:
+        """The lateral capture point predicted at the switch is off the planned one."""
+        st, pl = self.steps[k], self.nom.steps[k]
+        if not np.all(np.isfinite(pl.transition_com_W)) or sd <= 0.0:
+            return False
+        tau = time_to_position(s, sd, st.s_trans, st.s_f, st.omega)
+        if not math.isfinite(tau):
+            return True
+        w = st.omega
+        x = float(st.n @ p[:2]) - st.l_f
+        xl = x * math.cosh(w * tau) + float(st.n @ v[:2]) / w * math.sinh(w * tau)
+        xd = x * w * math.sinh(w * tau) + float(st.n @ v[:2]) * math.cosh(w * tau)
+        n_pl = st.n
+        ref = float(n_pl @ (pl.transition_com_W[:2] - pl.foot_W[:2]))
+        ref += float(n_pl @ pl.transition_com_velocity_W[:2]) / pl.omega
+        return abs(xl + xd / w - ref) > self.opt.lateral_recovery_m
+
+    def _problem(self, state: ControllerState, k: int, end: int, p, v) -> RecoveryProblem:
+        nom = self.nom.steps
+        targets = []
+        for j in range(k + 1, end + 1):
+            pj = nom[j]
+            dur = pj.transition_time_s - nom[j - 1].transition_time_s
+            st = self.steps[j]
+            targets.append(
+                StepTarget(
+                    1.0 if pj.stance == "left" else -1.0,
+                    pj.heading_rad,
+                    pj.foot_W,
+                    (st.surface.a, st.surface.b, st.surface.c),
+                    float(dur) if math.isfinite(dur) else math.nan,
+                    pj.block_index,
+                )
+            )
+        last, prev = nom[end], nom[end - 1]
+        n_end = np.array([-math.sin(last.heading_rad), math.cos(last.heading_rad)])
+        zeta = float(
+            n_end
+            @ (
+                prev.transition_com_W[:2]
+                + prev.transition_com_velocity_W[:2] / last.omega
+                - last.foot_W[:2]
+            )
+        )
+        cur = self.steps[k]
+        half = self.half[k]
+        return RecoveryProblem(
+            state.t_s,
+            p,
+            v,
+            cur.foot,
+            (cur.surface.a, cur.surface.b, cur.surface.c),
+            cur.plan.heading_rad,
+            state.swing_liftoff_s if math.isfinite(state.swing_liftoff_s) else state.t_s - 10.0,
+            tuple(targets),
+            float(last.apex_velocity_mps),
+            zeta,
+            half,
+            state.t_s + half + 2.0 * self.opt.control_period_s,
+        )
+
+    def _plan_recovery(self, state: ControllerState, k: int, p, v, kind: str) -> bool:
+        """Solve the horizon from this state and apply it; False if none is admissible."""
+        n = len(self.steps)
+        end = self.recovery.end if self.recovery is not None else k + self.opt.recovery_steps
+        end = min(max(end, k + 1), n - 1)
+        sol = solve_recovery(self._problem(state, k, end, p, v), self.robot, self.terrain)
+        if not sol.feasible:
+            self._event(
+                state.t_s,
+                k + 1,
+                "no_recovery",
+                constraint=sol.worst_constraint,
+                violations={a: float(b) for a, b in sol.violations.items()},
+                solver=sol.status,
+            )
+            self.recovery = None
+            self.steps[k].recovery_dp = True
+            self._fallback(state, k, p, v)
+            return False
+        self.recovery = _Recovery(k, end, state.t_s, p.copy(), v.copy(), sol)
+        self._event(
+            state.t_s,
+            k + 1,
+            kind,
+            footholds=sol.footholds_W.tolist(),
+            switch_times=sol.switch_times_s.tolist(),
+            blocks=list(sol.blocks),
+            terminal_step=end,
+        )
+        st = self.steps[k]
+        st.recovery_dp = False
+        self._set_switch_time(k, state.t_s, p, v, float(sol.switch_times_s[0]))
+        for j, idx in enumerate(range(k + 1, end + 1)):
+            self.steps[idx].recovery_foot = sol.footholds_W[j].copy()
+            self.steps[idx].recovery_block = int(sol.blocks[j])
+            self.steps[idx].replaced = True
+        return True
+
+    def _fallback(self, state, k, p, v) -> None:
+        """Eq. (16) at the transition and the lateral rule (the earlier second stage)."""
+        st = self.steps[k]
+        s, sd = self.frame_state(st, p, v)[:2]
+        self._event(state.t_s, k + 1, "fallback")
+        v_t = self.speed_at_guard(st, s, sd) if sd > 0.0 else math.nan
+        self.plan_replacement(k, state.t_s, s, sd, sd > 0.0, v_t, math.nan)
+
+    def _set_switch_time(self, k: int, t: float, p, v, T: float) -> None:
+        """Transition and dual-support start positions of step k for a switch at time T."""
+        st = self.steps[k]
+        w, u = st.omega, st.foot[:2]
+
+        def at(d):
+            x = p[:2] - u
+            return float(st.e @ (u + x * math.cosh(w * d) + v[:2] / w * math.sinh(w * d)))
+
+        st.s_trans = at(max(T - t, 0.0))
+        st.s_ds = at(max(T - self.half[k] - t, 0.0))
+
+    def _switch_recovery(self, k: int, P, V, t) -> bool:
+        """Step k+1 lands on the foothold the horizon chose; re-solve what is left of it."""
+        nxt = self.steps[k + 1]
+        old = nxt.foot.copy()
+        nxt.foot, nxt.block = nxt.recovery_foot.copy(), int(nxt.recovery_block)
+        nxt.recovery_foot, nxt.recovery_block = None, None
+        nxt.moved = nxt.replaced = True
+        h = nxt.surface.apex_height(nxt.foot)
+        r = self.robot
+        if not r.leg_length_min_m < h < r.leg_length_max_m:
+            raise InfeasiblePlanError(
+                f"the re-placed foot puts the apex {h:.3f} m below the CoM surface",
+                constraint="apex_height",
+                step=k + 1,
+            )
+        nxt.omega = math.sqrt(self.g / h)
+        self._event(
+            t,
+            k + 1,
+            "replaced",
+            foot_before=old.tolist(),
+            foot_after=nxt.foot.tolist(),
+            binding=[],
+            block=nxt.block,
+        )
+        rec = self.recovery
+        if rec is None or k + 1 >= rec.end or nxt.s_trans is None:
+            self.recovery = None
+            nxt.target_apex_mps, nxt.recovery_dp = None, True
+            if nxt.s_trans is not None:
+                nxt.s_trans = self.transition_position(k + 1)
+                nxt.s_ds = self.ds_start_position(k + 1)
+        else:
+            q, qd = float(nxt.e @ P[:2]) - nxt.s_f, float(nxt.e @ V[:2])
+            energy = qd * qd - nxt.omega**2 * q * q
+            nxt.target_apex_mps = math.sqrt(energy) if energy > 0.0 else 0.0
+            nxt.recovery_dp = False
+            lift = t + self.half[k]
+            Pa, Va = np.asarray(P, float), np.asarray(V, float)
+            self._plan_recovery(ControllerState(t, k + 1, Pa, Va, lift), k + 1, Pa, Va, "replanned")
+        try:
+            T = time_to_apex(
+                float(nxt.e @ P[:2]) - nxt.s_f,
+                float(nxt.e @ V[:2]),
+                nxt.omega,
+                nxt.apex_velocity_mps**2,
+            )
+            nxt.lateral_offset, _ = lateral_apex_offset(
+                float(nxt.n @ P[:2]), float(nxt.n @ V[:2]), nxt.l_f, nxt.omega, T
+            )
+        except (ValueError, ZeroDivisionError, OverflowError, InfeasiblePlanError):
+            nxt.lateral_offset = 0.0
+        return True

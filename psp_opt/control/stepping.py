@@ -55,7 +55,7 @@ _FAR_M = 1e3
 """Offset of the half-planes of a foot that may go anywhere (m)."""
 _SWING_MARGIN_S = 0.03
 """Extra swing time over the minimum (the closed loop retimes dual-support phases) (s)."""
-_LEG_MARGIN_M = 0.01
+_LEG_MARGIN_M = 0.03
 """Leg-length margin inside the robot's range (m)."""
 _MIN_FORWARD_MPS = 0.05
 """Least forward CoM speed at a switch (m/s)."""
@@ -189,7 +189,9 @@ def _chain(lib, T, U, prm):
     surf_prev, w_prev = prm["surf0"], prm["w0"]
     t_prev = prm["t0"]
     lmin2, lmax2 = prm["lmin"] ** 2, prm["lmax"] ** 2
-    c: dict[str, list] = {k: [] for k in ("swing", "width", "length", "leg", "block", "forward")}
+    c: dict[str, list] = {
+        k: [] for k in ("swing", "width", "length", "leg", "apex", "block", "forward")
+    }
     cost = 0.0
     out = {}
     for j in range(N):
@@ -214,7 +216,8 @@ def _chain(lib, T, U, prm):
         for Pv in (Va, Vb):
             c["forward"].append(e_prev[0] * Pv[0] + e_prev[1] * Pv[1] - _MIN_FORWARD_MPS)
         h = (st["surf"][0] * u[0] + st["surf"][1] * u[1] + st["surf"][2]) - zu
-        w = lib.sqrt(g / h)
+        c["apex"] += [h - prm["lmin"], prm["lmax"] - h]
+        w = lib.sqrt(g / lib.fmax(h, 0.1))
         Pc, _ = _pendulum(lib, Pb, Vb, u, w, half)
         for leg in (
             _leg_sq(Pa, surf_prev, u, zu),
