@@ -145,6 +145,9 @@ def _cmd_push(args: argparse.Namespace) -> int:
         raise InvalidParameterError(
             f"--push-step {k} out of range: a {n}-step walk can be pushed at steps 0..{n - 2}"
         )
+    phase = finite("--phase", args.phase)
+    if not 0.0 <= phase <= 1.0:
+        raise InvalidParameterError(f"--phase must be in [0, 1], got {args.phase!r}")
     if (args.delta_v is None) == (args.force is None):
         raise InvalidParameterError("give either --delta-v DV or --force F --duration D")
     if args.force is not None:
@@ -154,13 +157,13 @@ def _cmd_push(args: argparse.Namespace) -> int:
         duration = finite("--duration", args.duration)
         if duration <= 0.0:
             raise InvalidParameterError(f"--duration must be > 0, got {args.duration!r}")
-        dist = Disturbance.force_pulse(force, duration, args.direction, step=k)
+        dist = Disturbance.force_pulse(force, duration, args.direction, step=k, phase=phase)
         what = f"{force:+.1f} N x {duration:.3f} s"
     else:
         if args.duration is not None:
             raise InvalidParameterError("--duration goes with --force, not --delta-v")
         dv = finite("--delta-v", args.delta_v)
-        dist = Disturbance(dv, args.direction, step=k)
+        dist = Disturbance(dv, args.direction, step=k, phase=phase)
         what = f"{dv:+.3f} m/s"
     seed = _parse_int("--seed", args.seed)
     plan = plan_walk(make_terrain(args.terrain, n, seed), n)
@@ -210,9 +213,17 @@ def add_commands(subparsers) -> None:
     u.add_argument("--terrain", choices=TERRAIN_KINDS, required=True, help="terrain kind")
     u.add_argument("--steps", required=True, metavar="N", help="number of steps (>= 2)")
     u.add_argument("--seed", default="0", metavar="S", help="terrain seed (default 0)")
-    u.add_argument("--push-step", required=True, metavar="K", help="step pushed at mid-stance")
-    u.add_argument("--delta-v", metavar="DV", help="velocity impulse, m/s")
-    u.add_argument("--force", metavar="F", help="force pulse on the CoM, N (with --duration)")
+    u.add_argument("--push-step", required=True, metavar="K", help="step pushed")
+    u.add_argument(
+        "--phase",
+        default="0.5",
+        metavar="F",
+        help="when in the push step's single support, 0..1 (default 0.5, mid-stance)",
+    )
+    u.add_argument("--delta-v", metavar="DV", help="velocity impulse, m/s (< 0: backward or to -y)")
+    u.add_argument(
+        "--force", metavar="F", help="force pulse on the CoM, N (with --duration; signed)"
+    )
     u.add_argument("--duration", metavar="D", help="duration of the force pulse, s")
     u.add_argument("--direction", choices=("sagittal", "lateral"), default="sagittal")
     u.add_argument("--out", required=True, metavar="push.json", help="output JSON")

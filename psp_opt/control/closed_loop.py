@@ -142,10 +142,13 @@ class Disturbance:
             positive); 0 for a force pulse.
         direction: ``"sagittal"`` (along the stance step's heading) or ``"lateral"`` (its
             left normal).
-        step: apply at mid-stance of this step (the CoM passing over its foot), or
+        step: apply during the single support of this step, at ``phase``, or
         t_s: apply (start the pulse) at this time (s). Exactly one of ``step`` and ``t_s``.
         force_n: force of a pulse (N), signed like ``delta_v_mps``; None for an impulse.
         duration_s: duration of the pulse (s), > 0; only with ``force_n``.
+        phase: with ``step``, the fraction (0..1) of the step's planned single support at
+            which the push starts: the run applies it when the CoM reaches the sagittal
+            position the plan has at that time (0.5, the default, is mid-stance).
     """
 
     delta_v_mps: float = 0.0
@@ -154,9 +157,12 @@ class Disturbance:
     t_s: float | None = None
     force_n: float | None = None
     duration_s: float | None = None
+    phase: float = 0.5
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "delta_v_mps", finite("delta_v_mps", self.delta_v_mps))
+        if not 0.0 <= finite("phase", self.phase) <= 1.0:
+            raise InvalidParameterError(f"phase must be in [0, 1], got {self.phase}")
         if self.direction not in DIRECTIONS:
             raise InvalidParameterError(
                 f"direction must be one of {DIRECTIONS}, got {self.direction!r}"
@@ -197,9 +203,10 @@ class Disturbance:
         *,
         step: int | None = None,
         t_s: float | None = None,
+        phase: float = 0.5,
     ) -> Disturbance:
         """A force pulse of ``force_n`` N for ``duration_s`` s (see the class docstring)."""
-        return cls(0.0, direction, step, t_s, force_n, duration_s)
+        return cls(0.0, direction, step, t_s, force_n, duration_s, phase)
 
 
 @dataclass(frozen=True, eq=False)
@@ -263,6 +270,7 @@ class _Runner:
                     f"before its final stop"
                 )
         self.applied = [False] * len(self.dist)
+        self.push_s = [self._phase_position(d) for d in self.dist]
         self.pulses: list[tuple[float, float, np.ndarray]] = []  # (t0, t1, F_W)
         self.ctl = RobustController(plan, options)
         ctl = self.ctl
@@ -275,6 +283,21 @@ class _Runner:
         self.ds_log: list[dict] = []
         self.warnings: list[str] = []
         self.sigma_tr: list[float] = []
+
+    def _phase_position(self, d: Disturbance) -> float:
+        """Sagittal position (frame of ``d.step``) of the plan at the push's phase (m)."""
+        if d.step is None:
+            return math.nan
+        ss = [(a, b) for m, a, b, ks in self.nom.modes if m != "dual" and tuple(ks) == (d.step,)]
+        st = self.nom.steps[d.step]
+        e = np.array([math.cos(st.heading_rad), math.sin(st.heading_rad)])
+        if not ss:
+            return float(e @ st.foot_W[:2])
+        ta, tb = ss[0]
+        tp = ta + d.phase * (tb - ta)
+        S = self.nom.samples
+        xy = [np.interp(tp, S.t_s, S.com_W[:, i]) for i in (0, 1)]
+        return float(e @ np.array(xy))
 
     def ext_force(self, t: float) -> np.ndarray:
         """Sum of the force pulses active at time t (N)."""
@@ -415,7 +438,8 @@ class _Runner:
                 if dd.t_s is not None:
                     tt = dd.t_s - t
                 elif dd.step == k:
-                    tt = time_to_position(s, sd, st.s_f, piv_s, Ws) if s < st.s_f else 0.0
+                    s_push = self.push_s[i]
+                    tt = time_to_position(s, sd, s_push, piv_s, Ws) if s < s_push else 0.0
                 else:
                     continue
                 if tt <= dt:

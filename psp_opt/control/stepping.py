@@ -257,6 +257,7 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
     h0 = float(np.dot(problem.stance_surface[:2], u0[:2]) + problem.stance_surface[2] - u0[2])
     N = len(problem.steps)
     weights = np.linspace(1.0, 10.0, N) if N > 1 else np.array([10.0])
+    weights[-1] = 100.0  # the terminal foot rejoins the planned path
     steps = []
     for j, st in enumerate(problem.steps):
         plane, inward, offset = _block_geometry(terrain, blocks[j], margin_m)
