@@ -1,56 +1,68 @@
-"""Largest recoverable mid-stance push, first stage only and with foot re-placement, vs the
-N-step capturability limit for the same step-length (sagittal) / step-width (lateral) limit.
+"""Largest recoverable push of the reduced-order closed loop per terrain x direction x phase.
 
-    .venv/bin/python -m bench.bench_robustness [--steps 8] [--push-step 2] [--iterations 10]
+    .venv/bin/python -m bench.bench_robustness [--steps 8] [--push-step 2] [--iterations 6]
+        [--terrains flat,convex,inclined,circular] [--phases 0.2,0.5,0.8] [--jobs 2]
+        [--viability]
 
-Prints one row per terrain and direction: the largest velocity change (m/s) recovered by
-the DP first stage alone, with re-placement (both by bisection over the closed loop of
-:mod:`psp_opt.control.closed_loop`), the capturability limit v_N (m/s, N =
-max_recovery_steps, flywheel capture radius included), the planned speed it is compared with
-on top of the push, and the ratio (planned speed + push) / v_N.
+Each value is a bisection (``--iterations`` halvings of [0, 2] m/s) over whole closed-loop
+runs of :func:`psp_opt.control.closed_loop.simulate_plan_closed_loop` with a velocity impulse
+at ``--phase`` of the push step's single support, both stages on. Directions: forward,
+backward, outward (towards the stance foot's side), inward (towards the swing foot's side).
+With ``--viability`` the table also prints the reduced model's viability limit
+(:mod:`psp_opt.control.viability`) and the ratio recovered / limit.
 """
 
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
+from concurrent.futures import ProcessPoolExecutor
 
-from psp_opt.control.robustness import robustness_table
+from psp_opt.control.robustness import PUSH_DIRECTIONS, largest_push
 from psp_opt.planning import plan_walk
 from psp_opt.terrain.generators import make_terrain
+
+
+def _one(job):
+    kind, steps, seed, k, direction, phase, iterations, viability = job
+    plan = plan_walk(make_terrain(kind, steps, seed), steps)
+    dv = largest_push(plan, direction, k, phase, iterations=iterations)
+    limit = float("nan")
+    if viability:
+        from psp_opt.control.viability import viability_limit
+
+        limit = viability_limit(plan, k, direction, phase).dv_mps
+    return kind, direction, phase, dv, limit
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=8)
     ap.add_argument("--push-step", type=int, default=2)
-    ap.add_argument("--iterations", type=int, default=10)
+    ap.add_argument("--iterations", type=int, default=6)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument(
-        "--terrains",
-        default="flat,convex,inclined,circular",
-        help="comma-separated terrain kinds",
-    )
+    ap.add_argument("--terrains", default="flat,convex,inclined,circular")
+    ap.add_argument("--directions", default=",".join(PUSH_DIRECTIONS))
+    ap.add_argument("--phases", default="0.2,0.5,0.8")
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--viability", action="store_true")
     args = ap.parse_args(argv)
-    plans = {
-        kind: plan_walk(make_terrain(kind, args.steps, args.seed), args.steps)
-        for kind in args.terrains.split(",")
-    }
+    jobs = [
+        (kind, args.steps, args.seed, args.push_step, d, float(ph), args.iterations, args.viability)
+        for kind, d, ph in itertools.product(
+            args.terrains.split(","), args.directions.split(","), args.phases.split(",")
+        )
+    ]
     t0 = time.perf_counter()
-    rows = robustness_table(plans, args.push_step, iterations=args.iterations)
-    dt = time.perf_counter() - t0
-    head = (
-        f"{'terrain':<9} {'direction':<9} {'dv 1st stage':>12} {'dv re-place':>11} "
-        f"{'v_N capt.':>9} {'planned v':>9} {'ratio':>6}"
-    )
+    with ProcessPoolExecutor(args.jobs) as pool:
+        rows = list(pool.map(_one, jobs))
+    head = f"{'terrain':<9} {'direction':<9} {'phase':>5} {'dv (m/s)':>9} {'limit':>7} {'ratio':>6}"
     print(head)
     print("-" * len(head))
-    for r in rows:
-        print(
-            f"{r.terrain:<9} {r.direction:<9} {r.dv_first_stage:12.3f} {r.dv_replacement:11.3f} "
-            f"{r.capturability:9.3f} {r.speed_offset:9.3f} {r.ratio:6.2f}"
-        )
-    print(f"({args.iterations} bisection steps per value, {dt:.1f} s)")
+    for kind, direction, phase, dv, limit in rows:
+        print(f"{kind:<9} {direction:<9} {phase:5.2f} {dv:9.3f} {limit:7.3f} {dv / limit:6.2f}")
+    print(f"({args.iterations} bisection steps per value, {time.perf_counter() - t0:.0f} s wall)")
     return 0
 
 

@@ -814,11 +814,12 @@ def print_events(result):
     for ev in result.events:
         extra = ""
         if ev["kind"] == "outside_R":
-            extra = (
-                f"sigma {ev['sigma']:+.4f}, predicted transition sigma "
-                f"{ev['predicted_transition_sigma']:+.4f} at "
-                f"{ev['predicted_transition_speed']:.3f} m/s"
-            )
+            extra = f"sigma {ev['sigma']:+.4f}"
+        elif ev["kind"] in ("recovery", "replanned"):
+            feet = np.round(np.array(ev["footholds"])[:, :2], 3).tolist()
+            extra = f"footholds {feet}, switches at {np.round(ev['switch_times'], 3).tolist()} s"
+        elif "foot_before" not in ev:
+            extra = ", ".join(f"{k} {v}" for k, v in ev.items() if k not in ("t", "step", "kind"))
         else:
             before, after = np.array(ev["foot_before"]), np.array(ev["foot_after"])
             extra = f"foot {np.round(before[:2], 3)} -> {np.round(after[:2], 3)} m"

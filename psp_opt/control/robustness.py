@@ -34,7 +34,7 @@ from psp_opt.control.closed_loop import (
     simulate_plan_closed_loop,
 )
 from psp_opt.control.replacement import capturability_limits
-from psp_opt.errors import InfeasiblePlanError
+from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.plan import Plan
 
 
@@ -100,6 +100,55 @@ def capturability_reference(
     r_max = r.flywheel_torque_max_nm / r.weight_n
     v = capturability_limits(st.omega, l_max, dt, n_steps, r_max)[-1]
     return v, (st.apex_velocity_mps if direction == "sagittal" else 0.0)
+
+
+PUSH_DIRECTIONS = ("forward", "backward", "outward", "inward")
+"""Push directions: along / against the heading; lateral towards the stance foot's side
+(outward) or towards the swing foot's side (inward)."""
+
+
+def signed_push(plan: Plan, step: int, direction: str) -> tuple[str, float]:
+    """``(axis, sign)`` of a push ``direction`` at ``step`` (axis sagittal or lateral)."""
+    if direction not in PUSH_DIRECTIONS:
+        raise InvalidParameterError(
+            f"direction must be one of {PUSH_DIRECTIONS}, got {direction!r}"
+        )
+    if direction in ("forward", "backward"):
+        return "sagittal", 1.0 if direction == "forward" else -1.0
+    stance_left = plan.steps[step].stance == "left"
+    towards_stance = 1.0 if stance_left else -1.0
+    return "lateral", towards_stance if direction == "outward" else -towards_stance
+
+
+def largest_push(
+    plan: Plan,
+    direction: str,
+    step: int,
+    phase: float = 0.5,
+    *,
+    dv_max: float = 2.0,
+    iterations: int = 8,
+    options: ClosedLoopOptions = DEFAULT_OPTIONS,
+) -> float:
+    """Bisection for the largest impulse (m/s, >= 0) in ``direction`` at ``phase`` of
+    ``step``'s single support that the closed loop (both stages) recovers."""
+    axis, sign = signed_push(plan, step, direction)
+
+    def ok(dv: float) -> bool:
+        d = Disturbance(sign * dv, axis, step=step, phase=phase)
+        try:
+            r = simulate_plan_closed_loop(plan, [d], options)
+        except InfeasiblePlanError:
+            return False
+        return r.max_flywheel_torque_nm <= plan.robot.flywheel_torque_max_nm + 1e-9
+
+    lo, hi = 0.0, float(dv_max)
+    if ok(hi):
+        return hi
+    for _ in range(int(iterations)):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
+    return lo
 
 
 @dataclass(frozen=True)
