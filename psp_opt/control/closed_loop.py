@@ -499,8 +499,9 @@ class _Runner:
             t += _EVENT_GAP_S
             pending = True
 
-    def retime(self, k, ends, d0: float, half: float) -> float:
-        """Duration (s) of dual-support phase k with the least flywheel moment."""
+    def retime(self, k, ends, d0: float, half: float, top: float | None = None) -> float:
+        """Duration (s) of dual-support phase k with the least flywheel moment (its end at
+        most ``top`` half durations after ``d0`` when given)."""
         cur, nxt = self.steps[k], self.steps[k + 1]
         nrm = (self.normals[cur.block], self.normals[nxt.block])
 
@@ -515,6 +516,8 @@ class _Runner:
 
         def best(cands):
             cands = [c for c in cands if d0 + c * half >= _MIN_DS_S]
+            if top is not None:
+                cands = [c for c in cands if c <= top] or [min(top, 0.0)]
             vals = [cost(d0 + c * half) for c in cands]
             return cands[int(np.argmin(vals))]
 
@@ -563,7 +566,8 @@ class _Runner:
         if nominal:
             dur = plan_d
         elif self.opt.retime_dual_support:
-            dur = self.retime(k, (pa, va, aa, pb, vb, ab), tau_g + half, half)
+            top = 0.5 if cur.recovery_timing else None
+            dur = self.retime(k, (pa, va, aa, pb, vb, ab), tau_g + half, half, top)
         else:
             stretch = 0.0 if plan_d is None else plan_d - 2.0 * half
             dur = max(tau_g + half + stretch, _MIN_DS_S)

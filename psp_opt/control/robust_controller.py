@@ -56,6 +56,10 @@ class ControllerOptions:
             after the push.
         lateral_recovery_m: the state also counts as outside R when the lateral capture point
             predicted at the next switch is this far from the planned one (m).
+        recovery_half_ds_s: half duration of the dual-support phases of a recovery horizon (s)
+            (their retiming is limited to +- half of it).
+        recovery_torque_share: share of the flywheel limit the horizon may use as a pivot
+            shift in single support (the DP is off on recovery stances).
         retime_dual_support: pick the duration of a perturbed dual-support phase by the
             least flywheel moment (else ``tau_guard + half`` plus the plan's stretch).
         stop_distance_m: the final stop ends this close to its foot (m).
@@ -74,6 +78,8 @@ class ControllerOptions:
     max_recovery_steps: int = 3
     recovery_steps: int = 3
     lateral_recovery_m: float = 0.03
+    recovery_half_ds_s: float = 0.1
+    recovery_torque_share: float = 0.6
     retime_dual_support: bool = True
     stop_distance_m: float = 0.02
     stop_speed_tolerance_mps: float = 0.1
@@ -208,6 +214,7 @@ class _Step:
     recovery_foot: np.ndarray | None = None  # foothold decided by the second stage
     recovery_block: int | None = None
     recovery_dp: bool = True  # the DP first stage may act (off on non-terminal recovery steps)
+    recovery_timing: bool = False  # the dual support after this step keeps the horizon's timing
 
     @property
     def apex_velocity_mps(self) -> float:
@@ -729,9 +736,13 @@ class RobustController:
         p, v = np.asarray(state.com_W, float), np.asarray(state.com_velocity_W, float)
         s, sd, l, ld = self.frame_state(st, p, v)
         ws, ts, tl = st.omega, 0.0, 0.0
+        rec = self.recovery
+        if rec is not None and rec.stance == k and rec.plan.pivot_shifts_m is not None:
+            r_s, r_l = rec.plan.pivot_shifts_m[0]
+            ts, tl = self.m * self.g * r_s, -self.m * self.g * r_l
         if self._bl_s is not None and st.recovery_dp:
             ws, ts = self._bl_s(s, sd)
-        if self._bl_l is not None and st.recovery_dp:
+        if self._bl_l is not None and st.recovery_dp and tl == 0.0:
             _, l0, l1 = self._lat
             d = 1.0 if l1 > l0 else -1.0
             if d * (l - l0) >= 0.0 and d * (l1 - l) > 0.0 and d * ld > 0:
@@ -790,14 +801,29 @@ class RobustController:
 
     def _on_prediction(self, rec: _Recovery, t: float, p, v) -> bool:
         """True while the state is where the horizon's first stance predicts it."""
-        st = self.steps[rec.stance]
-        w, u = st.omega, st.foot[:2]
-        d = t - rec.t_solved
-        ch, sh = math.cosh(w * d), math.sinh(w * d)
-        x = rec.com_W[:2] - u
-        pp = u + x * ch + rec.com_velocity_W[:2] / w * sh
-        vv = x * w * sh + rec.com_velocity_W[:2] * ch
+        pp, vv = self._predict(rec.stance, rec.t_solved, rec.com_W, rec.com_velocity_W, t)
         return bool(np.linalg.norm(pp - p[:2]) < 0.005 and np.linalg.norm(vv - v[:2]) < 0.02)
+
+    def _predict(self, k: int, t0: float, p, v, t: float):
+        """Horizontal (P, V) at ``t`` of stance k from (p, v) at ``t0`` under the horizon's
+        pivot shift up to its dual-support start, unforced after it (closed form)."""
+        st = self.steps[k]
+        w, u = st.omega, st.foot[:2]
+        shift = np.zeros(2)
+        t_ds = math.inf
+        rec = self.recovery
+        if rec is not None and rec.stance == k and rec.plan.pivot_shifts_m is not None:
+            r_s, r_l = rec.plan.pivot_shifts_m[0]
+            shift = r_s * st.e + r_l * st.n
+            t_ds = float(rec.plan.switch_times_s[0]) - self.half[k]
+        P, V = np.asarray(p[:2], float), np.asarray(v[:2], float)
+        for piv, d in ((u + shift, min(t, t_ds) - t0), (u, t - max(t0, t_ds))):
+            if d <= 0.0:
+                continue
+            x = P - piv
+            ch, sh = math.cosh(w * d), math.sinh(w * d)
+            P, V = piv + x * ch + V / w * sh, x * w * sh + V * ch
+        return P, V
 
     def _lateral_outside(self, k: int, p, v, s: float, sd: float) -> bool:
         """The lateral capture point predicted at the switch is off the planned one."""
@@ -833,18 +859,13 @@ class RobustController:
                     pj.block_index,
                 )
             )
-        last, prev = nom[end], nom[end - 1]
-        n_end = np.array([-math.sin(last.heading_rad), math.cos(last.heading_rad)])
-        zeta = float(
-            n_end
-            @ (
-                prev.transition_com_W[:2]
-                + prev.transition_com_velocity_W[:2] / last.omega
-                - last.foot_W[:2]
-            )
-        )
+        last = nom[end]
+        zeta = float(last.lateral_apex_offset_m) if last.apex_velocity_mps > 0.0 else 0.0
         cur = self.steps[k]
-        half = self.half[k]
+        half = min(self.half[k], self.opt.recovery_half_ds_s)
+        r_max = (
+            self.opt.recovery_torque_share * self.robot.flywheel_torque_max_nm / (self.m * self.g)
+        )
         return RecoveryProblem(
             state.t_s,
             p,
@@ -858,6 +879,8 @@ class RobustController:
             zeta,
             half,
             state.t_s + half + 2.0 * self.opt.control_period_s,
+            r_max,
+            1.5 * half,
         )
 
     def _plan_recovery(self, state: ControllerState, k: int, p, v, kind: str) -> bool:
@@ -865,7 +888,13 @@ class RobustController:
         n = len(self.steps)
         end = self.recovery.end if self.recovery is not None else k + self.opt.recovery_steps
         end = min(max(end, k + 1), n - 1)
-        sol = solve_recovery(self._problem(state, k, end, p, v), self.robot, self.terrain)
+        guess = None
+        old = self.recovery
+        if old is not None and old.end == end and k >= old.stance:
+            skip = k - old.stance
+            guess = (old.plan.switch_times_s[skip:], old.plan.footholds_W[skip:])
+        problem = self._problem(state, k, end, p, v)
+        sol = solve_recovery(problem, self.robot, self.terrain, guess=guess)
         if not sol.feasible:
             self._event(
                 state.t_s,
@@ -891,6 +920,9 @@ class RobustController:
         )
         st = self.steps[k]
         st.recovery_dp = False
+        for j in range(k, end):
+            self.half[j] = min(self.half[j], self.opt.recovery_half_ds_s)
+            self.steps[j].recovery_timing = True
         self._set_switch_time(k, state.t_s, p, v, float(sol.switch_times_s[0]))
         for j, idx in enumerate(range(k + 1, end + 1)):
             self.steps[idx].recovery_foot = sol.footholds_W[j].copy()
@@ -904,19 +936,22 @@ class RobustController:
         s, sd = self.frame_state(st, p, v)[:2]
         self._event(state.t_s, k + 1, "fallback")
         v_t = self.speed_at_guard(st, s, sd) if sd > 0.0 else math.nan
+        if not v_t > 0.0:
+            failed = self.events[-2] if len(self.events) > 1 else {}
+            raise InfeasiblePlanError(
+                f"no admissible footholds from step {k + 1} on (the recovery horizon violates "
+                f"{failed.get('constraint', 'its constraints')}) and the CoM does not reach the "
+                f"transition of step {k} for Eq. (16)",
+                constraint=str(failed.get("constraint", "recovery")),
+                step=k + 1,
+            )
         self.plan_replacement(k, state.t_s, s, sd, sd > 0.0, v_t, math.nan)
 
     def _set_switch_time(self, k: int, t: float, p, v, T: float) -> None:
         """Transition and dual-support start positions of step k for a switch at time T."""
         st = self.steps[k]
-        w, u = st.omega, st.foot[:2]
-
-        def at(d):
-            x = p[:2] - u
-            return float(st.e @ (u + x * math.cosh(w * d) + v[:2] / w * math.sinh(w * d)))
-
-        st.s_trans = at(max(T - t, 0.0))
-        st.s_ds = at(max(T - self.half[k] - t, 0.0))
+        st.s_trans = float(st.e @ self._predict(k, t, p, v, max(T, t))[0])
+        st.s_ds = float(st.e @ self._predict(k, t, p, v, max(T - self.half[k], t))[0])
 
     def _switch_recovery(self, k: int, P, V, t) -> bool:
         """Step k+1 lands on the foothold the horizon chose; re-solve what is left of it."""

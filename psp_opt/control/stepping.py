@@ -11,7 +11,10 @@ The chain model (world frame, horizontal plane; exact, no integration)
 ----------------------------------------------------------------------
 Stance j on foot ``u_j`` (m) with ``w_j = sqrt(g / h_j)``, ``h_j`` the height of step j's planned
 CoM surface above the foot (the foot's height from its block's top plane), moves as the linear
-inverted pendulum ``P'' = w_j^2 (P - u_j)`` in closed form. Stance 0 is the current one, from
+inverted pendulum ``P'' = w_j^2 (P - u_j - r_j)`` in closed form, ``r_j`` the flywheel's pivot
+shift (a decision, ``|r| <= tau_max / (m g)`` per heading axis) up to the dual support's start;
+from there to the switch it is the unforced pendulum (the closed loop's virtual continuation).
+Stance 0 is the current one, from
 the state at the decision time ``t0``; stance j >= 1 starts at switch time ``T_j`` (the guard
 crossing at the centre of the dual-support phase, whose half duration is ``half_ds_s``).
 Decisions: ``T_1 < ... < T_N`` and ``u_1 .. u_N`` (the last one's energy is fixed by the terminal
@@ -32,8 +35,9 @@ Constraints (those of the planner and of the closed loop):
 * the CoM keeps moving forward along each heading at the switches (the reduced-order loop
   switches by position);
 * terminal: ``(e_N . V)^2 - w_N^2 (e_N . (P - u_N))^2 = v_N^2`` at ``T_N`` (hard) with the CoM
-  behind foot N; lateral capture-point offset ``n_N . (P + V / w_N - u_N)`` near the planned one
-  (a heavily weighted cost).
+  behind foot N (for a final stop, ``v_N = 0`` and the orbit comes to rest 3 cm before the
+  foot); the lateral offset from foot N at the terminal orbit's sagittal apex near the plan's
+  (paper Def. 4; for a stop the lateral capture point on the foot), a heavily weighted cost.
 
 Cost: squared foothold deviations from the planned footholds (weights growing along the
 horizon), squared stance-duration deviations, the terminal lateral term. Solved by IPOPT
@@ -59,6 +63,10 @@ _LEG_MARGIN_M = 0.03
 """Leg-length margin inside the robot's range (m)."""
 _MIN_FORWARD_MPS = 0.05
 """Least forward CoM speed at a switch (m/s)."""
+_STOP_SHORT_M = 0.03
+"""A terminal stop's orbit comes to rest this far before the last foot (m)."""
+_ENERGY_TOL_M2PS2 = 2e-3
+"""Accepted terminal orbital-energy error ((m/s)^2; 2e-3 is ~2 mm/s of apex speed at 0.6 m/s)."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,11 +111,14 @@ class RecoveryProblem:
         swing_liftoff_s: time the swinging foot (the horizon's first) lifted off (s).
         steps: the horizon, N :class:`StepTarget` (N >= 1), the last is the terminal step.
         terminal_apex_velocity_mps: planned apex velocity of the terminal step (0: a stop).
-        terminal_lateral_dcm_m: planned lateral capture-point offset from the terminal foot at
-            its switch (m, along its ``n``).
+        terminal_lateral_m: the terminal step's planned lateral apex offset from its foot (m,
+            along its ``n``); for a final stop, the lateral capture-point offset (0).
         half_ds_s: half duration of a dual-support phase (s).
         earliest_switch_s: no switch before this time (s) (the dual support must start after
             the decision).
+        pivot_shift_max_m: largest flywheel pivot shift per axis (m), ``tau / (m g)``.
+        ds_after_s: latest end of a dual-support phase after its switch (s) (default
+            ``half_ds_s``): the next swing starts then.
     """
 
     t0_s: float
@@ -119,13 +130,17 @@ class RecoveryProblem:
     swing_liftoff_s: float
     steps: tuple[StepTarget, ...]
     terminal_apex_velocity_mps: float
-    terminal_lateral_dcm_m: float
+    terminal_lateral_m: float
     half_ds_s: float
     earliest_switch_s: float
+    pivot_shift_max_m: float = 0.0
+    ds_after_s: float | None = None
 
     def __post_init__(self) -> None:
         if not self.steps:
             raise InvalidParameterError("a recovery problem needs at least one step")
+        if self.ds_after_s is None:
+            object.__setattr__(self, "ds_after_s", self.half_ds_s)
         for name in ("com_W", "com_velocity_W", "stance_foot_W"):
             a = np.asarray(getattr(self, name), float)
             if a.shape != (3,) or not np.all(np.isfinite(a)):
@@ -144,6 +159,8 @@ class RecoveryPlan:
         feasible: every constraint holds (numpy re-check, tolerance 1e-5).
         violations: ``{constraint name: largest violation}`` of the re-check.
         status: the solver's return status.
+        pivot_shifts_m: (N, 2) flywheel pivot shift of the stance before each switch (m),
+            along its heading and its left normal: ``tau_y = m g r_s``, ``tau_x = -m g r_l``.
     """
 
     switch_times_s: np.ndarray
@@ -153,6 +170,7 @@ class RecoveryPlan:
     feasible: bool
     violations: dict = field(default_factory=dict)
     status: str = ""
+    pivot_shifts_m: np.ndarray | None = None
 
     @property
     def worst_constraint(self) -> str:
@@ -175,11 +193,13 @@ def _leg_sq(P, surf, u, zu):
     return (P[0] - u[0]) ** 2 + (P[1] - u[1]) ** 2 + (z - zu) ** 2
 
 
-def _chain(lib, T, U, prm):
+def _chain(lib, T, U, R, prm):
     """Constraint expressions of the chain: ``{name: list of (expr >= 0)}``, terminal, cost.
 
-    ``T`` (N,) switch times, ``U`` (N, 2) footholds (sequences of scalars); ``prm`` a dict of
-    numbers (see :func:`_parameters`). Works with numpy and with CasADi symbols.
+    ``T`` (N,) switch times, ``U`` (N, 2) footholds, ``R`` (N, 2) flywheel pivot shifts of the
+    stances before each switch (along their heading and its left normal) (sequences of
+    scalars); ``prm`` a dict of numbers (see :func:`_parameters`). Works with numpy and with
+    CasADi symbols.
     """
     N = len(T)
     g = prm["g"]
@@ -190,7 +210,7 @@ def _chain(lib, T, U, prm):
     t_prev = prm["t0"]
     lmin2, lmax2 = prm["lmin"] ** 2, prm["lmax"] ** 2
     c: dict[str, list] = {
-        k: [] for k in ("swing", "width", "length", "leg", "apex", "block", "forward")
+        k: [] for k in ("swing", "width", "length", "leg", "apex", "block", "forward", "flywheel")
     }
     cost = 0.0
     out = {}
@@ -198,10 +218,17 @@ def _chain(lib, T, U, prm):
         st = prm["steps"][j]
         u = [U[j][0], U[j][1]]
         zu = st["plane"][0] * u[0] + st["plane"][1] * u[1] + st["plane"][2]
-        # stance j-1 up to the dual support's start and to the switch
-        Pa, Va = _pendulum(lib, P, V, u_prev, w_prev, T[j] - half - t_prev)
-        Pb, Vb = _pendulum(lib, P, V, u_prev, w_prev, T[j] - t_prev)
-        lift = prm["t_lo"] if j == 0 else t_prev + half
+        # stance j-1 (pivot shifted by the flywheel) up to the dual support's start and the switch
+        e_prev = prm["e0"] if j == 0 else prm["steps"][j - 1]["e"]
+        n_prev = [-e_prev[1], e_prev[0]]
+        piv = [u_prev[i] + R[j][0] * e_prev[i] + R[j][1] * n_prev[i] for i in range(2)]
+        c["flywheel"] += [prm["rmax"] - R[j][0], prm["rmax"] + R[j][0]]
+        c["flywheel"] += [prm["rmax"] - R[j][1], prm["rmax"] + R[j][1]]
+        cost = cost + prm["wfly"] * (R[j][0] ** 2 + R[j][1] ** 2)
+        Pa, Va = _pendulum(lib, P, V, piv, w_prev, T[j] - half - t_prev)
+        # in the dual support the switch is the guard of the stance's unforced continuation
+        Pb, Vb = _pendulum(lib, Pa, Va, u_prev, w_prev, half)
+        lift = prm["t_lo"] if j == 0 else t_prev + prm["ds_after"]
         c["swing"].append(T[j] - half - lift - prm["t_swing"])
         if j == 0:
             c["swing"].append(T[0] - prm["t_first"])
@@ -212,7 +239,6 @@ def _chain(lib, T, U, prm):
         for i in range(4):
             a = st["inward"][i]
             c["block"].append(a[0] * u[0] + a[1] * u[1] - st["offset"][i])
-        e_prev = prm["e0"] if j == 0 else prm["steps"][j - 1]["e"]
         for Pv in (Va, Vb):
             c["forward"].append(e_prev[0] * Pv[0] + e_prev[1] * Pv[1] - _MIN_FORWARD_MPS)
         h = (st["surf"][0] * u[0] + st["surf"][1] * u[1] + st["surf"][2]) - zu
@@ -234,9 +260,16 @@ def _chain(lib, T, U, prm):
             e, n = st["e"], st["n"]
             q = e[0] * (Pb[0] - u[0]) + e[1] * (Pb[1] - u[1])
             qd = e[0] * Vb[0] + e[1] * Vb[1]
-            out["energy"] = qd * qd - w * w * q * q - prm["v_term"] ** 2
+            out["energy"] = qd * qd - w * w * (q * q - prm["d_stop"] ** 2) - prm["v_term"] ** 2
             out["behind"] = -q
-            zeta = n[0] * (Pb[0] + Vb[0] / w - u[0]) + n[1] * (Pb[1] + Vb[1] / w - u[1])
+            lat = n[0] * (Pb[0] - u[0]) + n[1] * (Pb[1] - u[1])
+            latd = n[0] * Vb[0] + n[1] * Vb[1]
+            # walking: the lateral offset from the foot at the sagittal apex (q = 0) of the
+            # terminal orbit; a stop (walk = 0): the lateral capture point on the foot
+            ratio = lib.fmin(lib.fmax(-q * w / lib.fmax(qd, 1e-3), 0.0), 0.99)
+            tau = lib.atanh(ratio) / w
+            at_apex = lat * lib.cosh(w * tau) + latd / w * lib.sinh(w * tau)
+            zeta = prm["walk"] * at_apex + (1.0 - prm["walk"]) * (lat + latd / w)
             cost = cost + prm["wlat"] * (zeta - prm["zeta_term"]) ** 2
         P, V, u_prev, z_prev, surf_prev, w_prev, t_prev = Pb, Vb, u, zu, st["surf"], w, T[j]
     return c, out, cost
@@ -271,7 +304,7 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
                 "inward": inward,
                 "offset": offset,
                 "u_plan": st.planned_foot_W[:2],
-                "dur": st.planned_duration_s,
+                "dur": st.planned_duration_s if math.isfinite(st.planned_duration_s) else 0.0,
                 "wfoot": float(weights[j]),
             }
         )
@@ -296,67 +329,97 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
         "wmax": robot.step_width_max_m,
         "lstep": robot.step_length_max_m,
         "wdur": 1.0,
+        "wfly": 20.0,
+        "rmax": problem.pivot_shift_max_m,
+        "ds_after": problem.ds_after_s,
         "wlat": 200.0,
         "v_term": problem.terminal_apex_velocity_mps,
-        "zeta_term": problem.terminal_lateral_dcm_m,
+        "d_stop": _STOP_SHORT_M if problem.terminal_apex_velocity_mps <= 0.0 else 0.0,
+        "zeta_term": problem.terminal_lateral_m,
+        "walk": 1.0 if problem.terminal_apex_velocity_mps > 0.0 else 0.0,
         "steps": steps,
     }
 
 
-def _violations(T, U, prm) -> dict[str, float]:
-    c, out, _ = _chain(np, list(T), [list(u) for u in U], prm)
+def _violations(T, U, R, prm) -> dict[str, float]:
+    c, out, _ = _chain(np, list(T), [list(u) for u in U], [list(r) for r in R], prm)
     viol = {k: max(0.0, -min(float(x) for x in v)) for k, v in c.items() if v}
-    viol["energy"] = abs(float(out["energy"]))
+    viol["energy"] = max(0.0, abs(float(out["energy"])) - _ENERGY_TOL_M2PS2)
     viol["behind"] = max(0.0, -float(out["behind"]))
     viol["order"] = max(0.0, -min(np.diff(np.concatenate([[prm["t0"]], T]))))
     return {k: v for k, v in viol.items() if v > 1e-5}
 
 
-class _Solver:
-    """An Opti problem for one horizon length, its parameters set per solve."""
+def _mirror(opti, value):
+    """The structure of ``value`` (dicts, sequences, arrays of numbers) as Opti parameters."""
+    if isinstance(value, dict):
+        return {k: _mirror(opti, v) for k, v in value.items()}
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return [_mirror(opti, v) for v in value]
+    return opti.parameter()
 
-    def __init__(self, n: int):
+
+def _assign(opti, sym, value) -> None:
+    if isinstance(sym, dict):
+        for k, v in sym.items():
+            _assign(opti, v, value[k])
+    elif isinstance(sym, list):
+        for a, b in zip(sym, value, strict=True):
+            _assign(opti, a, b)
+    else:
+        opti.set_value(sym, float(value))
+
+
+class _Solver:
+    """The Opti problem of one horizon length, built once; numbers enter as parameters."""
+
+    def __init__(self, n: int, template: dict):
         import casadi as ca
 
         self.n = n
-        self.ca = ca
-
-    def solve(self, prm: dict, T0: np.ndarray, U0: np.ndarray):
-        ca = self.ca
         opti = ca.Opti()
-        T = opti.variable(self.n)
-        U = opti.variable(self.n, 2)
-        Ts = [T[j] for j in range(self.n)]
-        Us = [[U[j, 0], U[j, 1]] for j in range(self.n)]
-        c, out, cost = _chain(ca, Ts, Us, prm)
+        self.opti = opti
+        self.T = opti.variable(n)
+        self.U = opti.variable(n, 2)
+        self.R = opti.variable(n, 2)
+        self.prm = _mirror(opti, template)
+        Ts = [self.T[j] for j in range(n)]
+        Us = [[self.U[j, 0], self.U[j, 1]] for j in range(n)]
+        Rs = [[self.R[j, 0], self.R[j, 1]] for j in range(n)]
+        c, out, cost = _chain(ca, Ts, Us, Rs, self.prm)
         for exprs in c.values():
             for x in exprs:
-                if isinstance(x, ca.MX) and not x.is_constant():
-                    opti.subject_to(x >= 0)
+                opti.subject_to(x >= 0)
         opti.subject_to(out["energy"] == 0)
         opti.subject_to(out["behind"] >= 0)
-        opti.subject_to(T[0] >= prm["t0"])
-        for j in range(1, self.n):
-            opti.subject_to(T[j] >= T[j - 1] + 0.05)
-        opti.subject_to(opti.bounded(prm["t0"], T, prm["t0"] + 4.0))
+        t0 = self.prm["t0"]
+        for j in range(1, n):
+            opti.subject_to(self.T[j] >= self.T[j - 1] + 0.05)
+        opti.subject_to(opti.bounded(t0, self.T, t0 + 4.0))
+        self.cost = cost
         opti.minimize(cost)
-        opti.set_initial(T, T0)
-        opti.set_initial(U, U0)
         opti.solver(
             "ipopt",
             {"expand": True, "print_time": False},
             {"print_level": 0, "sb": "yes", "max_iter": 600, "tol": 1e-8},
         )
+
+    def solve(self, prm: dict, T0: np.ndarray, U0: np.ndarray):
+        opti = self.opti
+        _assign(opti, self.prm, prm)
+        opti.set_initial(self.T, T0)
+        opti.set_initial(self.U, U0)
+        opti.set_initial(self.R, 0.0)
         try:
             sol = opti.solve()
-            status = "Solve_Succeeded"
-            Tv, Uv, cv = sol.value(T), sol.value(U), float(sol.value(cost))
+            status, val, cv = "Solve_Succeeded", sol.value, float(sol.value(self.cost))
         except RuntimeError:
             status = str(opti.stats().get("return_status", "failed"))
-            Tv, Uv, cv = opti.debug.value(T), opti.debug.value(U), math.inf
+            val, cv = opti.debug.value, math.inf
         return (
-            np.atleast_1d(np.asarray(Tv, float)),
-            np.asarray(Uv, float).reshape(self.n, 2),
+            np.atleast_1d(np.asarray(val(self.T), float)),
+            np.asarray(val(self.U), float).reshape(self.n, 2),
+            np.asarray(val(self.R), float).reshape(self.n, 2),
             cv,
             status,
         )
@@ -384,37 +447,58 @@ def _block_of(terrain, xy, planned: int) -> int:
     return best if margins[best] > -0.3 else planned
 
 
+def _candidates(problem, robot, terrain, margin_m, solver, guess):
+    """Solves on the planned blocks and on the blocks a free solve snaps to, from ``guess``."""
+    n = len(problem.steps)
+    planned = tuple(st.block_index for st in problem.steps)
+    prm_free = _parameters(problem, robot, terrain, (None,) * n, margin_m)
+    Tf, Uf, _, _, _ = solver.solve(prm_free, *guess)
+    snapped = tuple(_block_of(terrain, Uf[j], planned[j]) for j in range(n))
+    tries = [(planned, guess)]
+    if snapped != planned:
+        tries.append((snapped, (Tf, Uf)))
+    out = []
+    for blocks, g in tries:
+        prm = _parameters(problem, robot, terrain, blocks, margin_m)
+        T, U, R, cost, status = solver.solve(prm, *g)
+        viol = _violations(T, U, R, prm)
+        out.append((not viol, cost, T, U, R, blocks, viol, status))
+    return out
+
+
 def solve_recovery(
-    problem: RecoveryProblem, robot: RobotDescription, terrain, margin_m: float = 0.03
+    problem: RecoveryProblem,
+    robot: RobotDescription,
+    terrain,
+    margin_m: float = 0.03,
+    guess: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> RecoveryPlan:
     """Best horizon for ``problem`` (see the module docstring), on any reachable block.
 
     Returns the feasible plan of least cost among: the feet on the plan's blocks, and the feet
-    on the blocks a block-free solve puts them on. If neither is feasible, the plan with the
-    smallest violation is returned with ``feasible = False`` (the caller reports it).
+    on the blocks a block-free solve puts them on, each started from ``guess`` ((N,) switch
+    times, (N, 2) footholds, e.g. what is left of the previous horizon) and, if that finds
+    nothing feasible, from the plan. If nothing is feasible, the plan with the smallest
+    violation is returned with ``feasible = False`` (the caller reports it).
     """
     n = len(problem.steps)
-    solver = _SOLVERS.setdefault(n, _Solver(n))
-    T0, U0 = _initial_guess(problem)
-    planned = tuple(st.block_index for st in problem.steps)
-    prm_free = _parameters(problem, robot, terrain, (None,) * n, margin_m)
-    Tf, Uf, _, _ = solver.solve(prm_free, T0, U0)
-    snapped = tuple(_block_of(terrain, Uf[j], planned[j]) for j in range(n))
-    tries = [(planned, (T0, U0))]
-    if snapped != planned:
-        tries.append((snapped, (Tf, Uf)))
+    if n not in _SOLVERS:
+        _SOLVERS[n] = _Solver(n, _parameters(problem, robot, terrain, (None,) * n, margin_m))
+    solver = _SOLVERS[n]
+    starts = [_initial_guess(problem)]
+    if guess is not None:
+        starts.insert(0, (np.asarray(guess[0], float), np.asarray(guess[1], float)[:, :2]))
     candidates = []
-    for blocks, guess in tries:
-        prm = _parameters(problem, robot, terrain, blocks, margin_m)
-        T, U, cost, status = solver.solve(prm, *guess)
-        viol = _violations(T, U, prm)
-        candidates.append((not viol, cost, T, U, blocks, viol, status))
-    candidates.sort(key=lambda c: (not c[0], c[1] if c[0] else sum(c[5].values())))
-    ok, cost, T, U, blocks, viol, status = candidates[0]
+    for start in starts:
+        candidates += _candidates(problem, robot, terrain, margin_m, solver, start)
+        if any(c[0] for c in candidates):
+            break
+    candidates.sort(key=lambda c: (not c[0], c[1] if c[0] else sum(c[6].values())))
+    ok, cost, T, U, R, blocks, viol, status = candidates[0]
     feet = np.array(
         [
             [U[j, 0], U[j, 1], terrain.blocks[blocks[j]].height_at(U[j, 0], U[j, 1])]
             for j in range(n)
         ]
     )
-    return RecoveryPlan(T, feet, blocks, cost, ok, viol, status)
+    return RecoveryPlan(T, feet, blocks, cost, ok, viol, status, R)
