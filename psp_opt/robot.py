@@ -30,6 +30,18 @@ class RobotDescription:
             contact to the CoM (m).
         friction_coefficient: Coulomb friction mu of every contact (1 = 45 degree cone).
         flywheel_torque_max_nm: bound on each component of the flywheel moment (N m).
+        flywheel_inertia_kgm2: rotor inertia of each reaction wheel about its spin axis
+            (kg m^2). The default, 0.0625, is the Drake model's wheel: a 1 kg thin ring of
+            radius 0.25 m (``m r^2``, :class:`psp_opt.sim.biped_model.BipedMassBudget`).
+        flywheel_speed_max_radps: largest spin speed of each wheel relative to the torso
+            (rad/s): the joint velocity limit of the Drake model, where the whole-body QP
+            makes the wheels saturate (:mod:`psp_opt.sim.controller`); the reduced-order
+            planner and DP controller do not model it. The default, 400 rad/s (3800 rpm; a
+            rim speed of 100 m/s, hoop stress ~80 MPa in a steel ring; 25 N m s and 5 kJ per
+            wheel with the default inertia; 12 kW at full torque and speed), is above the
+            340 rad/s the QP reaches in the tests' walks, pushed or not. 60 rad/s (3.75 N m s,
+            0.125 s of full torque) makes every one of them fall: the QP's CoM tracking
+            stores more momentum than that in the wheels.
         step_length_max_m: largest horizontal distance between consecutive footholds (m).
         step_width_min_m, step_width_max_m: range of the lateral distance between
             consecutive footholds, measured across the heading (m).
@@ -44,6 +56,8 @@ class RobotDescription:
     leg_length_max_m: float = 1.3
     friction_coefficient: float = 1.0
     flywheel_torque_max_nm: float = 30.0
+    flywheel_inertia_kgm2: float = 0.0625
+    flywheel_speed_max_radps: float = 400.0
     step_length_max_m: float = 0.7
     step_width_min_m: float = 0.05
     step_width_max_m: float = 0.5
@@ -59,6 +73,8 @@ class RobotDescription:
             "leg_length_max_m",
             "friction_coefficient",
             "flywheel_torque_max_nm",
+            "flywheel_inertia_kgm2",
+            "flywheel_speed_max_radps",
             "step_length_max_m",
             "step_width_max_m",
             "hip_width_m",

@@ -48,3 +48,26 @@ def test_other_robot_mass_is_respected():
     robot = RobotDescription(mass_kg=45.0)
     plant = _load(biped_urdf(robot))
     assert plant.CalcTotalMass(plant.CreateDefaultContext()) == pytest.approx(45.0)
+
+
+def test_wheel_inertia_and_speed_limit_come_from_the_description():
+    robot = RobotDescription(flywheel_inertia_kgm2=0.1, flywheel_speed_max_radps=123.0)
+    plant = _load(biped_urdf(robot))
+    ctx = plant.CreateDefaultContext()
+    for name, axis in (("pitch_wheel", 1), ("roll_wheel", 0)):
+        joint = plant.GetJointByName(name)
+        assert joint.velocity_upper_limits()[0] == pytest.approx(123.0)
+        assert joint.velocity_lower_limits()[0] == pytest.approx(-123.0)
+        body = plant.GetBodyByName(name)
+        inertia = (
+            body.CalcSpatialInertiaInBodyFrame(ctx).CalcRotationalInertia().CopyToFullMatrix3()
+        )
+        # Spin axis: the description's inertia; a diameter: half of it (a thin ring).
+        assert inertia[axis, axis] == pytest.approx(0.1)
+        assert np.trace(inertia) - inertia[axis, axis] == pytest.approx(0.1)
+        assert plant.GetJointActuatorByName(f"{name}_motor").effort_limit() == pytest.approx(
+            robot.flywheel_torque_max_nm
+        )
+    # The checked-in model carries the default limits.
+    default = _load().GetJointByName("pitch_wheel")
+    assert default.velocity_upper_limits()[0] == DEFAULT_ROBOT.flywheel_speed_max_radps

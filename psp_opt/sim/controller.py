@@ -39,6 +39,9 @@ from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES
 from psp_opt.sim.reference import SampledReference
 from psp_opt.sim.swing import SwingTrajectory, earliest_apex, swing_apex_z
 
+WHEELS = ("pitch_wheel", "roll_wheel")
+"""The reaction-wheel joints (about the torso's y and x axes); their motors are ``{name}_motor``."""
+
 
 @dataclass(frozen=True)
 class ControllerGains:
@@ -49,9 +52,32 @@ class ControllerGains:
         com_kp, com_kd: CoM PD gains (1/s^2, 1/s).
         ori_kp, ori_kd: torso orientation PD gains (1/s^2, 1/s).
         swing_kp, swing_kd: swing-foot PD gains (1/s^2, 1/s).
-        w_com, w_ori, w_swing, w_wheel: task weights.
+        w_com, w_ori, w_swing, w_wheel: task weights. ``w_ori`` is 0.1: with 1.0 the upright
+            torso was bought with wheel momentum (the CoM lagged its reference by 2-4 cm and
+            the wheels held it there), up to 1170 rad/s in the pushed test runs; with 0.1
+            they stay under 340 rad/s, CoM tracking is twice as close and the torso tilts
+            less than 6 degrees (measured on the tests' walks).
         w_vdot, w_u, w_f: regularisation weights on vdot, u, f.
-        wheel_kd: wheel speed damping (1/s) in the wheel task ``wdot = -kd w``.
+        wheel_kd: wheel speed damping (1/s) of the wheel task ``wdot = -wheel_kd w``
+            (``wdot`` the wheel's acceleration relative to the torso), weight ``w_wheel``.
+        wheel_momentum_gain: momentum management (1/s): the CoM target leans so that gravity
+            spins the wheels down at this rate (``_momentum_dump_offset``) ... Off by default:
+            at 0.25 it lowered the tests' peak wheel speeds a little but made the 25-step demo
+            walk fall at its end; the wheel task and the speed limit keep the speeds bounded.
+        wheel_momentum_offset_max_m: ... by at most this much (m).
+        wheel_limit_time_s: the wheels' speed-limit margin (s): towards its limit a wheel may
+            get at most the torque that would bring it there in this time (so the torque that
+            spins it further falls linearly to 0 at the limit; ``wheel_torque_bounds``).
+        w_ff_force: weight (1/N^2; the tasks' residuals are in m/s^2 and rad/s^2) of the
+            feedforward pulling each stance contact force towards that foot's planned force
+            plus its share of the CoM feedback (``_planned_stance_forces``; off when the
+            reference has no forces) ...
+        w_ff_wheel: ... and (1/(N m)^2) pulling the wheel motor torques towards the ones
+            that exert the plan's flywheel torque on the torso (``planned_wheel_torques``).
+            With both (1e-4, 1e-2) the tests' convex walk keeps 7 % closer to the plan's
+            contact forces and 13 % closer to its flywheel torque, with the same CoM error and
+            lower wheel speeds; a larger force weight (3e-4..1e-3) trades CoM error and wheel
+            speed (20-30 % faster) for force tracking, and ``w_ff_wheel`` = 0.1 falls.
         stance_kd: contact velocity damping (1/s) in the stance constraint.
         mu_margin: fraction of the friction coefficient used by the QP's friction pyramid
             (``pyramid_sides`` faces inscribed in the cone of ``mu_margin mu``: the largest
@@ -103,13 +129,18 @@ class ControllerGains:
     swing_kp: float = 600.0
     swing_kd: float = 50.0
     w_com: float = 10.0
-    w_ori: float = 1.0
+    w_ori: float = 0.1
     w_swing: float = 5.0
     w_wheel: float = 1e-5
     w_vdot: float = 1e-4
     w_u: float = 1e-6
     w_f: float = 1e-6
     wheel_kd: float = 1.0
+    wheel_momentum_gain: float = 0.0
+    wheel_momentum_offset_max_m: float = 0.03
+    wheel_limit_time_s: float = 0.02
+    w_ff_force: float = 0.0
+    w_ff_wheel: float = 0.0
     stance_kd: float = 10.0
     mu_margin: float = 0.65
     pyramid_sides: int = 8
@@ -214,6 +245,24 @@ class ControllerStats:
     """Contacts above this normal force (N) enter ``friction_ticks`` (set by the simulator)."""
     friction_ticks: list = field(default_factory=list)
     """Per tick, the largest ``|f_t| / f_n`` of the feet's loaded point contacts (0 if none)."""
+    wheels: list = field(default_factory=list)
+    """Per tick ``(t, w_pitch, w_roll, u_pitch, u_roll, saturated_pitch, saturated_roll)``:
+    wheel speeds relative to the torso (rad/s), motor torques (N m) and 0/1 saturation flags
+    (see ``_log_wheels``)."""
+
+
+def wheel_motor_torques(R_WT: np.ndarray, flywheel_torque_W: np.ndarray) -> np.ndarray:
+    """Motor torques (2,) of the (pitch, roll) wheels that exert ``flywheel_torque_W`` (3,)
+    on the torso (the torque of the wheels on the body: psp-plan/1's ``flywheel_torque``).
+
+    ``R_WT`` (3, 3) is the torso's orientation; the pitch wheel spins about its y axis, the
+    roll wheel about its x axis. A motor torque ``u`` about a wheel's axis ``a`` acts ``+u a``
+    on the wheel and ``-u a`` on the torso, so ``u = -a . flywheel_torque_W``; the part of
+    the torque along the torso's z axis, which no wheel makes, is dropped.
+    """
+    R = np.asarray(R_WT, float)
+    tau = np.asarray(flywheel_torque_W, float)
+    return np.array([-(R[:, 1] @ tau), -(R[:, 0] @ tau)])
 
 
 def foot_contact_forces_W(plant, contact_results, foot_bodies: dict) -> dict:
@@ -273,15 +322,17 @@ class WholeBodyController(LeafSystem):
         self._u_max = np.array(
             [plant.get_joint_actuator(i).effort_limit() for i in plant.GetJointActuatorIndices()]
         )
-        self._wheel_v = [
-            plant.GetJointByName(n).velocity_start() for n in ("pitch_wheel", "roll_wheel")
-        ]
+        wheels = [plant.GetJointByName(n) for n in WHEELS]
+        self._wheel_v = [j.velocity_start() for j in wheels]
+        self._wheel_u = [plant.GetJointActuatorByName(f"{n}_motor").input_start() for n in WHEELS]
+        self._wheel_max = np.array([j.velocity_upper_limits()[0] for j in wheels])
         self._solver = OsqpSolver()
         self._options = SolverOptions()
         for k, v in (("eps_abs", 1e-5), ("eps_rel", 1e-5), ("max_iter", 4000)):
             self._options.SetOption(OsqpSolver.id(), k, v)
         self._x_guess = None
         self._dp_accel = np.zeros(3)
+        self._com_feedback_W = np.zeros(3)
 
         self._state_port = self.DeclareVectorInputPort(
             "state", plant.num_positions() + plant.num_velocities()
@@ -540,24 +591,55 @@ class WholeBodyController(LeafSystem):
         b = plant.CalcBiasTranslationalAcceleration(ctx, JacobianWrtVariable.kV, F, p_B, W, W)
         return J, b.reshape(3)
 
-    def _solve_qp(self, t, mem: ControllerMemory):
-        plant, ctx, W, g = self._plant, self._ctx, self._world, self._gains
-        nv, nu = self._nv, self._nu
-        v = plant.GetVelocities(ctx)
-        stance = [m for m in mem.feet if m.in_stance]
-        nf = 3 * len(stance)
-        nx = nv + nu + nf
-        iv_, iu_, if_ = slice(0, nv), slice(nv, nv + nu), slice(nv + nu, nx)
-        prog = MathematicalProgram()
-        X = prog.NewContinuousVariables(nx, "x")
+    def _task(self, prog, X, J, b_des, weight) -> None:
+        """Cost ``weight |J vdot - b_des|^2`` (``J`` acts on the vdot block of ``X``)."""
+        A = np.zeros((J.shape[0], X.size))
+        A[:, : self._nv] = J
+        s = math.sqrt(weight)
+        prog.Add2NormSquaredCost(s * A, s * b_des, X)
 
-        M = plant.CalcMassMatrix(ctx)
-        Cv = plant.CalcBiasTerm(ctx)
-        tau_g = plant.CalcGravityGeneralizedForces(ctx)
+    def _pyramid_rows(self, t, m, n, cols, nx, mu, n_stance):
+        """Friction pyramid and normal-force rows ``(A, lb, ub)`` of stance foot ``m``."""
+        g = self._gains
+        t1 = np.cross(n, [0.0, 1.0, 0.0])
+        if np.linalg.norm(t1) < 1e-6:
+            t1 = np.cross(n, [1.0, 0.0, 0.0])
+        t1 /= np.linalg.norm(t1)
+        t2 = np.cross(n, t1)
+        age = t - m.since_s
+        mu_k = mu * min(
+            1.0, g.touchdown_mu_scale + (1.0 - g.touchdown_mu_scale) * age / g.touchdown_ramp_s
+        )
+        rows, lb, ub = [], [], []
+        half = max(g.pyramid_sides // 2, 2)
+        for j in range(half):
+            th = math.pi * j / half
+            tj = math.cos(th) * t1 + math.sin(th) * t2
+            for sgn in (1.0, -1.0):
+                row = np.zeros(nx)
+                row[cols] = mu_k * n - sgn * tj
+                rows.append(row)
+                lb.append(0.0)
+                ub.append(np.inf)
+        f_lo = g.f_normal_min_n
+        if n_stance == 2:
+            t_lo = self._ref.intervals_of(m.foot)[m.interval_index].liftoff_time_s
+            hold = min(1.0, max(0.0, (t_lo - t) / g.liftoff_ramp_s))
+            f_lo = max(f_lo, g.f_normal_hold_n * hold)
+        row = np.zeros(nx)
+        row[cols] = n
+        rows.append(row)
+        lb.append(f_lo)
+        ub.append(g.f_normal_max_n)
+        return rows, lb, ub
+
+    def _add_dynamics_and_contacts(self, prog, X, t, stance, v) -> None:
+        """Equations of motion, non-accelerating stance contacts, friction pyramids."""
+        plant, ctx, g = self._plant, self._ctx, self._gains
+        nv, nu, nx = self._nv, self._nu, X.size
         A_dyn = np.zeros((nv, nx))
-        A_dyn[:, iv_] = M
-        A_dyn[:, iu_] = -self._B
-
+        A_dyn[:, :nv] = plant.CalcMassMatrix(ctx)
+        A_dyn[:, nv : nv + nu] = -self._B
         mu = g.mu_margin * self._robot.friction_coefficient
         A_fric, lb_fric, ub_fric = [], [], []
         A_eq, b_eq = [], []
@@ -569,55 +651,22 @@ class WholeBodyController(LeafSystem):
             cols = slice(nv + nu + 3 * k, nv + nu + 3 * k + 3)
             A_dyn[:, cols] = -Jc.T
             A_st = np.zeros((3, nx))
-            A_st[:, iv_] = Jc
+            A_st[:, :nv] = Jc
             A_eq.append(A_st)
             b_eq.append(-bc - g.stance_kd * (Jc @ v))
-            t1 = np.cross(n, [0.0, 1.0, 0.0])
-            if np.linalg.norm(t1) < 1e-6:
-                t1 = np.cross(n, [1.0, 0.0, 0.0])
-            t1 /= np.linalg.norm(t1)
-            t2 = np.cross(n, t1)
-            age = t - m.since_s
-            mu_k = mu * min(
-                1.0, g.touchdown_mu_scale + (1.0 - g.touchdown_mu_scale) * age / g.touchdown_ramp_s
-            )
-            for j in range(max(g.pyramid_sides // 2, 2)):
-                th = math.pi * j / max(g.pyramid_sides // 2, 2)
-                tj = math.cos(th) * t1 + math.sin(th) * t2
-                for sgn in (1.0, -1.0):
-                    row = np.zeros(nx)
-                    row[cols] = mu_k * n - sgn * tj
-                    A_fric.append(row)
-                    lb_fric.append(0.0)
-                    ub_fric.append(np.inf)
-            f_lo = g.f_normal_min_n
-            if len(stance) == 2:
-                t_lo = self._ref.intervals_of(m.foot)[m.interval_index].liftoff_time_s
-                hold = min(1.0, max(0.0, (t_lo - t) / g.liftoff_ramp_s))
-                f_lo = max(f_lo, g.f_normal_hold_n * hold)
-            row = np.zeros(nx)
-            row[cols] = n
-            A_fric.append(row)
-            lb_fric.append(f_lo)
-            ub_fric.append(g.f_normal_max_n)
+            rows, lb, ub = self._pyramid_rows(t, m, n, cols, nx, mu, len(stance))
+            A_fric += rows
+            lb_fric += lb
+            ub_fric += ub
         A_eq.insert(0, A_dyn)
-        b_eq.insert(0, tau_g - Cv)
+        b_eq.insert(0, plant.CalcGravityGeneralizedForces(ctx) - plant.CalcBiasTerm(ctx))
         prog.AddLinearEqualityConstraint(np.vstack(A_eq), np.concatenate(b_eq), X)
         if A_fric:
             prog.AddLinearConstraint(np.array(A_fric), np.array(lb_fric), np.array(ub_fric), X)
-        lb = np.full(nx, -np.inf)
-        ub = np.full(nx, np.inf)
-        lb[iu_], ub[iu_] = -self._u_max, self._u_max
-        prog.AddBoundingBoxConstraint(lb, ub, X)
 
-        def task(J, b_des, weight):
-            A = np.zeros((J.shape[0], nx))
-            A[:, iv_] = J
-            s = math.sqrt(weight)
-            prog.Add2NormSquaredCost(s * A, s * b_des, X)
-
-        ref = self._ref.sample(t)
-        # CoM.
+    def _add_tracking_costs(self, prog, X, t, mem, ref, v) -> None:
+        """CoM, torso orientation and swing-foot acceleration tasks."""
+        plant, ctx, W, g = self._plant, self._ctx, self._world, self._gains
         p_com = plant.CalcCenterOfMassPositionInWorld(ctx)
         J_com = plant.CalcJacobianCenterOfMassTranslationalVelocity(
             ctx, JacobianWrtVariable.kV, W, W
@@ -628,11 +677,12 @@ class WholeBodyController(LeafSystem):
         v_com = J_com @ v
         a_com = (
             ref.com_acceleration_W
-            + g.com_kp * (ref.com_W + mem.offset_W - p_com)
+            + g.com_kp * (ref.com_W + mem.offset_W + self._momentum_dump_offset(v) - p_com)
             + g.com_kd * (ref.com_velocity_W - v_com)
             + self._dp_accel
         )
-        task(J_com, a_com - b_com, g.w_com)
+        self._task(prog, X, J_com, a_com - b_com, g.w_com)
+        self._com_feedback_W = a_com - ref.com_acceleration_W
         # Torso orientation.
         X_WT = plant.EvalBodyPoseInWorld(ctx, self._torso)
         R_des = RotationMatrix.MakeZRotation(ref.heading_rad)
@@ -645,7 +695,7 @@ class WholeBodyController(LeafSystem):
             ctx, JacobianWrtVariable.kV, self._torso.body_frame(), np.zeros(3), W, W
         ).rotational()
         alpha = g.ori_kp * err_W - g.ori_kd * (J_t @ v)
-        task(J_t, alpha - b_t, g.w_ori)
+        self._task(prog, X, J_t, alpha - b_t, g.w_ori)
         # Swing feet.
         for m in mem.feet:
             if m.in_stance or m.swing is None:
@@ -655,23 +705,147 @@ class WholeBodyController(LeafSystem):
             Jf, bf = self._point_jacobian(body, p_foot)
             pd, vd, ad = m.swing.evaluate(t)
             a_des = ad + g.swing_kp * (pd - p_foot) + g.swing_kd * (vd - Jf @ v)
-            task(Jf, a_des - bf, g.w_swing)
-        # Wheels back towards rest; regularisation.
+            self._task(prog, X, Jf, a_des - bf, g.w_swing)
+
+    # ---- wheels and feedforward ----------------------------------------------------------------
+
+    def wheel_torque_bounds(self, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Torque bounds (2,), (2,) of the (pitch, roll) wheel motors at wheel speeds ``w`` (2,).
+
+        The effort limit, and the speed limit ``w_max``: a wheel spinning towards ``+-w_max``
+        may get at most the torque that brings it to the limit in ``wheel_limit_time_s``,
+        ``I (w_max -+ w) / T``, so the torque that would spin it further falls linearly to 0
+        at the limit; past the limit (the torso turning under a wheel without torque) the
+        motor must brake it back at that rate. The torque that slows a wheel is not limited.
+        """
+        I, T = self._robot.flywheel_inertia_kgm2, self._gains.wheel_limit_time_s
+        u_max, w_max = self._u_max[self._wheel_u], self._wheel_max
+        w = np.asarray(w, float)
+        hi = np.clip(I * (w_max - w) / T, -u_max, u_max)
+        lo = np.clip(-I * (w_max + w) / T, -u_max, u_max)
+        return lo, hi
+
+    def planned_wheel_torques(self, flywheel_torque_W: np.ndarray) -> np.ndarray:
+        """:func:`wheel_motor_torques` for the torso's current orientation."""
+        R = self._plant.EvalBodyPoseInWorld(self._ctx, self._torso).rotation().matrix()
+        return wheel_motor_torques(R, flywheel_torque_W)
+
+    def wheel_momentum_W(self, w: np.ndarray) -> np.ndarray:
+        """Angular momentum (3,) of the wheels' spin relative to the torso at speeds ``w`` (2,)
+        (N m s, world frame): ``I (w_pitch y_T + w_roll x_T)``."""
+        R = self._plant.EvalBodyPoseInWorld(self._ctx, self._torso).rotation().matrix()
+        return self._robot.flywheel_inertia_kgm2 * (w[0] * R[:, 1] + w[1] * R[:, 0])
+
+    def _momentum_dump_offset(self, v) -> np.ndarray:
+        """CoM position offset (3,) (m) that hands the wheels' momentum ``h`` to the ground.
+
+        With the CoM held ``e`` (horizontal) off its reference, gravity on the displaced
+        pendulum makes the contact force's moment about the CoM change by ``-m g (e x e_z)``;
+        with ``e = wheel_momentum_gain (e_z x h) / (m g)`` that is ``-wheel_momentum_gain h``,
+        which (the body kept upright) spins the wheels down at that rate (1/s). Its norm is
+        bounded by ``wheel_momentum_offset_max_m``.
+        """
+        g = self._gains
+        if g.wheel_momentum_gain <= 0:
+            return np.zeros(3)
+        h = self.wheel_momentum_W(v[self._wheel_v])
+        e = g.wheel_momentum_gain * np.cross([0.0, 0.0, 1.0], h) / self._robot.weight_n
+        e[2] = 0.0
+        n = float(np.linalg.norm(e))
+        if n > g.wheel_momentum_offset_max_m:
+            e *= g.wheel_momentum_offset_max_m / n
+        return e
+
+    def _add_wheel_and_feedforward_costs(self, prog, X, stance, ref, v, lo, hi) -> None:
+        """Wheel momentum management (``wdot = -wheel_kd w``), and the plan's feedforward:
+        each stance force towards its foot's planned force, the wheel torques towards the
+        planned flywheel torque (within the speed-limited bounds ``lo``, ``hi``)."""
+        g = self._gains
+        nv, nu, nx = self._nv, self._nu, X.size
         Jw = np.zeros((2, nv))
-        for r, i in enumerate(self._wheel_v):
-            Jw[r, i] = 1.0
-        task(Jw, -g.wheel_kd * v[self._wheel_v], g.w_wheel)
+        Jw[[0, 1], self._wheel_v] = 1.0
+        self._task(prog, X, Jw, -g.wheel_kd * v[self._wheel_v], g.w_wheel)
+        if g.w_ff_wheel > 0:
+            A = np.zeros((2, nx))
+            A[[0, 1], [nv + self._wheel_u[0], nv + self._wheel_u[1]]] = 1.0
+            u_ff = np.clip(self.planned_wheel_torques(ref.flywheel_torque_W), lo, hi)
+            s = math.sqrt(g.w_ff_wheel)
+            prog.Add2NormSquaredCost(s * A, s * u_ff, X)
+        for k, f_ff in self._planned_stance_forces(stance, ref):
+            A = np.zeros((3, nx))
+            A[:, nv + nu + 3 * k : nv + nu + 3 * k + 3] = np.eye(3)
+            s = math.sqrt(g.w_ff_force)
+            prog.Add2NormSquaredCost(s * A, s * f_ff, X)
+
+    def _planned_stance_forces(self, stance, ref) -> list:
+        """``(k, f)`` per stance contact ``k`` with a planned force: the plan's force of that
+        foot plus its share (the plan's normal-force share among the stance feet) of the CoM
+        feedback ``m (a_des - a_ref)``, so that the feedforward sets the plan's force
+        distribution without undoing the CoM tracking. Empty without plan forces."""
+        planned = ref.foot_forces_W
+        if self._gains.w_ff_force <= 0 or planned is None or not stance:
+            return []
+        f = [np.asarray(planned.get(m.foot, np.full(3, np.nan)), float) for m in stance]
+        if not all(np.all(np.isfinite(fk)) for fk in f):
+            return []
+        fn = np.array(
+            [max(float(fk @ np.asarray(m.normal_W)), 0.0) for fk, m in zip(f, stance, strict=True)]
+        )
+        if fn.sum() <= 1e-6 * self._robot.weight_n:
+            return []
+        feedback = self._robot.mass_kg * self._com_feedback_W
+        return [(k, fk + fn[k] / fn.sum() * feedback) for k, fk in enumerate(f)]
+
+    def _log_wheels(self, t, w, u_wheel, lo, hi) -> None:
+        """Append ``(t, w_pitch, w_roll, u_pitch, u_roll, sat_pitch, sat_roll)`` to
+        ``stats.wheels`` (``u`` the commanded motor torques, NaN when the QP failed).
+
+        A wheel is saturated when its speed limit lowers the torque bound in its direction of
+        spin below the effort limit and the command sits on that bound (within 1 % of the
+        effort limit): the controller would have spun it further.
+        """
+        u_max = self._u_max[self._wheel_u]
+        tol = 0.01 * u_max
+        bound = np.where(w >= 0.0, hi, lo)
+        limited = np.abs(bound) < u_max - 1e-9
+        sat = limited & (np.abs(u_wheel - bound) <= tol)
+        self.stats.wheels.append((t, *map(float, w), *map(float, u_wheel), *map(float, sat)))
+
+    def _solve_qp(self, t, mem: ControllerMemory):
+        g = self._gains
+        nv, nu = self._nv, self._nu
+        v = self._plant.GetVelocities(self._ctx)
+        stance = [m for m in mem.feet if m.in_stance]
+        nx = nv + nu + 3 * len(stance)
+        iu_ = slice(nv, nv + nu)
+        prog = MathematicalProgram()
+        X = prog.NewContinuousVariables(nx, "x")
+        self._add_dynamics_and_contacts(prog, X, t, stance, v)
+        w = v[self._wheel_v]
+        w_lo, w_hi = self.wheel_torque_bounds(w)
+        u_lo, u_hi = -self._u_max.copy(), self._u_max.copy()
+        u_lo[self._wheel_u], u_hi[self._wheel_u] = w_lo, w_hi
+        lb = np.full(nx, -np.inf)
+        ub = np.full(nx, np.inf)
+        lb[iu_], ub[iu_] = u_lo, u_hi
+        prog.AddBoundingBoxConstraint(lb, ub, X)
+        ref = self._ref.sample(t)
+        self._add_tracking_costs(prog, X, t, mem, ref, v)
+        self._add_wheel_and_feedforward_costs(prog, X, stance, ref, v, w_lo, w_hi)
         reg = np.zeros(nx)
-        reg[iv_], reg[iu_], reg[if_] = g.w_vdot, g.w_u, g.w_f
+        reg[:nv], reg[iu_], reg[nv + nu :] = g.w_vdot, g.w_u, g.w_f
         prog.Add2NormSquaredCost(np.diag(np.sqrt(reg)), np.zeros(nx), X)
 
         guess = self._x_guess if self._x_guess is not None and len(self._x_guess) == nx else None
         result = self._solver.Solve(prog, guess, self._options)
         if not result.is_success():
+            self._log_wheels(t, w, np.full(2, np.nan), w_lo, w_hi)
             return np.zeros(nu), False
         sol = result.GetSolution(X)
         self._x_guess = sol
-        return np.clip(sol[iu_], -self._u_max, self._u_max), True
+        u = np.clip(sol[iu_], u_lo, u_hi)
+        self._log_wheels(t, w, u[self._wheel_u], w_lo, w_hi)
+        return u, True
 
     # ---- accessors ---------------------------------------------------------------------------
 

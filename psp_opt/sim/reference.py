@@ -44,13 +44,19 @@ class ContactInterval:
 
 @dataclass(frozen=True)
 class ReferenceSample:
-    """The CoM reference at one time; all vectors (3,) in the world frame (m, m/s, m/s^2, N m)."""
+    """The CoM reference at one time; all vectors (3,) in the world frame (m, m/s, m/s^2, N m).
+
+    ``foot_forces_W`` maps each foot to its planned ground force on the robot (3,) (N; zero
+    while the plan has that foot in the air, NaN where the plan says nothing), or is None when
+    the reference carries no forces.
+    """
 
     com_W: np.ndarray
     com_velocity_W: np.ndarray
     com_acceleration_W: np.ndarray
     heading_rad: float
     flywheel_torque_W: np.ndarray
+    foot_forces_W: dict | None = None
 
 
 class CoMReference(Protocol):
@@ -73,10 +79,14 @@ class SampledReference:
         t_s: (N,) increasing sample times (s), ``t_s[0] = 0``.
         com_W, com_velocity_W, com_acceleration_W: (N, 3) CoM p, v, a (m, m/s, m/s^2).
         heading_rad: (N,) torso yaw reference (rad).
-        flywheel_torque_W: (N, 3) planned moment about the CoM not produced by the feet (N m).
+        flywheel_torque_W: (N, 3) planned moment about the CoM not produced by the feet: the
+            torque the flywheel exerts on the body (psp-plan/1's ``flywheel_torque``) (N m).
         intervals: contact intervals of both feet, each foot's in time order.
         initial_feet_W: ``{"left": (3,), "right": (3,)}`` foot contact points at t = 0 (m).
         robot: the robot the reference was made for.
+        foot_forces_W: ``{"left": (N, 3), "right": (N, 3)}`` planned ground forces on the robot
+            at each foot (N): zero while that foot is planned in the air, NaN where the plan
+            gives none (the controller then has no force feedforward); or None.
     """
 
     t_s: np.ndarray
@@ -88,6 +98,7 @@ class SampledReference:
     intervals: tuple[ContactInterval, ...]
     initial_feet_W: dict = field(compare=False)
     robot: RobotDescription = DEFAULT_ROBOT
+    foot_forces_W: dict | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         n = len(self.t_s)
@@ -103,6 +114,10 @@ class SampledReference:
                 for a, b in zip(ivs[:-1], ivs[1:], strict=True)
             ):
                 raise InvalidParameterError(f"{foot} contact intervals overlap")
+        if self.foot_forces_W is not None:
+            for foot in FEET:
+                if np.shape(self.foot_forces_W.get(foot)) != (n, 3):
+                    raise InvalidParameterError(f"foot_forces_W[{foot!r}] must have shape ({n}, 3)")
 
     @property
     def duration_s(self) -> float:
@@ -122,8 +137,16 @@ class SampledReference:
         acc = lerp(self.com_acceleration_W)
         if t_s > self.t_s[-1]:
             vel, acc = vel * 0.0, acc * 0.0
+        forces = None
+        if self.foot_forces_W is not None:
+            forces = {f: lerp(np.asarray(self.foot_forces_W[f])) for f in FEET}
         return ReferenceSample(
-            lerp(self.com_W), vel, acc, float(lerp(self.heading_rad)), lerp(self.flywheel_torque_W)
+            lerp(self.com_W),
+            vel,
+            acc,
+            float(lerp(self.heading_rad)),
+            lerp(self.flywheel_torque_W),
+            forces,
         )
 
     def intervals_of(self, foot: str) -> tuple[ContactInterval, ...]:

@@ -10,10 +10,14 @@ psp-sim/1 (JSON)::
     {"format": "psp-sim/1", "mass": kg,
      "samples": {"t": [s], "com": [[x,y,z]], "com_velocity": [[..]], "torso_rpy": [[r,p,y]],
                  "contact_forces": {"left": [[fx,fy,fz]], "right": [..]},
-                 "friction_ratio": [r], "friction_ratio_loaded": [r]},
+                 "friction_ratio": [r], "friction_ratio_loaded": [r],
+                 "wheel_speed": [[w_pitch, w_roll]], "wheel_saturated": [bool]},
+     "wheels": {"speed_max": rad/s, "max_abs_speed": [p, r], "saturated_fraction": [p, r],
+                "saturated": bool},
      "touchdowns": [{"step", "foot", "t", "planned": [x,y,z], "actual": [x,y,z],
                      "plan_foothold": [x,y,z], "replaced": bool}],
-     "pushes": [{"t", "force": [fx,fy,fz], "duration"}],
+     "pushes": [{"t", "force": [fx,fy,fz], "duration", "step", "phase", "direction",
+                 "force_n"}],
      "first_stage": {"t", "step", "sigma", "omega", "tau_y", "recoverable", "tau_x"}
                     (lists, 100 Hz),
      "fell": bool, "sim_seconds": s, "wall_seconds": s}
@@ -24,6 +28,11 @@ in Drake's ``ContactResults`` (normal and tangential parts along each contact's 
 contacts with ``f_n`` below :data:`FRICTION_RATIO_MIN_NORMAL_N` ignored; 0 if none);
 ``friction_ratio_loaded`` the same over loaded contacts (``f_n`` above
 :data:`LOADED_CONTACT_FRACTION` of the weight).
+``wheel_speed`` is each reaction wheel's speed relative to the torso (rad/s) at the sample;
+``wheel_saturated`` is true when a wheel was saturated at any control tick since the previous
+sample (its speed limit ``speed_max`` held its torque at the bound, see
+:meth:`~psp_opt.sim.controller.WholeBodyController.wheel_torque_bounds`); ``max_abs_speed`` and
+``saturated_fraction`` are over all control ticks.
 ``planned`` of a touchdown is the foothold in force when the foot landed: the plan's, or the
 re-placed one after a step adjustment (see :mod:`psp_opt.sim.controller`).
 """
@@ -54,6 +63,7 @@ from psp_opt.errors import InvalidParameterError
 from psp_opt.robot import RobotDescription
 from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES, TORSO_COM_Z_M, biped_urdf
 from psp_opt.sim.controller import (
+    WHEELS,
     ControllerGains,
     WholeBodyController,
     foot_contact_forces_W,
@@ -89,17 +99,29 @@ class Push:
         t_s: start time (s).
         force_W: (3,) constant force in the world frame during the pulse (N).
         duration_s: pulse length (s).
+        step, phase, direction, force_n: how it was specified, or None: the plan step whose
+            single support it falls in, the fraction of that single support where it starts,
+            ``"sagittal"``/``"lateral"`` and the signed magnitude (N)
+            (:func:`psp_opt.sim.plan_adapter.parse_push`).
     """
 
     t_s: float
     force_W: np.ndarray
     duration_s: float
+    step: int | None = None
+    phase: float | None = None
+    direction: str | None = None
+    force_n: float | None = None
 
     def to_dict(self) -> dict:
         return {
-            "t": self.t_s,
-            "force": np.asarray(self.force_W).tolist(),
-            "duration": self.duration_s,
+            "t": float(self.t_s),
+            "force": np.asarray(self.force_W, float).tolist(),
+            "duration": float(self.duration_s),
+            "step": None if self.step is None else int(self.step),
+            "phase": None if self.phase is None else float(self.phase),
+            "direction": self.direction,
+            "force_n": None if self.force_n is None else float(self.force_n),
         }
 
 
@@ -155,6 +177,39 @@ class SimulationResult:
     """The same at every control tick (the controller's contact results, 500 Hz)."""
     first_stage: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 7)))
     """(M, 7) per single-support tick: t, step, sigma, omega, tau_y, recoverable (0/1), tau_x."""
+    wheel_speed_radps: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 2)))
+    """(N, 2) per log sample, the (pitch, roll) wheel speeds relative to the torso (rad/s)."""
+    wheel_ticks: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 7)))
+    """(M, 7) per control tick: t, w_pitch, w_roll (rad/s), u_pitch, u_roll (motor torques,
+    N m), saturated_pitch, saturated_roll (0/1)."""
+    wheel_speed_max_radps: float = math.inf
+    """The wheels' speed limit (rad/s)."""
+
+    @property
+    def wheel_saturated_fraction(self) -> np.ndarray:
+        """(2,) fraction of the control ticks at which each wheel was saturated."""
+        w = np.asarray(self.wheel_ticks).reshape(-1, 7)
+        return w[:, 5:7].mean(axis=0) if len(w) else np.zeros(2)
+
+    @property
+    def wheel_saturated(self) -> np.ndarray:
+        """(N,) per log sample: a wheel was saturated at a control tick since the last one."""
+        w = np.asarray(self.wheel_ticks).reshape(-1, 7)
+        sat = np.concatenate([[0], np.cumsum(w[:, 5:7].max(axis=1))])
+        idx = np.searchsorted(w[:, 0], self.t_s, side="right")
+        prev = np.concatenate([[0], idx[:-1]])
+        return sat[idx] > sat[prev]
+
+    def _wheels_dict(self) -> dict:
+        w = np.asarray(self.wheel_ticks).reshape(-1, 7)
+        speed = np.abs(w[:, 1:3]).max(axis=0) if len(w) else np.zeros(2)
+        frac = self.wheel_saturated_fraction
+        return {
+            "speed_max": float(self.wheel_speed_max_radps),
+            "max_abs_speed": speed.tolist(),
+            "saturated_fraction": frac.tolist(),
+            "saturated": bool(frac.max() > 0),
+        }
 
     def to_dict(self) -> dict:
         """The psp-sim/1 document."""
@@ -169,7 +224,10 @@ class SimulationResult:
                 "contact_forces": {f: self.contact_forces_W[f].tolist() for f in SIDES},
                 "friction_ratio": np.asarray(self.friction_ratio).tolist(),
                 "friction_ratio_loaded": np.asarray(self.friction_ratio_loaded).tolist(),
+                "wheel_speed": np.asarray(self.wheel_speed_radps).tolist(),
+                "wheel_saturated": self.wheel_saturated.tolist(),
             },
+            "wheels": self._wheels_dict(),
             "touchdowns": [
                 {
                     "step": int(td.step),
@@ -455,7 +513,8 @@ def simulate(
     feet_bodies = {f: plant.GetBodyByName(f"{f}_shin") for f in SIDES}
     log_t, log_com, log_vcom, log_rpy = [], [], [], []
     log_f = {f: [] for f in SIDES}
-    log_ratio, log_loaded = [], []
+    log_ratio, log_loaded, log_wheel = [], [], []
+    wheel_v = [plant.GetJointByName(n).velocity_start() for n in WHEELS]
     loaded_n = LOADED_CONTACT_FRACTION * float(plant.CalcTotalMass(plant_ctx)) * 9.81
     controller.stats.loaded_normal_n = loaded_n
     fell = False
@@ -477,6 +536,7 @@ def simulate(
         log_com.append(com)
         log_vcom.append(vcom)
         log_rpy.append(rpy)
+        log_wheel.append(plant.GetVelocities(plant_ctx)[wheel_v])
         for f in SIDES:
             log_f[f].append(forces[f])
         mem = controller.memory(ctrl_ctx)
@@ -518,4 +578,7 @@ def simulate(
         friction_ratio_ticks=np.array(controller.stats.friction_ticks),
         replacements=mem.replacements,
         first_stage=np.array(controller.stats.robust, dtype=float).reshape(-1, 7),
+        wheel_speed_radps=np.array(log_wheel).reshape(-1, 2),
+        wheel_ticks=np.array(controller.stats.wheels, dtype=float).reshape(-1, 7),
+        wheel_speed_max_radps=float(reference.robot.flywheel_speed_max_radps),
     )
