@@ -36,3 +36,65 @@ def test_walks_four_steps_onto_planned_footholds():
     i = np.searchsorted(res.t_s, 1.75)
     assert res.contact_forces_W["left"][i, 2] < 1.0
     assert res.contact_forces_W["right"][i, 2] > 0.8 * res.mass_kg * 9.81
+
+
+def _plan_tracking(plan, res):
+    """RMS over the plan's duration of the CoM error (m), of the feet's force error from the
+    plan's forces (N) and of the wheel torques' error from the plan's flywheel torque (N m)."""
+    from pydrake.math import RollPitchYaw
+
+    from psp_opt.sim.controller import wheel_motor_torques
+    from psp_opt.sim.plan_adapter import plan_foot_forces
+
+    S = plan.samples
+    inside = res.t_s <= S.t_s[-1]
+    t = res.t_s[inside]
+
+    def at(series):
+        return np.column_stack([np.interp(t, S.t_s, series[:, j]) for j in range(3)])
+
+    com = np.linalg.norm(res.com_W[inside] - at(S.com_W), axis=1)
+    planned = plan_foot_forces(plan)
+    force = np.concatenate(
+        [
+            np.linalg.norm(res.contact_forces_W[f][inside] - at(planned[f]), axis=1)
+            for f in ("left", "right")
+        ]
+    )
+    ticks = res.wheel_ticks
+    tick = np.minimum(np.searchsorted(ticks[:, 0], t), len(ticks) - 1)
+    tau = at(S.flywheel_torque_W)
+    wheel = np.array(
+        [
+            ticks[i, 3:5]
+            - wheel_motor_torques(
+                RollPitchYaw(res.torso_rpy[k]).ToRotationMatrix().matrix(), tau[k]
+            )
+            for k, i in enumerate(tick)
+        ]
+    )
+    return [float(np.sqrt(np.mean(e**2))) for e in (com, force, wheel)]
+
+
+def test_plan_feedforward_brings_forces_and_wheel_torques_closer_to_the_plan():
+    """The plan's contact forces and flywheel torque fed to the QP (unpushed, rough terrain)."""
+    from psp_opt.planning import plan_walk
+    from psp_opt.sim.controller import ControllerGains
+    from psp_opt.sim.plan_adapter import simulate_plan
+    from psp_opt.terrain.generators import make_terrain
+
+    plan = plan_walk(make_terrain("convex", 5, 1), 5)
+    gains = ControllerGains()
+    assert gains.w_ff_force > 0 and gains.w_ff_wheel > 0
+    off = ControllerGains(w_ff_force=0.0, w_ff_wheel=0.0)
+    runs = [simulate_plan(plan, config=SimulationConfig(gains=g)) for g in (gains, off)]
+    for res in runs:
+        assert not res.fell
+        assert [td.step for td in res.touchdowns] == list(range(1, len(plan.steps) + 1))
+    (com_ff, force_ff, wheel_ff), (com_0, force_0, wheel_0) = (
+        _plan_tracking(plan, r) for r in runs
+    )
+    # Measured: forces 34.4 vs 37.1 N, wheel torques 7.0 vs 8.1 N m, CoM 12.8 vs 13.0 mm.
+    assert force_ff < 0.96 * force_0
+    assert wheel_ff < 0.92 * wheel_0
+    assert com_ff < 1.05 * com_0

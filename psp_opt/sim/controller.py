@@ -139,8 +139,8 @@ class ControllerGains:
     wheel_momentum_gain: float = 0.0
     wheel_momentum_offset_max_m: float = 0.03
     wheel_limit_time_s: float = 0.02
-    w_ff_force: float = 0.0
-    w_ff_wheel: float = 0.0
+    w_ff_force: float = 1e-4
+    w_ff_wheel: float = 1e-2
     stance_kd: float = 10.0
     mu_margin: float = 0.65
     pyramid_sides: int = 8

@@ -8,6 +8,10 @@
   afterwards, the free foot lands beside the last foothold at the plan's end, and the CoM then
   moves in ``settle_s`` (quintic) to above the midpoint of the feet at the same height above them.
 * The heading is that of the most recent step in contact; the CoM samples are the plan's.
+* The plan's ground forces (``samples.forces`` of the steps in ``samples.contacts``) become
+  per-foot planned forces (zero while a foot is planned in the air; NaN in the settle phase,
+  which the plan does not cover), and its ``flywheel_torque`` (the torque of the wheels on the
+  body) is kept: the whole-body QP's feedforward (``w_ff_force``, ``w_ff_wheel``).
 """
 
 from __future__ import annotations
@@ -42,6 +46,20 @@ def _side_sign(foot: str) -> float:
 def _ground_z(terrain, xy, default: float) -> float:
     i = terrain.block_index_at(float(xy[0]), float(xy[1]))
     return default if i is None else terrain.blocks[i].height_at(float(xy[0]), float(xy[1]))
+
+
+def plan_foot_forces(plan) -> dict:
+    """The plan's ground forces per foot: ``{"left": (N, 3), "right": (N, 3)}`` (N).
+
+    Sample ``i``'s force rows ``samples.forces_W[i]`` belong to the steps
+    ``samples.contacts[i]``; each is added to its step's stance foot (zero when none).
+    """
+    S = plan.samples
+    out = {"left": np.zeros((len(S.t_s), 3)), "right": np.zeros((len(S.t_s), 3))}
+    for i, (contacts, forces) in enumerate(zip(S.contacts, S.forces_W, strict=True)):
+        for k, f in zip(contacts, np.asarray(forces).reshape(-1, 3), strict=True):
+            out[plan.steps[k].stance][i] += f
+    return out
 
 
 def reference_from_plan(plan, settle_s: float = 1.0, dt_s: float = 0.005) -> SampledReference:
@@ -120,6 +138,8 @@ def reference_from_plan(plan, settle_s: float = 1.0, dt_s: float = 0.005) -> Sam
     com_x = p_end + h[:, None] * d
     vel_x = dh[:, None] * d
     acc_x = ddh[:, None] * d
+    unplanned = np.full((len(t_extra), 3), np.nan)
+    forces = {f: np.vstack([a, unplanned]) for f, a in plan_foot_forces(plan).items()}
     return SampledReference(
         t_s=np.concatenate([S.t_s, t_extra]),
         com_W=np.vstack([S.com_W, com_x]),
@@ -130,6 +150,7 @@ def reference_from_plan(plan, settle_s: float = 1.0, dt_s: float = 0.005) -> Sam
         intervals=tuple(intervals),
         initial_feet_W=initial,
         robot=robot,
+        foot_forces_W=forces,
     )
 
 
