@@ -26,7 +26,12 @@ def add_commands(subparsers) -> None:
         "--push",
         action="append",
         default=[],
-        help='force pulse "step=K,force=F,direction=sagittal|lateral,duration=D" (repeatable)',
+        metavar="SPEC",
+        help='force pulse "step=K,force=F,direction=sagittal|lateral,duration=D,phase=P" '
+        "(repeatable): F newtons (signed: negative pushes backward, or to the right of the "
+        "step's heading) along (sagittal, default) or across (lateral) step K's heading for "
+        "D seconds (default 0.1), starting at the fraction P in [0, 1] (default 0.5) of "
+        "step K's single support",
     )
     sim.add_argument("--record", help="write a self-contained meshcat replay (HTML)")
     sim.add_argument("--out", required=True, help="psp-sim/1 JSON output")
@@ -79,11 +84,14 @@ def _simulate(args: argparse.Namespace) -> int:
 
         plot_simulation(result, plan, args.plot)
     ticks = result.qp_tick_wall_s
+    wheels = result.to_dict()["wheels"]
     print(
         f"{'FELL' if result.fell else 'ok'}: {len(result.touchdowns)} touchdowns, "
         f"{result.sim_seconds:.2f} s simulated in {result.wall_seconds:.2f} s "
         f"(real-time factor {result.real_time_factor:.2f}, "
-        f"QP tick {1e3 * (ticks.mean() if ticks.size else 0):.2f} ms) -> {args.out}"
+        f"QP tick {1e3 * (ticks.mean() if ticks.size else 0):.2f} ms), wheels up to "
+        f"{max(wheels['max_abs_speed']):.0f} of {wheels['speed_max']:.0f} rad/s, saturated "
+        f"{100 * max(wheels['saturated_fraction']):.1f} % of ticks -> {args.out}"
     )
     return 1 if result.fell else 0
 

@@ -23,6 +23,7 @@ import numpy as np
 from psp_opt.errors import InvalidParameterError
 from psp_opt.sim.reference import ContactInterval, SampledReference
 from psp_opt.sim.simulate import Push, SimulationConfig, simulate
+from psp_opt.validation import finite
 
 INITIAL_SWING_LIFT_M = 0.05
 """Height of the initially swinging foot above its stance foot's height at t = 0 (m)."""
@@ -75,22 +76,8 @@ def reference_from_plan(plan, settle_s: float = 1.0, dt_s: float = 0.005) -> Sam
         raise InvalidParameterError("plan has no steps")
     S = plan.samples
     robot = plan.robot
-    intervals = []
-    for k, st in enumerate(steps):
-        lo = st.liftoff_time_s if k < len(steps) - 1 else math.inf
-        if not math.isfinite(lo) and k < len(steps) - 1:
-            lo = steps[k + 1].touchdown_time_s
-        intervals.append(
-            ContactInterval(
-                st.stance,
-                st.index,
-                np.asarray(st.foot_W, float),
-                _normal(plan, st),
-                float(st.touchdown_time_s),
-                float(lo),
-            )
-        )
-    first, last = steps[0], steps[-1]
+    intervals = _step_intervals(plan)
+    first = steps[0]
     other0 = "left" if first.stance == "right" else "right"
     initial = {
         first.stance: np.asarray(first.foot_W, float),
@@ -98,46 +85,12 @@ def reference_from_plan(plan, settle_s: float = 1.0, dt_s: float = 0.005) -> Sam
         + robot.hip_width_m * _side_sign(other0) * _lateral(first.heading_rad)
         + np.array([0.0, 0.0, INITIAL_SWING_LIFT_M]),
     }
-    # Final support: the free foot lands beside the last foothold at the plan's end.
-    t_end = float(S.t_s[-1])
-    free = "left" if last.stance == "right" else "right"
-    final_xy = np.asarray(last.foot_W, float) + robot.hip_width_m * _side_sign(free) * _lateral(
-        last.heading_rad
-    )
-    final_foot = np.array([final_xy[0], final_xy[1], 0.0])
-    final_foot[2] = _ground_z(plan.terrain, final_xy, float(last.foot_W[2]))
-    free_ivs = [iv for iv in intervals if iv.foot == free]
-    t_final_td = max(t_end, (free_ivs[-1].liftoff_time_s if free_ivs else 0.0) + 0.3)
-    intervals.append(
-        ContactInterval(
-            free,
-            len(steps),
-            final_foot,
-            plan.terrain.normal_at(final_foot[0], final_foot[1])
-            if plan.terrain.block_index_at(final_foot[0], final_foot[1]) is not None
-            else np.array([0.0, 0.0, 1.0]),
-            t_final_td,
-            math.inf,
-        )
-    )
+    final = _final_support(plan, intervals)
+    intervals.append(final)
     # Heading per sample: from the latest step in contact.
     headings = np.array([steps[max(c) if c else 0].heading_rad for c in S.contacts])
     headings = np.unwrap(headings)
-    # Settle phase.
-    p_end = S.com_W[-1]
-    height = p_end[2] - float(last.foot_W[2])
-    mid = 0.5 * (np.asarray(last.foot_W, float) + final_foot)
-    p_goal = np.array([mid[0], mid[1], max(last.foot_W[2], final_foot[2]) + height])
-    t_settle_start = t_final_td + 0.1
-    t_extra = np.arange(t_end + dt_s, t_settle_start + settle_s + 0.5 + 1e-9, dt_s)
-    s = np.clip((t_extra - t_settle_start) / settle_s, 0.0, 1.0)
-    h = 10 * s**3 - 15 * s**4 + 6 * s**5
-    dh = (30 * s**2 - 60 * s**3 + 30 * s**4) / settle_s
-    ddh = (60 * s - 180 * s**2 + 120 * s**3) / settle_s**2
-    d = p_goal - p_end
-    com_x = p_end + h[:, None] * d
-    vel_x = dh[:, None] * d
-    acc_x = ddh[:, None] * d
+    t_extra, com_x, vel_x, acc_x = _settle_phase(plan, final, settle_s, dt_s)
     unplanned = np.full((len(t_extra), 3), np.nan)
     forces = {f: np.vstack([a, unplanned]) for f, a in plan_foot_forces(plan).items()}
     return SampledReference(
@@ -154,40 +107,150 @@ def reference_from_plan(plan, settle_s: float = 1.0, dt_s: float = 0.005) -> Sam
     )
 
 
-def parse_push(spec: str, plan) -> Push:
-    """A push from ``"step=K,force=F,direction=sagittal|lateral,duration=D"``.
+def _step_intervals(plan) -> list[ContactInterval]:
+    """One contact interval per plan step (the last one never lifts off)."""
+    steps = plan.steps
+    intervals = []
+    for k, st in enumerate(steps):
+        lo = st.liftoff_time_s if k < len(steps) - 1 else math.inf
+        if not math.isfinite(lo) and k < len(steps) - 1:
+            lo = steps[k + 1].touchdown_time_s
+        intervals.append(
+            ContactInterval(
+                st.stance,
+                st.index,
+                np.asarray(st.foot_W, float),
+                _normal(plan, st),
+                float(st.touchdown_time_s),
+                float(lo),
+            )
+        )
+    return intervals
 
-    The pulse starts at mid-stance of step K (halfway between its touchdown and liftoff, or
-    its touchdown + 0.2 s for the last step); ``force`` F (N, signed) points along the step's
-    heading (sagittal) or 90 degrees to its left (lateral). ``duration`` defaults to 0.1 s.
+
+def _final_support(plan, intervals) -> ContactInterval:
+    """The free foot landing beside the last foothold at the plan's end."""
+    last = plan.steps[-1]
+    free = "left" if last.stance == "right" else "right"
+    final_xy = np.asarray(last.foot_W, float) + plan.robot.hip_width_m * _side_sign(
+        free
+    ) * _lateral(last.heading_rad)
+    final_foot = np.array([final_xy[0], final_xy[1], 0.0])
+    final_foot[2] = _ground_z(plan.terrain, final_xy, float(last.foot_W[2]))
+    free_ivs = [iv for iv in intervals if iv.foot == free]
+    t_final_td = max(plan.duration_s, (free_ivs[-1].liftoff_time_s if free_ivs else 0.0) + 0.3)
+    return ContactInterval(
+        free,
+        len(plan.steps),
+        final_foot,
+        plan.terrain.normal_at(final_foot[0], final_foot[1])
+        if plan.terrain.block_index_at(final_foot[0], final_foot[1]) is not None
+        else np.array([0.0, 0.0, 1.0]),
+        t_final_td,
+        math.inf,
+    )
+
+
+def _settle_phase(plan, final: ContactInterval, settle_s: float, dt_s: float):
+    """Samples after the plan: times (M,) and CoM p, v, a (M, 3) of the quintic move to above
+    the midpoint of the last foothold and the final foot, starting 0.1 s after it lands."""
+    S, last = plan.samples, plan.steps[-1]
+    p_end = S.com_W[-1]
+    height = p_end[2] - float(last.foot_W[2])
+    final_foot = np.asarray(final.foothold_W, float)
+    mid = 0.5 * (np.asarray(last.foot_W, float) + final_foot)
+    p_goal = np.array([mid[0], mid[1], max(last.foot_W[2], final_foot[2]) + height])
+    t_settle_start = final.touchdown_time_s + 0.1
+    t_end = float(S.t_s[-1])
+    t_extra = np.arange(t_end + dt_s, t_settle_start + settle_s + 0.5 + 1e-9, dt_s)
+    s = np.clip((t_extra - t_settle_start) / settle_s, 0.0, 1.0)
+    h = 10 * s**3 - 15 * s**4 + 6 * s**5
+    dh = (30 * s**2 - 60 * s**3 + 30 * s**4) / settle_s
+    ddh = (60 * s - 180 * s**2 + 120 * s**3) / settle_s**2
+    d = p_goal - p_end
+    return t_extra, p_end + h[:, None] * d, dh[:, None] * d, ddh[:, None] * d
+
+
+PUSH_SPEC = "step=K,force=F[,direction=sagittal|lateral][,duration=D][,phase=P]"
+"""The form of a push for :func:`parse_push` (and ``psp simulate --push``)."""
+
+PUSH_KEYS = ("step", "force", "direction", "duration", "phase")
+
+
+def single_support_window(plan, k: int) -> tuple[float, float]:
+    """``(t_start, t_end)`` (s) of step ``k``'s single support.
+
+    From the plan's ``modes`` entry ``(mode, t_start, t_end, (k,))`` with mode ``left`` or
+    ``right``; a plan without modes falls back to the previous step's liftoff (0 for step 0)
+    to the next step's touchdown (the plan's end for the last step).
     """
+    for mode, t0, t1, steps in plan.modes:
+        if mode in ("left", "right") and tuple(steps) == (k,):
+            return float(t0), float(t1)
+    steps = plan.steps
+    t0 = steps[k - 1].liftoff_time_s if k > 0 else 0.0
+    t1 = steps[k + 1].touchdown_time_s if k + 1 < len(steps) else plan.duration_s
+    return float(t0), float(t1)
+
+
+def _push_fields(spec: str) -> dict:
+    """``key -> value`` strings of a push spec; unknown keys and missing ones are errors."""
+    fields = {}
+    for item in spec.replace(" ", "").split(","):
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise InvalidParameterError(f"push spec must be {PUSH_SPEC!r}, got {spec!r}")
+        if key not in PUSH_KEYS:
+            raise InvalidParameterError(
+                f"unknown push key {key!r} in {spec!r} (known: {', '.join(PUSH_KEYS)})"
+            )
+        fields[key] = value
+    for key in ("step", "force"):
+        if key not in fields:
+            raise InvalidParameterError(f"push spec {spec!r} lacks {key}= (form {PUSH_SPEC!r})")
+    return fields
+
+
+def parse_push(spec: str, plan) -> Push:
+    """A push from ``"step=K,force=F,direction=sagittal|lateral,duration=D,phase=P"``.
+
+    The pulse starts at ``t_start + P (t_end - t_start)``, ``(t_start, t_end)`` the single
+    support of step K (:func:`single_support_window`); ``phase`` P in [0, 1] defaults to 0.5
+    (mid-stance). The force F (N, signed) points along the step's heading (``sagittal``,
+    the default; negative: backward) or 90 degrees to its left (``lateral``; negative: to
+    its right, -y of the step's heading frame). ``duration`` defaults to 0.1 s.
+
+    Raises:
+        InvalidParameterError: a malformed spec, an unknown key, a step outside the plan,
+            a non-finite number, ``phase`` outside [0, 1] or ``duration`` <= 0.
+    """
+    fields = _push_fields(spec)
     try:
-        fields = dict(kv.split("=", 1) for kv in spec.replace(" ", "").split(","))
         k = int(fields["step"])
-        force = float(fields["force"])
-        direction = fields.get("direction", "sagittal")
-        duration = float(fields.get("duration", 0.1))
-    except (KeyError, ValueError) as exc:
-        raise InvalidParameterError(
-            f"push spec must be 'step=K,force=F,direction=sagittal|lateral,duration=D', "
-            f"got {spec!r}"
-        ) from exc
+    except ValueError as exc:
+        step = fields["step"]
+        raise InvalidParameterError(f"push step must be an integer, got {step!r}") from exc
+    force = finite("push force", fields["force"])
+    direction = fields.get("direction", "sagittal")
+    duration = finite("push duration", fields.get("duration", 0.1))
+    phase = finite("push phase", fields.get("phase", 0.5))
     if not 0 <= k < len(plan.steps):
         raise InvalidParameterError(f"push step {k} outside the plan's {len(plan.steps)} steps")
     if direction not in ("sagittal", "lateral"):
         raise InvalidParameterError(f"push direction must be sagittal or lateral, got {direction}")
     if duration <= 0:
         raise InvalidParameterError(f"push duration must be > 0, got {duration}")
-    st = plan.steps[k]
-    lo = st.liftoff_time_s
-    t0 = 0.5 * (st.touchdown_time_s + lo) if math.isfinite(lo) else st.touchdown_time_s + 0.2
-    t0 = max(t0, 0.0)
+    if not 0.0 <= phase <= 1.0:
+        raise InvalidParameterError(f"push phase must be in [0, 1], got {phase}")
+    t_start, t_end = single_support_window(plan, k)
+    t0 = max(t_start + phase * (t_end - t_start), 0.0)
+    heading = plan.steps[k].heading_rad
     e = (
-        np.array([math.cos(st.heading_rad), math.sin(st.heading_rad), 0.0])
+        np.array([math.cos(heading), math.sin(heading), 0.0])
         if direction == "sagittal"
-        else _lateral(st.heading_rad)
+        else _lateral(heading)
     )
-    return Push(float(t0), force * e, duration)
+    return Push(float(t0), force * e, duration, k, phase, direction, force)
 
 
 def simulate_plan(
