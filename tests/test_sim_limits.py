@@ -140,6 +140,16 @@ def test_small_speed_limit_saturates_the_wheels_of_a_pushed_walk(flat_plan):
     assert d["wheels"]["saturated"] is True and d["wheels"]["speed_max"] == 5.0
     assert any(d["samples"]["wheel_saturated"])
     assert len(d["samples"]["wheel_speed"]) == len(d["samples"]["t"])
+    from psp_opt.sim.plots import plot_simulation
+
+    fig = plot_simulation(res, plan)
+    wheels = fig.axes[4]
+    assert wheels.get_ylabel() == "wheel speed (rad/s)"
+    assert sorted(line.get_ydata()[0] for line in wheels.lines[2:]) == [-5.0, 5.0]
+    assert len(wheels.collections) == 1  # the saturated spans
+    import matplotlib.pyplot as plt
+
+    plt.close(fig)
 
 
 def test_default_speed_limit_leaves_the_unpushed_walk_alone(flat_plan):

@@ -8,7 +8,8 @@ import numpy as np
 
 
 def plot_simulation(result, plan=None, path: str | Path | None = None):
-    """CoM x, y, z (simulated vs planned), torso roll/pitch and vertical foot forces vs time.
+    """CoM x, y, z (simulated vs planned), torso roll/pitch and vertical foot forces, and the
+    reaction wheels' speeds against their limit (saturated samples shaded) vs time.
 
     Returns the matplotlib figure; saved to ``path`` if given.
     """
@@ -17,7 +18,7 @@ def plot_simulation(result, plan=None, path: str | Path | None = None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    fig, axes = plt.subplots(5, 1, figsize=(8, 11), sharex=True)
     for j, name in enumerate("xyz"):
         ax = axes[min(j, 1)] if j < 2 else axes[1]
         ax = axes[0] if j == 0 else (axes[1] if j == 1 else axes[2])
@@ -35,13 +36,40 @@ def plot_simulation(result, plan=None, path: str | Path | None = None):
     for p in result.pushes:
         ax.axvspan(p.t_s, p.t_s + p.duration_s, color="red", alpha=0.2)
     ax.set_ylabel("force (N)")
-    ax.set_xlabel("t (s)")
     ax.legend(loc="best", fontsize=7)
+    _plot_wheels(axes[4], result)
     axes[0].set_title("fell" if result.fell else "psp-sim run")
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=100)
     return fig
+
+
+def _plot_wheels(ax, result) -> None:
+    """Wheel speeds (rad/s) per log sample, the speed limit, and the saturated samples."""
+    w = np.asarray(result.wheel_speed_radps).reshape(-1, 2)
+    if len(w) == len(result.t_s):
+        ax.plot(result.t_s, w[:, 0], label="pitch wheel")
+        ax.plot(result.t_s, w[:, 1], label="roll wheel")
+    w_max = float(result.wheel_speed_max_radps)
+    if np.isfinite(w_max):
+        for sign in (1.0, -1.0):
+            ax.axhline(sign * w_max, color="k", ls="--", lw=0.8)
+    saturated = np.asarray(result.wheel_saturated, bool)
+    if saturated.any():
+        ax.fill_between(
+            result.t_s,
+            0,
+            1,
+            where=saturated,
+            color="orange",
+            alpha=0.3,
+            transform=ax.get_xaxis_transform(),
+            label="saturated",
+        )
+    ax.set_ylabel("wheel speed (rad/s)")
+    ax.set_xlabel("t (s)")
+    ax.legend(loc="best", fontsize=7)
 
 
 def plot_first_stage(result, path: str | Path | None = None):

@@ -503,42 +503,88 @@ def simulate(
     set_initial_state(plant, plant_ctx, reference, reference.robot)
     simulator.set_target_realtime_rate(config.realtime_rate)
     simulator.Initialize()
+    duration = _duration(reference, config)
+    if built.visualizer is not None:
+        built.visualizer.StartRecording()
+    wall0 = time.perf_counter()
+    log, fell = _run_and_log(simulator, built, config, duration)
+    wall = time.perf_counter() - wall0
+    if built.visualizer is not None:
+        built.visualizer.StopRecording()
+        built.visualizer.PublishRecording()
+        if record_html is not None:
+            Path(record_html).write_text(meshcat.StaticHtml())
+    mem = controller.memory(controller.GetMyContextFromRoot(root))
+    stats = controller.stats
+    return SimulationResult(
+        mass_kg=float(plant.CalcTotalMass(plant_ctx)),
+        t_s=np.array(log["t"]),
+        com_W=np.array(log["com"]),
+        com_velocity_W=np.array(log["vcom"]),
+        torso_rpy=np.array(log["rpy"]),
+        contact_forces_W={f: np.array(log[f]).reshape(-1, 3) for f in SIDES},
+        touchdowns=mem.touchdowns,
+        pushes=tuple(pushes),
+        fell=fell,
+        sim_seconds=float(root.get_time()),
+        wall_seconds=wall,
+        qp_tick_wall_s=np.array(stats.tick_wall_s),
+        qp_failures=mem.qp_failures,
+        friction_ratio=np.array(log["ratio"]),
+        friction_ratio_loaded=np.array(log["loaded"]),
+        friction_ratio_ticks=np.array(stats.friction_ticks),
+        replacements=mem.replacements,
+        first_stage=np.array(stats.robust, dtype=float).reshape(-1, 7),
+        wheel_speed_radps=np.array(log["wheel"]).reshape(-1, 2),
+        wheel_ticks=np.array(stats.wheels, dtype=float).reshape(-1, 7),
+        wheel_speed_max_radps=float(reference.robot.flywheel_speed_max_radps),
+    )
+
+
+def _duration(reference: SampledReference, config: SimulationConfig) -> float:
+    """Simulated time (s): ``config.duration_s``, or the reference's plus ``settle_s``."""
     duration = config.duration_s
     if duration is None:
         duration = reference.duration_s + config.settle_s
     if duration <= 0:
         raise InvalidParameterError(f"simulation duration must be > 0, got {duration}")
-    if built.visualizer is not None:
-        built.visualizer.StartRecording()
+    return duration
+
+
+def _run_and_log(simulator, built: BuiltDiagram, config: SimulationConfig, duration: float):
+    """Advance to ``duration`` logging every ``log_period_s``; stop at a fall.
+
+    Returns ``(log, fell)``: ``log`` maps ``t``, ``com``, ``vcom``, ``rpy``, ``left``,
+    ``right`` (contact forces), ``ratio``, ``loaded`` (friction ratios) and ``wheel`` (wheel
+    speeds) to per-sample lists.
+    """
+    plant, controller = built.plant, built.controller
+    root = simulator.get_mutable_context()
+    plant_ctx = plant.GetMyMutableContextFromRoot(root)
+    ctrl_ctx = controller.GetMyContextFromRoot(root)
     feet_bodies = {f: plant.GetBodyByName(f"{f}_shin") for f in SIDES}
-    log_t, log_com, log_vcom, log_rpy = [], [], [], []
-    log_f = {f: [] for f in SIDES}
-    log_ratio, log_loaded, log_wheel = [], [], []
     wheel_v = [plant.GetJointByName(n).velocity_start() for n in WHEELS]
     loaded_n = LOADED_CONTACT_FRACTION * float(plant.CalcTotalMass(plant_ctx)) * 9.81
     controller.stats.loaded_normal_n = loaded_n
-    fell = False
-    wall0 = time.perf_counter()
+    log = {k: [] for k in ("t", "com", "vcom", "rpy", *SIDES, "ratio", "loaded", "wheel")}
     n_log = int(math.floor(duration / config.log_period_s + 1e-9))
-    ctrl_ctx = controller.GetMyContextFromRoot(root)
     for k in range(n_log + 1):
         t = k * config.log_period_s
         if t > root.get_time():
             simulator.AdvanceTo(t)
         com = plant.CalcCenterOfMassPositionInWorld(plant_ctx)
-        vcom = plant.CalcCenterOfMassTranslationalVelocityInWorld(plant_ctx)
         rpy = torso_rpy(plant, plant_ctx)
         contact = plant.get_contact_results_output_port().Eval(plant_ctx)
         forces = foot_contact_forces_W(plant, contact, feet_bodies)
-        log_ratio.append(friction_ratio(plant, contact, feet_bodies))
-        log_loaded.append(friction_ratio(plant, contact, feet_bodies, loaded_n))
-        log_t.append(root.get_time())
-        log_com.append(com)
-        log_vcom.append(vcom)
-        log_rpy.append(rpy)
-        log_wheel.append(plant.GetVelocities(plant_ctx)[wheel_v])
+        log["ratio"].append(friction_ratio(plant, contact, feet_bodies))
+        log["loaded"].append(friction_ratio(plant, contact, feet_bodies, loaded_n))
+        log["t"].append(root.get_time())
+        log["com"].append(com)
+        log["vcom"].append(plant.CalcCenterOfMassTranslationalVelocityInWorld(plant_ctx))
+        log["rpy"].append(rpy)
+        log["wheel"].append(plant.GetVelocities(plant_ctx)[wheel_v])
         for f in SIDES:
-            log_f[f].append(forces[f])
+            log[f].append(forces[f])
         mem = controller.memory(ctrl_ctx)
         ground = min(
             (m.contact_W[2] for m in mem.feet if m.in_stance and m.contact_W is not None),
@@ -550,35 +596,5 @@ def simulate(
         if com[2] - ground < config.fall_height_m or max(abs(rpy[0]), abs(rpy[1])) > (
             config.fall_tilt_rad
         ):
-            fell = True
-            break
-    wall = time.perf_counter() - wall0
-    if built.visualizer is not None:
-        built.visualizer.StopRecording()
-        built.visualizer.PublishRecording()
-        if record_html is not None:
-            Path(record_html).write_text(meshcat.StaticHtml())
-    mem = controller.memory(ctrl_ctx)
-    return SimulationResult(
-        mass_kg=float(plant.CalcTotalMass(plant_ctx)),
-        t_s=np.array(log_t),
-        com_W=np.array(log_com),
-        com_velocity_W=np.array(log_vcom),
-        torso_rpy=np.array(log_rpy),
-        contact_forces_W={f: np.array(log_f[f]).reshape(-1, 3) for f in SIDES},
-        touchdowns=mem.touchdowns,
-        pushes=tuple(pushes),
-        fell=fell,
-        sim_seconds=float(root.get_time()),
-        wall_seconds=wall,
-        qp_tick_wall_s=np.array(controller.stats.tick_wall_s),
-        qp_failures=mem.qp_failures,
-        friction_ratio=np.array(log_ratio),
-        friction_ratio_loaded=np.array(log_loaded),
-        friction_ratio_ticks=np.array(controller.stats.friction_ticks),
-        replacements=mem.replacements,
-        first_stage=np.array(controller.stats.robust, dtype=float).reshape(-1, 7),
-        wheel_speed_radps=np.array(log_wheel).reshape(-1, 2),
-        wheel_ticks=np.array(controller.stats.wheels, dtype=float).reshape(-1, 7),
-        wheel_speed_max_radps=float(reference.robot.flywheel_speed_max_radps),
-    )
+            return log, True
+    return log, False
