@@ -59,7 +59,7 @@ _FAR_M = 1e3
 """Offset of the half-planes of a foot that may go anywhere (m)."""
 _SWING_MARGIN_S = 0.03
 """Extra swing time over the minimum (the closed loop retimes dual-support phases) (s)."""
-_LEG_MARGIN_M = 0.03
+_LEG_MARGIN_M = 0.01
 """Leg-length margin inside the robot's range (m)."""
 _MIN_FORWARD_MPS = 0.05
 """Least forward CoM speed at a switch (m/s)."""
@@ -410,6 +410,7 @@ class _Solver:
         opti.set_initial(self.T, T0)
         opti.set_initial(self.U, U0)
         opti.set_initial(self.R, 0.0)
+        opti.set_initial(opti.lam_g, 0.0)  # no duals carried over from an earlier solve
         try:
             sol = opti.solve()
             status, val, cv = "Solve_Succeeded", sol.value, float(sol.value(self.cost))

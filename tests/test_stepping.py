@@ -1,0 +1,206 @@
+"""The recovery horizon (psp_opt.control.stepping) against independent computations.
+
+* the chain's closed-form pendulum against numerical integration (solve_ivp);
+* the NLP's optimum against a brute-force grid over the decisions of a one-step horizon;
+* every returned horizon re-checked here, with numpy written in this file, against the
+  constraints it claims (swing time, step width and length, leg length, feet on blocks,
+  terminal orbital energy).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from psp_opt.control.stepping import RecoveryProblem, StepTarget, solve_recovery
+from psp_opt.planning import plan_walk
+from psp_opt.terrain.generators import make_terrain
+
+K = 2  # the pushed step
+
+
+def _plan(kind="flat"):
+    return plan_walk(make_terrain(kind, 8, 0), 8)
+
+
+def _problem(plan, dv_W, n_steps, flywheel=0.0):
+    """Recovery problem at mid single support of step K after a velocity change dv_W (2,)."""
+    st = plan.steps[K]
+    ta, tb = next((a, b) for m, a, b, ks in plan.modes if m != "dual" and tuple(ks) == (K,))
+    t0 = 0.5 * (ta + tb)
+    S = plan.samples
+    i = int(np.searchsorted(S.t_s, t0))
+    p, v = S.com_W[i].copy(), S.com_velocity_W[i].copy()
+    v[:2] += dv_W
+    targets = []
+    for j in range(K + 1, K + 1 + n_steps):
+        s = plan.steps[j]
+        dur = s.transition_time_s - plan.steps[j - 1].transition_time_s
+        targets.append(
+            StepTarget(
+                1.0 if s.stance == "left" else -1.0,
+                s.heading_rad,
+                s.foot_W,
+                (s.surface.a, s.surface.b, s.surface.c),
+                float(dur) if math.isfinite(dur) else math.nan,
+                s.block_index,
+            )
+        )
+    last = plan.steps[K + n_steps]
+    half = st.transition_time_s - tb
+    return RecoveryProblem(
+        S.t_s[i],
+        p,
+        v,
+        st.foot_W,
+        (st.surface.a, st.surface.b, st.surface.c),
+        st.heading_rad,
+        plan.steps[K - 1].liftoff_time_s,
+        tuple(targets),
+        last.apex_velocity_mps,
+        last.lateral_apex_offset_m,
+        half,
+        S.t_s[i] + half + 0.004,
+        flywheel,
+    )
+
+
+def _lip(P, V, piv, w, d):
+    """Numerically integrated LIP, both horizontal axes."""
+    sol = solve_ivp(
+        lambda t, y: [y[2], y[3], w * w * (y[0] - piv[0]), w * w * (y[1] - piv[1])],
+        (0.0, d),
+        [P[0], P[1], V[0], V[1]],
+        rtol=1e-11,
+        atol=1e-12,
+    )
+    return sol.y[:2, -1], sol.y[2:, -1]
+
+
+def _replay(problem, plan_, robot):
+    """Switch states (P, V) (N, 2) of a horizon by numerical integration (independent)."""
+    g = robot.gravity_mps2
+    u = problem.stance_foot_W
+    h0 = problem.stance_surface[0] * u[0] + problem.stance_surface[1] * u[1]
+    w = math.sqrt(g / (h0 + problem.stance_surface[2] - u[2]))
+    th = problem.stance_heading_rad
+    e, n = np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
+    P, V, t = problem.com_W[:2], problem.com_velocity_W[:2], problem.t0_s
+    out = []
+    R = plan_.pivot_shifts_m
+    for j, T in enumerate(plan_.switch_times_s):
+        piv = u[:2] + R[j, 0] * e + R[j, 1] * n
+        P, V = _lip(P, V, piv, w, T - problem.half_ds_s - t)
+        P, V = _lip(P, V, u[:2], w, problem.half_ds_s)
+        out.append((P.copy(), V.copy()))
+        st = problem.steps[j]
+        u = plan_.footholds_W[j]
+        a, b, c = st.surface
+        w = math.sqrt(g / (a * u[0] + b * u[1] + c - u[2]))
+        e, n, t = st.e, st.n, T
+    return out, w
+
+
+def _check(problem, sol, robot, terrain):
+    """Independent check of a horizon's constraints; returns the list of violations."""
+    bad = []
+    states, w_last = _replay(problem, sol, robot)
+    feet = [problem.stance_foot_W, *sol.footholds_W]
+    T = [problem.t0_s, *sol.switch_times_s]
+    half = problem.half_ds_s
+    for j, st in enumerate(problem.steps):
+        u0, u1 = feet[j], feet[j + 1]
+        lift = problem.swing_liftoff_s if j == 0 else T[j] + problem.ds_after_s
+        if T[j + 1] - half - lift < robot.min_swing_time_s - 1e-6:
+            bad.append(("swing", j))
+        width = st.side * float(st.n @ (u1[:2] - u0[:2]))
+        if not robot.step_width_min_m - 1e-6 <= width <= robot.step_width_max_m + 1e-6:
+            bad.append(("width", j))
+        if np.linalg.norm(u1[:2] - u0[:2]) > robot.step_length_max_m + 1e-6:
+            bad.append(("length", j))
+        blk = terrain.blocks[sol.blocks[j]]
+        if not blk.contains(u1[0], u1[1]) or abs(blk.height_at(u1[0], u1[1]) - u1[2]) > 1e-9:
+            bad.append(("block", j))
+        P = states[j][0]
+        surf = problem.stance_surface if j == 0 else problem.steps[j - 1].surface
+        z = surf[0] * P[0] + surf[1] * P[1] + surf[2]
+        for u in (u0, u1):
+            leg = math.sqrt(float(np.sum((P - u[:2]) ** 2)) + (z - u[2]) ** 2)
+            if not robot.leg_length_min_m <= leg <= robot.leg_length_max_m:
+                bad.append(("leg", j))
+    P, V = states[-1]
+    e = problem.steps[-1].e
+    q, qd = float(e @ (P - feet[-1][:2])), float(e @ V)
+    v_term = problem.terminal_apex_velocity_mps
+    if abs(qd * qd - w_last**2 * q * q - v_term**2) > 3e-3:
+        bad.append(("energy", len(problem.steps)))
+    return bad
+
+
+@pytest.mark.parametrize("dv", [(0.0, 0.0), (0.4, 0.0), (0.0, 0.4), (0.0, -0.3)])
+def test_horizon_is_feasible_and_its_dynamics_match_integration(dv):
+    plan = _plan("convex")
+    problem = _problem(plan, np.array(dv), 3, flywheel=0.06)
+    sol = solve_recovery(problem, plan.robot, plan.terrain)
+    assert sol.feasible, sol.violations
+    assert _check(problem, sol, plan.robot, plan.terrain) == []
+    if dv == (0.0, 0.0):  # nothing to recover: the plan's own footholds
+        planned = np.array([plan.steps[j].foot_W for j in range(K + 1, K + 4)])
+        assert np.abs(sol.footholds_W - planned).max() < 2e-3
+
+
+def test_larger_pushes_need_more_than_the_plan_and_huge_ones_are_refused():
+    plan = _plan("flat")
+    sol = solve_recovery(_problem(plan, np.array([0.0, 3.0]), 3), plan.robot, plan.terrain)
+    assert not sol.feasible and sol.worst_constraint
+    moved = solve_recovery(_problem(plan, np.array([0.0, 0.6]), 3), plan.robot, plan.terrain)
+    assert moved.feasible
+    assert moved.footholds_W[0, 1] - plan.steps[K + 1].foot_W[1] > 0.1  # a wider step
+
+
+def test_one_step_optimum_against_brute_force():
+    """N = 1, no flywheel: the decisions are T_1 and the foot (x, y); the terminal energy
+    fixes one of them. A grid over (T_1, y) with x solved from the energy condition (closed
+    form) finds the cheapest admissible point; the NLP must be at least as cheap, and close."""
+    plan = _plan("flat")
+    problem = _problem(plan, np.array([0.25, 0.15]), 1)
+    sol = solve_recovery(problem, plan.robot, plan.terrain)
+    assert sol.feasible
+    st = problem.steps[0]
+    robot = plan.robot
+    u0 = problem.stance_foot_W
+    w0 = math.sqrt(robot.gravity_mps2 / (st.surface[2] - 0.0 + 0.0))  # flat: h = c
+    w0 = math.sqrt(robot.gravity_mps2 / (problem.stance_surface[2] - u0[2]))
+    w1 = math.sqrt(robot.gravity_mps2 / st.surface[2])
+    e = st.e
+    best = math.inf
+    for T1 in np.linspace(problem.earliest_switch_s, problem.t0_s + 0.8, 161):
+        d = T1 - problem.t0_s
+        ch, sh = math.cosh(w0 * d), math.sinh(w0 * d)
+        x = problem.com_W[:2] - u0[:2]
+        P = u0[:2] + x * ch + problem.com_velocity_W[:2] / w0 * sh
+        V = x * w0 * sh + problem.com_velocity_W[:2] * ch
+        qd = float(e @ V)
+        rad = qd * qd - problem.terminal_apex_velocity_mps**2
+        if rad < 0 or qd <= 0:
+            continue
+        xf = float(e @ P) + math.sqrt(rad) / w1  # Eq. (16): energy met exactly
+        for yf in np.linspace(-0.6, 0.6, 241):
+            u = np.array([xf, yf, 0.0])
+            fake = type(sol)(np.array([T1]), u[None, :], (0,), 0.0, True, {}, "", np.zeros((1, 2)))
+            if _check(problem, fake, robot, plan.terrain):
+                continue
+            lat = float(st.n @ (P - u[:2]))
+            latd = float(st.n @ V)
+            q = float(e @ (P - u[:2]))
+            tau = math.atanh(min(max(-q * w1 / qd, 0.0), 0.99)) / w1
+            zeta = lat * math.cosh(w1 * tau) + latd / w1 * math.sinh(w1 * tau)
+            cost = 100.0 * float(np.sum((u[:2] - st.planned_foot_W[:2]) ** 2))
+            cost += 200.0 * (zeta - problem.terminal_lateral_m) ** 2
+            best = min(best, cost)
+    assert math.isfinite(best)
+    assert sol.cost <= best + 1e-6
+    assert sol.cost >= 0.5 * best  # the grid is fine enough to get close
