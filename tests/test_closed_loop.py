@@ -139,7 +139,7 @@ def test_impossible_push_is_reported(flat_plan):
         simulate_plan_closed_loop(flat_plan, [Disturbance(3.0, "sagittal", step=2)])
     assert exc.value.constraint in ("step_length_max", "leg_length", "final_stop")
     with pytest.raises(InfeasiblePlanError):
-        simulate_plan_closed_loop(flat_plan, [Disturbance(1.0, "lateral", step=2)])
+        simulate_plan_closed_loop(flat_plan, [Disturbance(2.5, "lateral", step=2)])
     with pytest.raises(InvalidParameterError):
         simulate_plan_closed_loop(flat_plan, [Disturbance(0.1, "sagittal", step=7)])
     with pytest.raises(InvalidParameterError):

@@ -89,25 +89,36 @@ def _replay(problem, plan_, robot):
     th = problem.stance_heading_rad
     e, n = np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
     P, V, t = problem.com_W[:2], problem.com_velocity_W[:2], problem.t0_s
-    out = []
+    out, surfaces = [], []
     R = plan_.pivot_shifts_m
+    surf = problem.stance_surface
+    n_steps = len(problem.steps)
     for j, T in enumerate(plan_.switch_times_s):
         piv = u[:2] + R[j, 0] * e + R[j, 1] * n
         P, V = _lip(P, V, piv, w, T - problem.half_ds_s - t)
         P, V = _lip(P, V, u[:2], w, problem.half_ds_s)
         out.append((P.copy(), V.copy()))
         st = problem.steps[j]
-        u = plan_.footholds_W[j]
+        z_sw = surf[0] * P[0] + surf[1] * P[1] + surf[2]
         a, b, c = st.surface
+        if j < n_steps - 1:  # a re-placed step's surface passes through its switch point
+            c = z_sw - a * P[0] - b * P[1]
+        surf = (a, b, c)
+        surfaces.append((surf, z_sw))
+        u = plan_.footholds_W[j]
         w = math.sqrt(g / (a * u[0] + b * u[1] + c - u[2]))
         e, n, t = st.e, st.n, T
-    return out, w
+    return out, w, surfaces
 
 
 def _check(problem, sol, robot, terrain):
     """Independent check of a horizon's constraints; returns the list of violations."""
     bad = []
-    states, w_last = _replay(problem, sol, robot)
+    states, w_last, surfaces = _replay(problem, sol, robot)
+    (a, b, c), z_sw = surfaces[-1]
+    P = states[-1][0]
+    if abs(a * P[0] + b * P[1] + c - z_sw) > 0.01 + 1e-6:
+        bad.append(("continuity", len(problem.steps)))
     feet = [problem.stance_foot_W, *sol.footholds_W]
     T = [problem.t0_s, *sol.switch_times_s]
     half = problem.half_ds_s
@@ -125,8 +136,7 @@ def _check(problem, sol, robot, terrain):
         if not blk.contains(u1[0], u1[1]) or abs(blk.height_at(u1[0], u1[1]) - u1[2]) > 1e-9:
             bad.append(("block", j))
         P = states[j][0]
-        surf = problem.stance_surface if j == 0 else problem.steps[j - 1].surface
-        z = surf[0] * P[0] + surf[1] * P[1] + surf[2]
+        z = surfaces[j][1]
         for u in (u0, u1):
             leg = math.sqrt(float(np.sum((P - u[:2]) ** 2)) + (z - u[2]) ** 2)
             if not robot.leg_length_min_m <= leg <= robot.leg_length_max_m:
@@ -164,7 +174,8 @@ def test_larger_pushes_need_more_than_the_plan_and_huge_ones_are_refused():
 def test_one_step_optimum_against_brute_force():
     """N = 1, no flywheel: the decisions are T_1 and the foot (x, y); the terminal energy
     fixes one of them. A grid over (T_1, y) with x solved from the energy condition (closed
-    form) finds the cheapest admissible point; the NLP must be at least as cheap, and close."""
+    form) finds the cheapest admissible point (terminal lateral offset and velocity at the
+    apex within 2 cm and 2 cm x omega); the NLP must be at least as cheap, and close."""
     plan = _plan("flat")
     problem = _problem(plan, np.array([0.25, 0.15]), 1)
     sol = solve_recovery(problem, plan.robot, plan.terrain)
@@ -172,7 +183,6 @@ def test_one_step_optimum_against_brute_force():
     st = problem.steps[0]
     robot = plan.robot
     u0 = problem.stance_foot_W
-    w0 = math.sqrt(robot.gravity_mps2 / (st.surface[2] - 0.0 + 0.0))  # flat: h = c
     w0 = math.sqrt(robot.gravity_mps2 / (problem.stance_surface[2] - u0[2]))
     w1 = math.sqrt(robot.gravity_mps2 / st.surface[2])
     e = st.e
@@ -198,8 +208,12 @@ def test_one_step_optimum_against_brute_force():
             q = float(e @ (P - u[:2]))
             tau = math.atanh(min(max(-q * w1 / qd, 0.0), 0.99)) / w1
             zeta = lat * math.cosh(w1 * tau) + latd / w1 * math.sinh(w1 * tau)
+            vel = lat * w1 * math.sinh(w1 * tau) + latd * math.cosh(w1 * tau)
+            err = zeta - problem.terminal_lateral_m
+            if abs(err) > 0.02 or abs(vel) > 0.02 * w1:  # the terminal lateral condition
+                continue
             cost = 100.0 * float(np.sum((u[:2] - st.planned_foot_W[:2]) ** 2))
-            cost += 200.0 * (zeta - problem.terminal_lateral_m) ** 2
+            cost += 200.0 * (err**2 + (vel / w1) ** 2)
             best = min(best, cost)
     assert math.isfinite(best)
     assert sol.cost <= best + 1e-6

@@ -601,7 +601,15 @@ class _Runner:
             vv = qv + dv + ad * tau
             acc = qa + ad
             f2, tq, lam = split_contact_forces(
-                pp, acc - fw / self.m, feet[0], feet[1], nrm[0], nrm[1], self.m, self.g
+                pp,
+                acc - fw / self.m,
+                feet[0],
+                feet[1],
+                nrm[0],
+                nrm[1],
+                self.m,
+                self.g,
+                self.robot.friction_coefficient,
             )
             max_fly = max(max_fly, float(np.max(np.abs(tq))))
             for j in range(times.size):

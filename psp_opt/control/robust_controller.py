@@ -842,7 +842,9 @@ class RobustController:
         ref += float(n_pl @ pl.transition_com_velocity_W[:2]) / pl.omega
         return abs(xl + xd / w - ref) > self.opt.lateral_recovery_m
 
-    def _problem(self, state: ControllerState, k: int, end: int, p, v) -> RecoveryProblem:
+    def _problem(
+        self, state: ControllerState, k: int, end: int, p, v, half: float
+    ) -> RecoveryProblem:
         nom = self.nom.steps
         targets = []
         for j in range(k + 1, end + 1):
@@ -862,7 +864,6 @@ class RobustController:
         last = nom[end]
         zeta = float(last.lateral_apex_offset_m) if last.apex_velocity_mps > 0.0 else 0.0
         cur = self.steps[k]
-        half = min(self.half[k], self.opt.recovery_half_ds_s)
         r_max = (
             self.opt.recovery_torque_share * self.robot.flywheel_torque_max_nm / (self.m * self.g)
         )
@@ -893,8 +894,20 @@ class RobustController:
         if old is not None and old.end == end and k >= old.stance:
             skip = k - old.stance
             guess = (old.plan.switch_times_s[skip:], old.plan.footholds_W[skip:])
-        problem = self._problem(state, k, end, p, v)
-        sol = solve_recovery(problem, self.robot, self.terrain, guess=guess)
+        half = min(self.half[k], self.opt.recovery_half_ds_s)
+        sol = solve_recovery(
+            self._problem(state, k, end, p, v, half), self.robot, self.terrain, guess=guess
+        )
+        if not sol.feasible:
+            # before giving up: one more step of horizon (outward pushes need a short step, a
+            # wide one and one back), then shorter dual supports
+            for h, e in ((half, end + 1), (0.5 * half, end), (0.5 * half, end + 1)):
+                if e > n - 1:
+                    continue
+                alt = solve_recovery(self._problem(state, k, e, p, v, h), self.robot, self.terrain)
+                if alt.feasible:
+                    sol, end, half = alt, e, h
+                    break
         if not sol.feasible:
             self._event(
                 state.t_s,
@@ -921,7 +934,7 @@ class RobustController:
         st = self.steps[k]
         st.recovery_dp = False
         for j in range(k, end):
-            self.half[j] = min(self.half[j], self.opt.recovery_half_ds_s)
+            self.half[j] = min(self.half[j], half)
             self.steps[j].recovery_timing = True
         self._set_switch_time(k, state.t_s, p, v, float(sol.switch_times_s[0]))
         for j, idx in enumerate(range(k + 1, end + 1)):
@@ -960,6 +973,13 @@ class RobustController:
         nxt.foot, nxt.block = nxt.recovery_foot.copy(), int(nxt.recovery_block)
         nxt.recovery_foot, nxt.recovery_block = None, None
         nxt.moved = nxt.replaced = True
+        rec = self.recovery
+        if rec is not None and k + 1 < rec.end and nxt.s_trans is not None:
+            # a re-placed step's CoM surface: its planned slopes through the switch point
+            cur = self.steps[k]
+            z = float(cur.surface.height(P[0], P[1]))
+            sb = nxt.surface
+            nxt.surface = CoMSurface(sb.a, sb.b, z - sb.a * float(P[0]) - sb.b * float(P[1]))
         h = nxt.surface.apex_height(nxt.foot)
         r = self.robot
         if not r.leg_length_min_m < h < r.leg_length_max_m:

@@ -29,15 +29,20 @@ Constraints (those of the planner and of the closed loop):
 * leg length within the robot's range for the landing foot at ``T_j - half`` and ``T_j``, the
   trailing foot at ``T_j`` and ``T_j + half`` (the dual-support ends: the pendulum's distance
   to a foot is largest at the ends of a stance), CoM heights from the planned CoM surfaces;
+* CoM height continuity: a re-placed step's CoM surface keeps the plan's slopes and passes
+  through its switch point (the planner's rule); the terminal step keeps the plan's surface,
+  which must meet the previous one within 1 cm at the switch;
 * each foot inside the top face of a terrain block (``margin_m`` from its edges): a foot may go
   to any block, chosen by solving once with free feet and snapping each foot to the block it
   landed on, and once on the planned blocks; the cheaper feasible one is kept;
 * the CoM keeps moving forward along each heading at the switches (the reduced-order loop
-  switches by position);
+  switches by position), and no stance lasts more than ``MAX_STANCE_S``;
 * terminal: ``(e_N . V)^2 - w_N^2 (e_N . (P - u_N))^2 = v_N^2`` at ``T_N`` (hard) with the CoM
   behind foot N (for a final stop, ``v_N = 0`` and the orbit comes to rest 3 cm before the
   foot); the lateral offset from foot N at the terminal orbit's sagittal apex near the plan's
-  (paper Def. 4; for a stop the lateral capture point on the foot), a heavily weighted cost.
+  (paper Def. 4; for a stop the lateral capture point on the foot) with the lateral velocity
+  there zero (the planned lateral orbit turns at the apex), within 2 cm (and 2 cm times
+  omega) and pulled towards both by a heavily weighted cost.
 
 Cost: squared foothold deviations from the planned footholds (weights growing along the
 horizon), squared stance-duration deviations, the terminal lateral term. Solved by IPOPT
@@ -63,6 +68,12 @@ _LEG_MARGIN_M = 0.01
 """Leg-length margin inside the robot's range (m)."""
 _MIN_FORWARD_MPS = 0.05
 """Least forward CoM speed at a switch (m/s)."""
+MAX_STANCE_S = 1.0
+"""Longest stance of a horizon (s): a walk that stalls on one foot is no recovery."""
+_HEIGHT_GAP_M = 0.01
+"""Largest CoM height gap at the terminal switch between the two steps' surfaces (m)."""
+_LATERAL_TOL_M = 0.02
+"""The terminal lateral offset is within this of the plan's (m) (a hard constraint)."""
 _STOP_SHORT_M = 0.03
 """A terminal stop's orbit comes to rest this far before the last foot (m)."""
 _ENERGY_TOL_M2PS2 = 2e-3
@@ -161,6 +172,7 @@ class RecoveryPlan:
         status: the solver's return status.
         pivot_shifts_m: (N, 2) flywheel pivot shift of the stance before each switch (m),
             along its heading and its left normal: ``tau_y = m g r_s``, ``tau_x = -m g r_l``.
+        surfaces: (N, 3) CoM surfaces ``(a, b, c)`` of the horizon's steps.
     """
 
     switch_times_s: np.ndarray
@@ -171,6 +183,7 @@ class RecoveryPlan:
     violations: dict = field(default_factory=dict)
     status: str = ""
     pivot_shifts_m: np.ndarray | None = None
+    surfaces: np.ndarray | None = None
 
     @property
     def worst_constraint(self) -> str:
@@ -241,15 +254,26 @@ def _chain(lib, T, U, R, prm):
             c["block"].append(a[0] * u[0] + a[1] * u[1] - st["offset"][i])
         for Pv in (Va, Vb):
             c["forward"].append(e_prev[0] * Pv[0] + e_prev[1] * Pv[1] - _MIN_FORWARD_MPS)
-        h = (st["surf"][0] * u[0] + st["surf"][1] * u[1] + st["surf"][2]) - zu
+        # step j's CoM surface: its planned slopes through the switch point (height
+        # continuity), except the terminal one, which keeps the plan's and must meet it
+        z_sw = surf_prev[0] * Pb[0] + surf_prev[1] * Pb[1] + surf_prev[2]
+        a_j, b_j = st["surf"][0], st["surf"][1]
+        if j < N - 1:
+            surf = (a_j, b_j, z_sw - a_j * Pb[0] - b_j * Pb[1])
+        else:
+            surf = st["surf"]
+            gap = z_sw - (a_j * Pb[0] + b_j * Pb[1] + surf[2])
+            c["continuity"] = [_HEIGHT_GAP_M - gap, _HEIGHT_GAP_M + gap]
+        out.setdefault("surfaces", []).append(surf)
+        h = (surf[0] * u[0] + surf[1] * u[1] + surf[2]) - zu
         c["apex"] += [h - prm["lmin"], prm["lmax"] - h]
         w = lib.sqrt(g / lib.fmax(h, 0.1))
-        Pc, _ = _pendulum(lib, Pb, Vb, u, w, half)
+        Pc, _ = _pendulum(lib, Pb, Vb, u, w, prm["ds_after"])
         for leg in (
             _leg_sq(Pa, surf_prev, u, zu),
             _leg_sq(Pb, surf_prev, u, zu),
             _leg_sq(Pb, surf_prev, u_prev, z_prev),
-            _leg_sq(Pc, st["surf"], u_prev, z_prev),
+            _leg_sq(Pc, surf, u_prev, z_prev),
         ):
             c["leg"] += [lmax2 - leg, leg - lmin2]
         cost = cost + st["wfoot"] * ((u[0] - st["u_plan"][0]) ** 2 + (u[1] - st["u_plan"][1]) ** 2)
@@ -269,9 +293,14 @@ def _chain(lib, T, U, R, prm):
             ratio = lib.fmin(lib.fmax(-q * w / lib.fmax(qd, 1e-3), 0.0), 0.99)
             tau = lib.atanh(ratio) / w
             at_apex = lat * lib.cosh(w * tau) + latd / w * lib.sinh(w * tau)
+            # ... where the planned lateral orbit turns (zero lateral velocity)
+            vel_apex = prm["walk"] * (lat * w * lib.sinh(w * tau) + latd * lib.cosh(w * tau))
             zeta = prm["walk"] * at_apex + (1.0 - prm["walk"]) * (lat + latd / w)
-            cost = cost + prm["wlat"] * (zeta - prm["zeta_term"]) ** 2
-        P, V, u_prev, z_prev, surf_prev, w_prev, t_prev = Pb, Vb, u, zu, st["surf"], w, T[j]
+            cost = cost + prm["wlat"] * ((zeta - prm["zeta_term"]) ** 2 + (vel_apex / w) ** 2)
+            c["terminal"] = [_LATERAL_TOL_M - (zeta - prm["zeta_term"])]
+            c["terminal"].append(_LATERAL_TOL_M + (zeta - prm["zeta_term"]))
+            c["terminal"] += [_LATERAL_TOL_M * w - vel_apex, _LATERAL_TOL_M * w + vel_apex]
+        P, V, u_prev, z_prev, surf_prev, w_prev, t_prev = Pb, Vb, u, zu, surf, w, T[j]
     return c, out, cost
 
 
@@ -346,7 +375,9 @@ def _violations(T, U, R, prm) -> dict[str, float]:
     viol = {k: max(0.0, -min(float(x) for x in v)) for k, v in c.items() if v}
     viol["energy"] = max(0.0, abs(float(out["energy"])) - _ENERGY_TOL_M2PS2)
     viol["behind"] = max(0.0, -float(out["behind"]))
-    viol["order"] = max(0.0, -min(np.diff(np.concatenate([[prm["t0"]], T]))))
+    dT = np.diff(np.concatenate([[prm["t0"]], T]))
+    viol["order"] = max(0.0, -float(dT.min()))
+    viol["stance"] = max(0.0, float(dT.max()) - MAX_STANCE_S)
     return {k: v for k, v in viol.items() if v > 1e-5}
 
 
@@ -393,9 +424,9 @@ class _Solver:
         opti.subject_to(out["energy"] == 0)
         opti.subject_to(out["behind"] >= 0)
         t0 = self.prm["t0"]
+        opti.subject_to(opti.bounded(t0, self.T[0], t0 + MAX_STANCE_S))
         for j in range(1, n):
-            opti.subject_to(self.T[j] >= self.T[j - 1] + 0.05)
-        opti.subject_to(opti.bounded(t0, self.T, t0 + 4.0))
+            opti.subject_to(opti.bounded(0.05, self.T[j] - self.T[j - 1], MAX_STANCE_S))
         self.cost = cost
         opti.minimize(cost)
         opti.solver(
@@ -502,4 +533,7 @@ def solve_recovery(
             for j in range(n)
         ]
     )
-    return RecoveryPlan(T, feet, blocks, cost, ok, viol, status, R)
+    prm = _parameters(problem, robot, terrain, blocks, margin_m)
+    _, out, _ = _chain(np, list(T), [list(u) for u in U], [list(r) for r in R], prm)
+    surfaces = np.array([[float(x) for x in sf] for sf in out["surfaces"]])
+    return RecoveryPlan(T, feet, blocks, cost, ok, viol, status, R, surfaces)

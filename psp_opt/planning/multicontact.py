@@ -101,6 +101,7 @@ def split_contact_forces(
     normal2_W: np.ndarray,
     mass_kg: float,
     gravity_mps2: float,
+    friction_coefficient: float | None = None,
 ):
     """Split the total contact force between two point feet.
 
@@ -109,6 +110,10 @@ def split_contact_forces(
         foot1_W, foot2_W: (3,) or (N, 3) trailing and leading foot positions (m).
         normal1_W, normal2_W: (3,) or (N, 3) unit surface normals under the feet.
         mass_kg, gravity_mps2: m (kg), g (m/s^2).
+        friction_coefficient: if given, samples whose split leaves a friction cone are split
+            again: among shares ``lam`` in 0, 0.05, .., 1 (each with its best internal force)
+            the one inside both cones with the least flywheel moment is taken (none inside:
+            the first split is kept, and the caller's check reports it).
 
     Returns:
         forces_W: (N, 2, 3) forces on the robot at foot 1 and foot 2 (N).
@@ -122,6 +127,47 @@ def split_contact_forces(
     A = cross3(foot1_W - com_W, F)
     B = cross3(foot2_W - foot1_W, F)
     lam = np.clip(-_dot(A, B) / _dot(B, B), 0.0, 1.0)
+    forces, torque = _split_at(F, lam, com_W, foot1_W, foot2_W, n1, n2)
+    if friction_coefficient is not None:
+        bad = ~_inside_cones(forces, n1, n2, friction_coefficient)
+        if bad.any():
+            idx = np.nonzero(bad)[0]
+            best = np.full(idx.size, np.inf)
+            for cand in np.linspace(0.0, 1.0, 21):
+                lam_c = np.full(idx.size, cand)
+                f_c, tq_c = _split_at(
+                    F[idx],
+                    lam_c,
+                    _rows(com_W, idx),
+                    _rows(foot1_W, idx),
+                    _rows(foot2_W, idx),
+                    n1[idx],
+                    n2[idx],
+                )
+                size = np.linalg.norm(tq_c, axis=1)
+                take = _inside_cones(f_c, n1[idx], n2[idx], friction_coefficient) & (size < best)
+                best[take] = size[take]
+                forces[idx[take]], torque[idx[take]], lam[idx[take]] = f_c[take], tq_c[take], cand
+    return forces, torque, lam
+
+
+def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    a = np.asarray(a)
+    return a[idx] if a.ndim == 2 else a
+
+
+def _inside_cones(forces: np.ndarray, n1: np.ndarray, n2: np.ndarray, mu: float) -> np.ndarray:
+    """(N,) True where both feet's forces (N, 2, 3) are inside their friction cones."""
+    ok = np.ones(forces.shape[0], bool)
+    for j, n in enumerate((n1, n2)):
+        fn = _dot(forces[:, j], n)
+        ft = np.linalg.norm(forces[:, j] - fn[:, None] * n, axis=1)
+        ok &= (fn >= 0.0) & (ft <= mu * fn + 1e-9)
+    return ok
+
+
+def _split_at(F, lam, com_W, foot1_W, foot2_W, n1, n2):
+    """Forces (N, 2, 3) and flywheel torque (N, 3) for leading-foot shares ``lam`` (N,)."""
     sep = np.broadcast_to(foot2_W - foot1_W, F.shape)
     d = sep / np.sqrt(_dot(sep, sep))[:, None]
     t1F = F - _dot(F, n1)[:, None] * n1
@@ -138,4 +184,4 @@ def split_contact_forces(
     f2 = lam[:, None] * F - s[:, None] * d
     forces = np.stack([f1, f2], axis=1)
     moment = cross3(foot1_W - com_W, f1) + cross3(foot2_W - com_W, f2)
-    return forces, -moment, lam
+    return forces, -moment
