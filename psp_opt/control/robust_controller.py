@@ -730,10 +730,12 @@ class RobustController:
         k = int(state.step)
         if not 0 <= k < len(self.steps):
             raise InvalidParameterError(f"stance step {k} is not a step of the plan")
-        if k != self._k:
-            self._begin_stance(k)
         st = self.steps[k]
         p, v = np.asarray(state.com_W, float), np.asarray(state.com_velocity_W, float)
+        if not math.isfinite(st.start_s):  # a loop that does not set it (Drake)
+            st.start_s = float(st.e @ p[:2])
+        if k != self._k:
+            self._begin_stance(k)
         s, sd, l, ld = self.frame_state(st, p, v)
         ws, ts, tl = st.omega, 0.0, 0.0
         rec = self.recovery
@@ -766,6 +768,29 @@ class RobustController:
             float(self.recovery.plan.switch_times_s[0]) if rec else math.nan,
             events,
         )
+
+    def touchdown(self, k1: int, foot_W, com_W, com_velocity_W, t_s: float) -> None:
+        """Step ``k1``'s foot landed at ``foot_W`` (a loop that measures contact, e.g. Drake).
+
+        The live walk takes the measured foothold (its block, the CoM surface through the
+        switch point for a re-placed step, omega); a recovery horizon in progress is re-solved
+        from this state for what is left of it. ``com_W``, ``com_velocity_W``: (3,) CoM state.
+        """
+        if not 0 < k1 < len(self.steps):
+            raise InvalidParameterError(f"touchdown step {k1} is not a step after the first")
+        nxt = self.steps[k1]
+        foot = np.asarray(foot_W, float).copy()
+        block = self.terrain.block_index_at(foot[0], foot[1])
+        P, V = np.asarray(com_W, float), np.asarray(com_velocity_W, float)
+        if nxt.recovery_foot is not None:
+            nxt.recovery_foot = foot
+            nxt.recovery_block = nxt.block if block is None else int(block)
+            self._switch_recovery(k1 - 1, P, V, t_s)
+            return
+        nxt.foot, nxt.block = foot, nxt.block if block is None else int(block)
+        h = nxt.surface.apex_height(nxt.foot)
+        if self.robot.leg_length_min_m < h < self.robot.leg_length_max_m:
+            nxt.omega = math.sqrt(self.g / h)
 
     def _begin_stance(self, k: int) -> None:
         self._k = k
