@@ -385,3 +385,25 @@ def test_cli_push(tmp_path, capsys):
         assert main(argv + bad) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "error:" in err
+
+
+@pytest.mark.parametrize("direction", ["forward", "backward", "outward", "inward"])
+def test_pushes_in_every_direction_and_phase_pass_the_independent_checks(direction):
+    """0.2 m/s at the start, middle and end of the push step's single support on convex steps:
+    the robust controller plans a recovery horizon and the whole pushed run passes the
+    checker (Newton-Euler at every sample, legs, friction cones, feet on block tops)."""
+    from psp_opt.control.robustness import signed_push
+
+    plan = _plan("convex")
+    axis, sign = signed_push(plan, 2, direction)
+    ta, tb = next((a, b) for m, a, b, ks in plan.modes if m != "dual" and tuple(ks) == (2,))
+    for phase in (0.2, 0.5, 0.8):
+        r = simulate_plan_closed_loop(plan, [Disturbance(0.2 * sign, axis, step=2, phase=phase)])
+        assert any(e["kind"] == "recovery" for e in r.events)
+        push = r.plan.extra["disturbances"][0]
+        assert push["step"] == 2
+        # the push comes at its phase of the planned single support (state-triggered: the
+        # CoM reaches the plan's position of that time; before the push the run is the plan)
+        assert push["t"] == pytest.approx(ta + phase * (tb - ta), abs=2e-3)
+        for piece in split_at_disturbances(r.to_dict()):
+            check_plan_document(piece, nominal=False)
