@@ -194,8 +194,12 @@ class RecoveryPlan:
 
 
 def _pendulum(lib, P, V, u, w, d):
-    """Closed-form LIP about u for d seconds: (P, V) (2-vectors as lists of scalars)."""
-    ch, sh = lib.cosh(w * d), lib.sinh(w * d)
+    """Closed-form LIP about u for d seconds: (P, V) (2-vectors as lists of scalars).
+
+    ``w d`` is clipped to [-10, 10] so that the solver's trial points cannot overflow (an
+    admissible horizon has ``0 <= d <= MAX_STANCE_S``, ``w d`` below 4)."""
+    wd = lib.fmin(lib.fmax(w * d, -10.0), 10.0)
+    ch, sh = lib.cosh(wd), lib.sinh(wd)
     Pn = [u[i] + (P[i] - u[i]) * ch + V[i] / w * sh for i in range(2)]
     Vn = [(P[i] - u[i]) * w * sh + V[i] * ch for i in range(2)]
     return Pn, Vn
