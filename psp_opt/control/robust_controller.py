@@ -56,6 +56,9 @@ class ControllerOptions:
             after the push.
         lateral_recovery_m: the state also counts as outside R when the lateral capture point
             predicted at the next switch is this far from the planned one (m).
+        sagittal_recovery_mps: with a value > 0, a state outside R sagittally counts only when
+            the speed it reaches the transition with is this far from the plan's (m/s): a
+            whole-body loop tracks the plan with errors that leave the thin bundle B(eps).
         recovery_half_ds_s: half duration of the dual-support phases of a recovery horizon (s)
             (their retiming is limited to +- half of it).
         recovery_torque_share: share of the flywheel limit the horizon may use as a pivot
@@ -78,6 +81,7 @@ class ControllerOptions:
     max_recovery_steps: int = 3
     recovery_steps: int = 3
     lateral_recovery_m: float = 0.03
+    sagittal_recovery_mps: float = 0.0
     recovery_half_ds_s: float = 0.1
     recovery_torque_share: float = 0.6
     retime_dual_support: bool = True
@@ -819,6 +823,11 @@ class RobustController:
         if sag is not None and abs(self.sigma_sag(st, s, sd)) > self.eps:
             ok, v_ds = self.predict(sag, s, sd)
             outside = not ok or abs(self.sigma_sag(st, sag.stages_m[-1], v_ds)) > self.eps
+            if outside and ok and self.opt.sagittal_recovery_mps > 0.0:
+                x_t = st.s_trans - st.s_f
+                v_plan = math.sqrt(st.apex_velocity_mps**2 + (st.omega * x_t) ** 2)
+                v_t = self.speed_at_guard(st, sag.stages_m[-1], v_ds)
+                outside = abs(v_t - v_plan) > self.opt.sagittal_recovery_mps
         if not outside and not self._lateral_outside(k, p, v, s, sd):
             return
         self._event(state.t_s, k, "outside_R", sigma=self.sigma_sag(st, s, sd))
