@@ -38,10 +38,11 @@ class RobotDescription:
             makes the wheels saturate (:mod:`psp_opt.sim.controller`); the reduced-order
             planner and DP controller do not model it. The default, 400 rad/s (3800 rpm; a
             rim speed of 100 m/s, hoop stress ~80 MPa in a steel ring; 25 N m s and 5 kJ per
-            wheel with the default inertia; 12 kW at full torque and speed), is above the
-            340 rad/s the QP reaches in the tests' walks, pushed or not. 60 rad/s (3.75 N m s,
-            0.125 s of full torque) makes every one of them fall: the QP's CoM tracking
-            stores more momentum than that in the wheels.
+            wheel with the default inertia; 12 kW at full torque and speed), is above what
+            the QP needs in the tests' walks (up to 396 rad/s, for the 100 N lateral push of
+            tests/test_sim_robust.py) and in 25-step walks on every terrain kind (up to
+            260). 60 rad/s (3.75 N m s, 0.125 s of full torque) makes every one of them
+            fall: the QP's CoM tracking stores more momentum than that in the wheels.
         step_length_max_m: largest horizontal distance between consecutive footholds (m).
         step_width_min_m, step_width_max_m: range of the lateral distance between
             consecutive footholds, measured across the heading (m).

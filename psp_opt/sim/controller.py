@@ -52,32 +52,37 @@ class ControllerGains:
         com_kp, com_kd: CoM PD gains (1/s^2, 1/s).
         ori_kp, ori_kd: torso orientation PD gains (1/s^2, 1/s).
         swing_kp, swing_kd: swing-foot PD gains (1/s^2, 1/s).
-        w_com, w_ori, w_swing, w_wheel: task weights. ``w_ori`` is 0.1: with 1.0 the upright
-            torso was bought with wheel momentum (the CoM lagged its reference by 2-4 cm and
-            the wheels held it there), up to 1170 rad/s in the pushed test runs; with 0.1
-            they stay under 340 rad/s, CoM tracking is twice as close and the torso tilts
-            less than 6 degrees (measured on the tests' walks).
+        w_com, w_ori, w_swing, w_wheel: task weights. ``w_ori`` is 0.5 (was 1.0): with 1.0
+            the upright torso is bought with wheel momentum, 420-520 rad/s in the pushed test
+            runs; with 0.1 the wheels do more of the CoM tracking, long walks drift (500-700
+            rad/s after 25 steps on convex ground) and pushes move the next foothold less.
+            With 0.5 the tests' walks stay under 400 rad/s (the 100 N lateral push of
+            tests/test_sim_robust.py reaches 396) and 25-step walks under 300, the torso
+            within 1 degree of upright.
         w_vdot, w_u, w_f: regularisation weights on vdot, u, f.
         wheel_kd: wheel speed damping (1/s) of the wheel task ``wdot = -wheel_kd w``
             (``wdot`` the wheel's acceleration relative to the torso), weight ``w_wheel``.
-        wheel_momentum_gain: momentum management (1/s): the CoM target leans so that gravity
-            spins the wheels down at this rate (``_momentum_dump_offset``) ... Off by default:
-            at 0.25 it lowered the tests' peak wheel speeds a little but made the 25-step demo
-            walk fall at its end; the wheel task and the speed limit keep the speeds bounded.
-        wheel_momentum_offset_max_m: ... by at most this much (m).
+        wheel_momentum_gain: momentum management while walking (1/s): the CoM target leans
+            so that gravity spins the wheels down at this rate (``_momentum_dump_offset``).
+            Off: at 0.25 it lowered some walks' peak wheel speeds but made others fall.
+        wheel_momentum_gain_standing: the same in the final double support (1/s), where the
+            CoM target is also kept on the line between the feet (``_com_target``): without
+            it the QP held the CoM 1-2 cm off that line with the wheels, which then spun up
+            without end (the 25-step walks ended at 600-700 rad/s).
+        wheel_momentum_offset_max_m: bound on that lean (m).
         wheel_limit_time_s: the wheels' speed-limit margin (s): towards its limit a wheel may
             get at most the torque that would bring it there in this time (so the torque that
             spins it further falls linearly to 0 at the limit; ``wheel_torque_bounds``).
         w_ff_force: weight (1/N^2; the tasks' residuals are in m/s^2 and rad/s^2) of the
             feedforward pulling each stance contact force towards that foot's planned force
             plus its share of the CoM feedback (``_planned_stance_forces``; off when the
-            reference has no forces) ...
-        w_ff_wheel: ... and (1/(N m)^2) pulling the wheel motor torques towards the ones
-            that exert the plan's flywheel torque on the torso (``planned_wheel_torques``).
-            With both (1e-4, 1e-2) the tests' convex walk keeps 7 % closer to the plan's
-            contact forces and 13 % closer to its flywheel torque, with the same CoM error and
-            lower wheel speeds; a larger force weight (3e-4..1e-3) trades CoM error and wheel
-            speed (20-30 % faster) for force tracking, and ``w_ff_wheel`` = 0.1 falls.
+            reference has no forces). On the tests' convex walk 3e-4 brings the contact
+            forces 18 % closer to the plan's (30.9 vs 37.6 N RMS) and the CoM 2 % closer;
+            1e-3 does better there (24 N, 9 %) but re-places pushed steps less (the 120 N
+            push of tests/test_sim_plan.py then moves the next foot 2.6 instead of 3.5 cm).
+        w_ff_wheel: weight (1/(N m)^2) pulling the wheel motor torques towards the ones that
+            exert the plan's flywheel torque on the torso (``planned_wheel_torques``). Small:
+            1e-2 brings them 8 % closer to the plan's but adds 10 % CoM error there.
         stance_kd: contact velocity damping (1/s) in the stance constraint.
         mu_margin: fraction of the friction coefficient used by the QP's friction pyramid
             (``pyramid_sides`` faces inscribed in the cone of ``mu_margin mu``: the largest
@@ -129,7 +134,7 @@ class ControllerGains:
     swing_kp: float = 600.0
     swing_kd: float = 50.0
     w_com: float = 10.0
-    w_ori: float = 0.1
+    w_ori: float = 0.5
     w_swing: float = 5.0
     w_wheel: float = 1e-5
     w_vdot: float = 1e-4
@@ -137,10 +142,11 @@ class ControllerGains:
     w_f: float = 1e-6
     wheel_kd: float = 1.0
     wheel_momentum_gain: float = 0.0
+    wheel_momentum_gain_standing: float = 1.0
     wheel_momentum_offset_max_m: float = 0.03
     wheel_limit_time_s: float = 0.02
-    w_ff_force: float = 1e-4
-    w_ff_wheel: float = 1e-2
+    w_ff_force: float = 3e-4
+    w_ff_wheel: float = 1e-3
     stance_kd: float = 10.0
     mu_margin: float = 0.65
     pyramid_sides: int = 8
@@ -677,7 +683,7 @@ class WholeBodyController(LeafSystem):
         v_com = J_com @ v
         a_com = (
             ref.com_acceleration_W
-            + g.com_kp * (ref.com_W + mem.offset_W + self._momentum_dump_offset(v) - p_com)
+            + g.com_kp * (self._com_target(mem, ref, v) - p_com)
             + g.com_kd * (ref.com_velocity_W - v_com)
             + self._dp_accel
         )
@@ -736,24 +742,58 @@ class WholeBodyController(LeafSystem):
         R = self._plant.EvalBodyPoseInWorld(self._ctx, self._torso).rotation().matrix()
         return self._robot.flywheel_inertia_kgm2 * (w[0] * R[:, 1] + w[1] * R[:, 0])
 
-    def _momentum_dump_offset(self, v) -> np.ndarray:
+    def _standing_segment(self, mem) -> tuple[np.ndarray, np.ndarray] | None:
+        """The two contact points (3,), (3,) when both feet are down for good (their planned
+        stances never end: the final double support), else None."""
+        if not all(m.in_stance and m.contact_W is not None for m in mem.feet):
+            return None
+        if any(
+            math.isfinite(self._ref.intervals_of(m.foot)[m.interval_index].liftoff_time_s)
+            for m in mem.feet
+        ):
+            return None
+        a, b = (np.asarray(m.contact_W, float) for m in mem.feet)
+        return a, b
+
+    def _com_target(self, mem, ref, v) -> np.ndarray:
+        """CoM position target (3,): the reference moved by the plan's offset, plus the
+        momentum-management lean (``_momentum_dump_offset``).
+
+        Standing on both feet for good, the target is first brought (horizontally) onto the
+        segment between the contact points: off that line the point feet cannot hold the
+        CoM and the wheels would have to, spinning up without end. There the lean uses
+        ``wheel_momentum_gain_standing``: only leaning can hand the wheels' momentum about
+        that line to the ground.
+        """
+        g = self._gains
+        p = ref.com_W + mem.offset_W
+        segment = self._standing_segment(mem)
+        if segment is None:
+            return p + self._momentum_dump_offset(v, g.wheel_momentum_gain)
+        a, b = segment
+        d = (b - a)[:2]
+        s = float(np.clip((p[:2] - a[:2]) @ d / max(float(d @ d), 1e-12), 0.0, 1.0))
+        p = p.copy()
+        p[:2] = a[:2] + s * d
+        return p + self._momentum_dump_offset(v, g.wheel_momentum_gain_standing)
+
+    def _momentum_dump_offset(self, v, gain: float) -> np.ndarray:
         """CoM position offset (3,) (m) that hands the wheels' momentum ``h`` to the ground.
 
         With the CoM held ``e`` (horizontal) off its reference, gravity on the displaced
         pendulum makes the contact force's moment about the CoM change by ``-m g (e x e_z)``;
-        with ``e = wheel_momentum_gain (e_z x h) / (m g)`` that is ``-wheel_momentum_gain h``,
-        which (the body kept upright) spins the wheels down at that rate (1/s). Its norm is
-        bounded by ``wheel_momentum_offset_max_m``.
+        with ``e = gain (e_z x h) / (m g)`` that is ``-gain h``, which (the body kept
+        upright) spins the wheels down at that rate (1/s). Its norm is bounded by
+        ``wheel_momentum_offset_max_m``.
         """
-        g = self._gains
-        if g.wheel_momentum_gain <= 0:
+        if gain <= 0:
             return np.zeros(3)
         h = self.wheel_momentum_W(v[self._wheel_v])
-        e = g.wheel_momentum_gain * np.cross([0.0, 0.0, 1.0], h) / self._robot.weight_n
+        e = gain * np.cross([0.0, 0.0, 1.0], h) / self._robot.weight_n
         e[2] = 0.0
         n = float(np.linalg.norm(e))
-        if n > g.wheel_momentum_offset_max_m:
-            e *= g.wheel_momentum_offset_max_m / n
+        if n > self._gains.wheel_momentum_offset_max_m:
+            e *= self._gains.wheel_momentum_offset_max_m / n
         return e
 
     def _add_wheel_and_feedforward_costs(self, prog, X, stance, ref, v, lo, hi) -> None:
