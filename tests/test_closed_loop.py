@@ -16,6 +16,7 @@ from psp_opt.control.closed_loop import (
     simulate_plan_closed_loop,
     split_at_disturbances,
 )
+from psp_opt.control.stepping import CONSTRAINT_NAMES
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.plan import Plan
 from psp_opt.planning import plan_walk
@@ -137,7 +138,9 @@ def test_lateral_push_replaces_the_lateral_foot(flat_plan):
 def test_impossible_push_is_reported(flat_plan):
     with pytest.raises(InfeasiblePlanError) as exc:
         simulate_plan_closed_loop(flat_plan, [Disturbance(3.0, "sagittal", step=2)])
-    assert exc.value.constraint in ("step_length_max", "leg_length", "final_stop")
+    # beyond the model's limits: the horizon names the limit it cannot meet
+    assert exc.value.constraint in CONSTRAINT_NAMES.values() and exc.value.step == 3
+    assert "no recovery" in str(exc.value)
     with pytest.raises(InfeasiblePlanError):
         simulate_plan_closed_loop(flat_plan, [Disturbance(2.5, "lateral", step=2)])
     with pytest.raises(InvalidParameterError):

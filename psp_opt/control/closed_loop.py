@@ -842,7 +842,21 @@ def simulate_plan_closed_loop(
     for d in disturbances:
         if not isinstance(d, Disturbance):
             raise InvalidParameterError(f"disturbances must be Disturbance items, got {d!r}")
-    return _Runner(plan, list(disturbances), options).run()
+    runner = _Runner(plan, list(disturbances), options)
+    try:
+        return runner.run()
+    except InfeasiblePlanError as exc:
+        failed = [e for e in runner.events if e["kind"] == "no_recovery"]
+        if not failed or failed[0]["constraint"] == exc.constraint:
+            raise
+        first = failed[0]
+        raise InfeasiblePlanError(
+            f"no recovery: at t = {first['t']:.3f} s no admissible footholds from step "
+            f"{first['step']} on ({first['constraint']} is violated); the Eq. (16) fallback "
+            f"then failed: {exc}",
+            constraint=str(first["constraint"]),
+            step=int(first["step"]),
+        ) from exc
 
 
 def split_at_disturbances(doc: dict) -> list[dict]:

@@ -68,6 +68,23 @@ _LEG_MARGIN_M = 0.01
 """Leg-length margin inside the robot's range (m)."""
 _MIN_FORWARD_MPS = 0.05
 """Least forward CoM speed at a switch (m/s)."""
+CONSTRAINT_NAMES = {
+    "swing": "min_swing_time",
+    "width": "step_width",
+    "length": "step_length_max",
+    "leg": "leg_length",
+    "apex": "apex_height",
+    "block": "foothold_on_block",
+    "forward": "forward_motion",
+    "flywheel": "flywheel_torque",
+    "continuity": "com_height_continuity",
+    "terminal": "terminal_lateral",
+    "energy": "terminal_orbit",
+    "behind": "terminal_orbit",
+    "order": "switch_order",
+    "stance": "max_stance_time",
+}
+"""Names of the horizon's constraints in :attr:`RecoveryPlan.violations` and in the errors."""
 MAX_STANCE_S = 1.0
 """Longest stance of a horizon (s): a walk that stalls on one foot is no recovery."""
 _HEIGHT_GAP_M = 0.01
@@ -382,7 +399,7 @@ def _violations(T, U, R, prm) -> dict[str, float]:
     dT = np.diff(np.concatenate([[prm["t0"]], T]))
     viol["order"] = max(0.0, -float(dT.min()))
     viol["stance"] = max(0.0, float(dT.max()) - MAX_STANCE_S)
-    return {k: v for k, v in viol.items() if v > 1e-5}
+    return {CONSTRAINT_NAMES.get(k, k): v for k, v in viol.items() if v > 1e-5}
 
 
 def _mirror(opti, value):
