@@ -323,6 +323,8 @@ class RobustController:
             )
         for k in range(n - 1):
             self.steps[k].s_ds = self.ds_start_position(k)
+        for st in self.steps:  # the plan's; a loop that reports transitions updates them
+            st.lateral_offset = st.plan.lateral_apex_offset_m
         self.events: list[dict] = []
         self.clipped_run = 0
         self.recovery: _Recovery | None = None
