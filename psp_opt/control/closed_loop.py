@@ -243,12 +243,9 @@ class PlanClosedLoopResult:
 
 class _Runner:
     def __init__(self, plan: Plan, disturbances, options: ClosedLoopOptions):
-        self.nom = plan
-        self.opt = options
-        self.robot = plan.robot
-        self.m = plan.robot.mass_kg
-        self.g = plan.robot.gravity_mps2
-        self.terrain = plan.terrain
+        self.nom, self.opt = plan, options
+        self.robot, self.terrain = plan.robot, plan.terrain
+        self.m, self.g = plan.robot.mass_kg, plan.robot.gravity_mps2
         n = len(plan.steps)
         if n < 2:
             raise InvalidParameterError("the closed loop needs a plan of at least 2 steps")

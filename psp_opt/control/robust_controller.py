@@ -585,15 +585,8 @@ class RobustController:
             self.set_foot(k + 1, s_new, l_new, binding)
         moved = float(np.max(np.abs(nxt.foot - old_foot)))
         # the planned surface is kept
-        h = nxt.surface.apex_height(nxt.foot)
+        w_new = self._apex_omega(k + 1)
         r = self.robot
-        if not r.leg_length_min_m < h < r.leg_length_max_m:
-            raise InfeasiblePlanError(
-                f"the re-placed foot puts the apex {h:.3f} m below the CoM surface",
-                constraint="apex_height",
-                step=k + 1,
-            )
-        w_new = math.sqrt(self.g / h)
         if abs(w_new - nxt.omega) > 1e-9 or moved > 1e-9:
             nxt.omega = w_new if abs(w_new - nxt.plan.omega) > 1e-9 else nxt.plan.omega
             if nxt.s_trans is not None:
@@ -1002,6 +995,19 @@ class RobustController:
         st.s_trans = float(st.e @ self._predict(k, t, p, v, max(T, t))[0])
         st.s_ds = float(st.e @ self._predict(k, t, p, v, max(T - self.half[k], t))[0])
 
+    def _apex_omega(self, k1: int) -> float:
+        """Omega (1/s) of step k1 on its foot; its apex height must be a leg length."""
+        st = self.steps[k1]
+        h = st.surface.apex_height(st.foot)
+        r = self.robot
+        if not r.leg_length_min_m < h < r.leg_length_max_m:
+            raise InfeasiblePlanError(
+                f"the re-placed foot puts the apex {h:.3f} m below the CoM surface",
+                constraint="apex_height",
+                step=k1,
+            )
+        return math.sqrt(self.g / h)
+
     def _switch_recovery(self, k: int, P, V, t) -> bool:
         """Step k+1 lands on the foothold the horizon chose; re-solve what is left of it."""
         nxt = self.steps[k + 1]
@@ -1016,15 +1022,7 @@ class RobustController:
             z = float(cur.surface.height(P[0], P[1]))
             sb = nxt.surface
             nxt.surface = CoMSurface(sb.a, sb.b, z - sb.a * float(P[0]) - sb.b * float(P[1]))
-        h = nxt.surface.apex_height(nxt.foot)
-        r = self.robot
-        if not r.leg_length_min_m < h < r.leg_length_max_m:
-            raise InfeasiblePlanError(
-                f"the re-placed foot puts the apex {h:.3f} m below the CoM surface",
-                constraint="apex_height",
-                step=k + 1,
-            )
-        nxt.omega = math.sqrt(self.g / h)
+        nxt.omega = self._apex_omega(k + 1)
         self._event(
             t,
             k + 1,
