@@ -73,15 +73,21 @@ def largest_recoverable_push(
     options: ClosedLoopOptions = DEFAULT_OPTIONS,
 ) -> float:
     """Bisection for the largest ``dv`` (m/s, >= 0) recovered; 0 if even tiny pushes fail."""
+
+    def ok(dv: float) -> bool:
+        return push_recovered(plan, dv, direction, step, replacement=replacement, options=options)
+
+    return _bisect(ok, dv_max, iterations)
+
+
+def _bisect(ok, dv_max: float, iterations: int) -> float:
+    """Largest ``dv`` in [0, dv_max] with ``ok(dv)`` by bisection (``dv_max`` if it holds)."""
     lo, hi = 0.0, float(dv_max)
-    if push_recovered(plan, hi, direction, step, replacement=replacement, options=options):
+    if ok(hi):
         return hi
     for _ in range(int(iterations)):
         mid = 0.5 * (lo + hi)
-        if push_recovered(plan, mid, direction, step, replacement=replacement, options=options):
-            lo = mid
-        else:
-            hi = mid
+        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
     return lo
 
 
@@ -142,13 +148,7 @@ def largest_push(
             return False
         return r.max_flywheel_torque_nm <= plan.robot.flywheel_torque_max_nm + 1e-9
 
-    lo, hi = 0.0, float(dv_max)
-    if ok(hi):
-        return hi
-    for _ in range(int(iterations)):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if ok(mid) else (lo, mid)
-    return lo
+    return _bisect(ok, dv_max, iterations)
 
 
 @dataclass(frozen=True)
