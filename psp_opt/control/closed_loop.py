@@ -89,6 +89,10 @@ Model choices (documented)
   ``disturbances`` as ``{"t", "force", "duration", ...}`` and the samples then carry
   ``external_force`` (N, per sample): ``sum(forces) + external_force = m (p'' + g e_z)``.
 
+* **World errors** (``world=``, :class:`~psp_opt.control.world.WorldErrors`): the
+  integrator simulates the true mass, ground friction and terrain, and tells the controller
+  a noisy, delayed state; the controller, its policies and the plan keep the plan's model.
+
 Samples are taken at the midpoint of every control period (twice per period in dual
 support) and on both sides of every event, so the trapezoid checks of
 ``tests/plan_checks.py`` see smooth motion.
@@ -109,6 +113,7 @@ from psp_opt.control.robust_controller import (
     RobustController,
     _Step,
 )
+from psp_opt.control.world import WorldErrors, WorldState
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.model.pendulum import propagate_1d, time_to_position
 from psp_opt.plan import Plan, PlanSamples
@@ -242,10 +247,12 @@ class PlanClosedLoopResult:
 
 
 class _Runner:
-    def __init__(self, plan: Plan, disturbances, options: ClosedLoopOptions):
+    def __init__(self, plan: Plan, disturbances, options: ClosedLoopOptions, world=None):
         self.nom, self.opt = plan, options
         self.robot, self.terrain = plan.robot, plan.terrain
-        self.m, self.g = plan.robot.mass_kg, plan.robot.gravity_mps2
+        self.world = WorldState(world, plan)  # the simulated world (mass, mu, terrain, sensor)
+        self.m, self.g = self.world.mass_kg, plan.robot.gravity_mps2
+        self.mu = self.world.friction_coefficient
         n = len(plan.steps)
         if n < 2:
             raise InvalidParameterError("the closed loop needs a plan of at least 2 steps")
@@ -316,9 +323,10 @@ class _Runner:
         self.rows.append(
             (float(t), p.copy(), v.copy(), a.copy(), contacts, f_ext.copy(), forces, fly, lam)
         )
+        self.world.log(t, p, v)
 
     def check_leg(self, st: _Step, p, k, t):
-        leg = float(np.linalg.norm(p - st.foot))
+        leg = float(np.linalg.norm(p - self.world.foot(st.foot, st.block)))
         r = self.robot
         if not r.leg_length_min_m - 1e-9 <= leg <= r.leg_length_max_m + 1e-9:
             raise InfeasiblePlanError(
@@ -351,7 +359,7 @@ class _Runner:
             return v
         a_z = st.surface
         dv = np.zeros(3)
-        dv[:2] = dd.delta_v_mps * axis
+        dv[:2] = dd.delta_v_mps * self.robot.mass_kg / self.m * axis  # the impulse m_plan dv
         dv[2] = a_z.a * dv[0] + a_z.b * dv[1]
         self.dist_log.append(
             {
@@ -395,7 +403,7 @@ class _Runner:
             s, sd, l, ld = self.ctl.frame_state(st, p, v)
             w = st.omega
             lift = self.steps[k - 1].t_end if k > 0 else -math.inf
-            cmd = self.ctl.update(ControllerState(t, k, p, v, lift))
+            cmd = self.ctl.update(ControllerState(t, k, *self.world.sense(t, p, v), lift))
             ws, ts, tl = cmd.omega, cmd.tau_sagittal_nm, cmd.tau_lateral_nm
             final = st.s_trans is None
             self.ctrl_log.append((t, k, float(ws), float(ts), float(tl)))
@@ -548,7 +556,7 @@ class _Runner:
         cur.t_guard = t_g
         cur.trans_p, cur.trans_v = P.copy(), V.copy()
         self.sigma_tr.append(self.ctl.sigma_sag(cur, float(xs.position), float(xs.velocity)))
-        moved = self.ctl.switch(k, P, V, t_g)
+        moved = self.ctl.switch(k, *self.world.sense(t_g, P, V, delayed=False), t_g)
         sb = nxt.surface
         p1 = np.array([P[0], P[1], sb.a * P[0] + sb.b * P[1] + sb.c])
         v1 = np.array([V[0], V[1], sb.a * V[0] + sb.b * V[1]])
@@ -571,7 +579,7 @@ class _Runner:
         t_b = t_a + dur
         coeffs = quintic_coefficients(pa, va, aa, pb, vb, ab, dur)
         t0c = t_a
-        feet = (cur.foot.copy(), nxt.foot.copy())
+        feet = (self.world.foot(cur.foot, cur.block), self.world.foot(nxt.foot, nxt.block))
         nrm = (self.normals[cur.block], self.normals[nxt.block])
         t = t_a
         h_samp = 0.5 * self.opt.control_period_s
@@ -606,7 +614,7 @@ class _Runner:
                 nrm[1],
                 self.m,
                 self.g,
-                self.robot.friction_coefficient,
+                self.mu,
             )
             max_fly = max(max_fly, float(np.max(np.abs(tq))))
             for j in range(times.size):
@@ -675,7 +683,7 @@ class _Runner:
         A = np.array([r[3] for r in rows])
         C = [r[4] for r in rows]
         FX = np.array([r[5] for r in rows])
-        feet = np.array([s.foot for s in self.steps])
+        feet = np.array([self.world.foot(s.foot, s.block) for s in self.steps])
         forces: list[np.ndarray] = []
         fly = np.zeros((T.size, 3))
         lam = np.ones(T.size)
@@ -691,7 +699,7 @@ class _Runner:
                 fly[i] = r[7]
                 lam[i] = r[8]
         r = self.robot
-        mu = r.friction_coefficient
+        mu = self.mu
         for i, c in enumerate(C):
             for j, kk in enumerate(c):
                 leg = float(np.linalg.norm(P[i] - feet[kk]))
@@ -748,7 +756,7 @@ class _Runner:
             steps.append(
                 replace(
                     st.plan,
-                    foot_W=st.foot.copy(),
+                    foot_W=feet[k].copy(),
                     surface=st.surface,
                     omega=st.omega,
                     apex_height_m=st.surface.apex_height(st.foot),
@@ -804,8 +812,11 @@ class _Runner:
                 "dual_support": copy.deepcopy(self.ds_log),
             },
         }
+        if self.world.given:
+            extra["world"] = self.world.world.to_dict()
+        terrain = self.world.terrain or self.terrain
         plan = Plan(
-            self.robot, self.terrain, tuple(steps), samples, tuple(modes), tuple(warnings), extra
+            self.robot, terrain, tuple(steps), samples, tuple(modes), tuple(warnings), extra
         )
         return PlanClosedLoopResult(
             plan,
@@ -822,6 +833,8 @@ def simulate_plan_closed_loop(
     plan: Plan,
     disturbances=(),
     options: ClosedLoopOptions = DEFAULT_OPTIONS,
+    *,
+    world: WorldErrors | None = None,
 ) -> PlanClosedLoopResult:
     """Run the robust hybrid controller along ``plan`` with the given disturbances.
 
@@ -829,6 +842,10 @@ def simulate_plan_closed_loop(
         plan: a forward-walking plan (no turnarounds) of at least two steps.
         disturbances: :class:`Disturbance` items (velocity impulses, force pulses).
         options: :class:`ClosedLoopOptions`.
+        world: the simulated world where it differs from the plan's model (true mass,
+            ground friction, terrain, estimation noise and latency of the state the
+            controller is told; :mod:`psp_opt.control.world`), or None. The result's plan
+            then holds the world's footholds and terrain, and ``extra["world"]``.
 
     Raises:
         InvalidParameterError: bad arguments (push step out of range, NaN...).
@@ -839,7 +856,9 @@ def simulate_plan_closed_loop(
     for d in disturbances:
         if not isinstance(d, Disturbance):
             raise InvalidParameterError(f"disturbances must be Disturbance items, got {d!r}")
-    runner = _Runner(plan, list(disturbances), options)
+    if world is not None and not isinstance(world, WorldErrors):
+        raise InvalidParameterError(f"world must be a WorldErrors, got {world!r}")
+    runner = _Runner(plan, list(disturbances), options, world)
     try:
         return runner.run()
     except InfeasiblePlanError as exc:
