@@ -1,0 +1,329 @@
+"""The campaign configuration (TOML) of ``psp sweep``: schema, validation, canonical form.
+
+Sections and keys (every other key or section is an error)::
+
+    [campaign]
+    simulator = "reduced"          # "reduced" (reduced-order closed loop) or "drake"
+    trials = 24                    # number of random trials, >= 1
+    seed = 17                      # campaign seed, integer >= 0
+    steps = 8                      # steps per walk, >= 2
+    planner = "heuristic"          # or "optimized" (CasADi keyframe NLP); default heuristic
+    speed_mps = 0.6                # average apex speed of the plan (m/s); default 0.6
+
+    [terrain]
+    kinds = ["flat", "convex"]     # drawn uniformly per trial; the terrain seed too
+
+    [push]                         # optional: absent = no push
+    step = 3                       # the step pushed, 0 .. steps - 2
+    directions = ["forward", "backward", "outward", "inward"]   # drawn uniformly
+    delta_v_mps = [0.0, 1.2]       # velocity change (m/s, >= 0), uniform in the range
+    phase = [0.2, 0.8]             # fraction of the push step's single support, in [0, 1]
+    duration_s = 0.1               # Drake: a force pulse m dv / duration_s of this length (s)
+
+    [model_error]                  # each optional; absent = none
+    mass_fraction = [-0.1, 0.1]    # true mass = planned mass x (1 + u), u > -1
+    friction_coefficient = [0.6, 1.0]   # true ground friction (> 0)
+    terrain_height_noise_m = 0.01  # std of the perceived block heights (m, >= 0)
+    com_position_noise_m = 0.005   # std of the controller's CoM position estimate (m)
+    com_velocity_noise_mps = 0.02  # std of its CoM velocity estimate (m/s)
+    latency_s = 0.01               # age of the state the controller is told (s)
+
+A *range* is ``[lo, hi]`` with ``lo <= hi`` (uniform draw; ``lo == hi`` is a fixed value)
+or a single number (fixed). An empty list, one of another length or ``lo > hi`` is an
+error. ``simulator = "drake"`` accepts only ``terrain_height_noise_m`` of the model errors
+(see :mod:`psp_opt.campaign.runner`).
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from psp_opt.control.robustness import PUSH_DIRECTIONS
+from psp_opt.errors import FileFormatError, InvalidParameterError
+
+SIMULATORS = ("reduced", "drake")
+PLANNERS = ("heuristic", "optimized")
+MODEL_ERRORS = (
+    "mass_fraction",
+    "friction_coefficient",
+    "terrain_height_noise_m",
+    "com_position_noise_m",
+    "com_velocity_noise_mps",
+    "latency_s",
+)
+"""Model-error keys, in the order they are drawn."""
+DRAKE_MODEL_ERRORS = ("terrain_height_noise_m",)
+"""Model errors the Drake trials apply (the others need psp_opt.sim to separate the
+controller's plant from the world's)."""
+_KEYS = {
+    "campaign": {"simulator", "trials", "seed", "steps", "planner", "speed_mps"},
+    "terrain": {"kinds"},
+    "push": {"step", "directions", "delta_v_mps", "phase", "duration_s"},
+    "model_error": set(MODEL_ERRORS),
+}
+_REQUIRED = {
+    "campaign": ("simulator", "trials", "seed", "steps"),
+    "terrain": ("kinds",),
+    "push": ("step", "directions", "delta_v_mps", "phase"),
+}
+
+
+@dataclass(frozen=True)
+class Range:
+    """A closed interval ``[lo, hi]`` drawn uniformly (``lo == hi``: a fixed value)."""
+
+    lo: float
+    hi: float
+
+    @property
+    def fixed(self) -> bool:
+        """True when the range holds one value."""
+        return self.lo == self.hi
+
+    def to_list(self) -> list[float]:
+        """``[lo, hi]``."""
+        return [self.lo, self.hi]
+
+
+@dataclass(frozen=True)
+class PushConfig:
+    """The push of every trial: ``step``, directions, delta-v range (m/s), phase range,
+    Drake pulse duration (s)."""
+
+    step: int
+    directions: tuple[str, ...]
+    delta_v_mps: Range
+    phase: Range
+    duration_s: float = 0.1
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    """A validated campaign (see the module docstring for the meaning of each field).
+
+    Attributes:
+        simulator: ``"reduced"`` or ``"drake"``.
+        trials: number of trials (>= 1).
+        seed: campaign seed (>= 0); trial ``i``'s seed derives from it and ``i``.
+        steps: steps per walk (>= 2).
+        planner: ``"heuristic"`` or ``"optimized"``.
+        speed_mps: average apex speed of the plans (m/s).
+        terrain_kinds: terrain kinds drawn uniformly.
+        push: the push, or None.
+        model_error: ``name -> Range`` of the configured model errors (units in the names).
+    """
+
+    simulator: str
+    trials: int
+    seed: int
+    steps: int
+    terrain_kinds: tuple[str, ...]
+    push: PushConfig | None = None
+    model_error: tuple[tuple[str, Range], ...] = ()
+    planner: str = "heuristic"
+    speed_mps: float = 0.6
+
+    def model_errors(self) -> dict[str, Range]:
+        """The configured model errors as a dict."""
+        return dict(self.model_error)
+
+    def to_dict(self) -> dict:
+        """Canonical nested dict (the TOML's sections, ranges as ``[lo, hi]``)."""
+        out: dict = {
+            "campaign": {
+                "simulator": self.simulator,
+                "trials": self.trials,
+                "seed": self.seed,
+                "steps": self.steps,
+                "planner": self.planner,
+                "speed_mps": self.speed_mps,
+            },
+            "terrain": {"kinds": list(self.terrain_kinds)},
+        }
+        if self.push is not None:
+            p = asdict(self.push)
+            p["directions"] = list(self.push.directions)
+            p["delta_v_mps"] = self.push.delta_v_mps.to_list()
+            p["phase"] = self.push.phase.to_list()
+            out["push"] = p
+        if self.model_error:
+            out["model_error"] = {k: r.to_list() for k, r in self.model_error}
+        return out
+
+    def campaign_key(self) -> dict:
+        """What identifies the campaign's rows: everything but the number of trials."""
+        d = self.to_dict()
+        del d["campaign"]["trials"]
+        return d
+
+
+def _int(where: str, value, lo: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < lo:
+        raise InvalidParameterError(f"{where} must be an integer >= {lo}, got {value!r}")
+    return value
+
+
+def _number(where: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
+        raise InvalidParameterError(f"{where} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def parse_range(where: str, value, lo: float | None = None, hi: float | None = None) -> Range:
+    """A :class:`Range` from ``[lo, hi]`` or a number, within ``[lo, hi]`` bounds if given."""
+    if isinstance(value, list):
+        if len(value) != 2:
+            what = "empty" if not value else f"{len(value)} values"
+            raise InvalidParameterError(f"{where} must be a range [lo, hi], got {what}: {value}")
+        r = Range(_number(where, value[0]), _number(where, value[1]))
+    else:
+        v = _number(where, value)
+        r = Range(v, v)
+    if r.lo > r.hi:
+        raise InvalidParameterError(f"{where} is an inverted range: {r.lo} > {r.hi}")
+    if lo is not None and r.lo < lo:
+        raise InvalidParameterError(f"{where} must be >= {lo}, got {r.to_list()}")
+    if hi is not None and r.hi > hi:
+        raise InvalidParameterError(f"{where} must be <= {hi}, got {r.to_list()}")
+    return r
+
+
+def _choices(where: str, value, allowed: tuple[str, ...]) -> tuple[str, ...]:
+    if not isinstance(value, list) or not value:
+        raise InvalidParameterError(f"{where} must be a non-empty list, got {value!r}")
+    for v in value:
+        if v not in allowed:
+            raise InvalidParameterError(
+                f"{where}: unknown {v!r} (choose from {', '.join(allowed)})"
+            )
+    return tuple(value)
+
+
+def _check_keys(data: dict) -> None:
+    for section, body in data.items():
+        if section not in _KEYS:
+            raise InvalidParameterError(
+                f"unknown section [{section}] (known: {', '.join(sorted(_KEYS))})"
+            )
+        if not isinstance(body, dict):
+            raise InvalidParameterError(f"[{section}] must be a table")
+        for key in body:
+            if key not in _KEYS[section]:
+                known = ", ".join(sorted(_KEYS[section]))
+                raise InvalidParameterError(f"unknown key {section}.{key} (known: {known})")
+        for key in _REQUIRED.get(section, ()):
+            if key not in body:
+                raise InvalidParameterError(f"missing key {section}.{key}")
+    for section in ("campaign", "terrain"):
+        if section not in data:
+            raise InvalidParameterError(f"missing section [{section}]")
+
+
+def _push(body: dict, steps: int) -> PushConfig:
+    step = _int("push.step", body["step"], 0)
+    if step > steps - 2:
+        raise InvalidParameterError(
+            f"push.step {step} out of range: a {steps}-step walk can be pushed at 0..{steps - 2}"
+        )
+    duration = _number("push.duration_s", body.get("duration_s", 0.1))
+    if duration <= 0.0:
+        raise InvalidParameterError(f"push.duration_s must be > 0, got {duration}")
+    return PushConfig(
+        step,
+        _choices("push.directions", body["directions"], PUSH_DIRECTIONS),
+        parse_range("push.delta_v_mps", body["delta_v_mps"], lo=0.0),
+        parse_range("push.phase", body["phase"], lo=0.0, hi=1.0),
+        duration,
+    )
+
+
+def _model_errors(body: dict, simulator: str) -> tuple[tuple[str, Range], ...]:
+    out = []
+    for name in MODEL_ERRORS:
+        if name not in body:
+            continue
+        where = f"model_error.{name}"
+        if name == "mass_fraction":
+            r = parse_range(where, body[name])
+            if r.lo <= -1.0:
+                raise InvalidParameterError(f"{where} must be > -1, got {r.to_list()}")
+        elif name == "friction_coefficient":
+            r = parse_range(where, body[name])
+            if r.lo <= 0.0:
+                raise InvalidParameterError(f"{where} must be > 0, got {r.to_list()}")
+        else:
+            r = parse_range(where, body[name])
+            if r.lo < 0.0:
+                raise InvalidParameterError(f"{where} must be >= 0 (a noise), got {r.to_list()}")
+        if simulator == "drake" and name not in DRAKE_MODEL_ERRORS:
+            raise InvalidParameterError(
+                f"{where} cannot be applied with simulator = 'drake': psp_opt.sim builds the "
+                f"controller's model from the simulated plant and one friction coefficient "
+                f"(Drake applies only {', '.join(DRAKE_MODEL_ERRORS)})"
+            )
+        out.append((name, r))
+    return tuple(out)
+
+
+def config_from_dict(data: dict) -> CampaignConfig:
+    """Validate a parsed TOML document into a :class:`CampaignConfig`.
+
+    Raises:
+        InvalidParameterError: unknown sections or keys, missing keys, wrong types, empty
+            or inverted ranges, negative noise, unknown simulators, planners, kinds or
+            directions.
+    """
+    from psp_opt.terrain.generators import TERRAIN_KINDS
+
+    if not isinstance(data, dict):
+        raise InvalidParameterError("a campaign config must be a table")
+    _check_keys(data)
+    c = data["campaign"]
+    simulator = c["simulator"]
+    if simulator not in SIMULATORS:
+        raise InvalidParameterError(
+            f"campaign.simulator must be one of {', '.join(SIMULATORS)}, got {simulator!r}"
+        )
+    planner = c.get("planner", "heuristic")
+    if planner not in PLANNERS:
+        raise InvalidParameterError(
+            f"campaign.planner must be one of {', '.join(PLANNERS)}, got {planner!r}"
+        )
+    steps = _int("campaign.steps", c["steps"], 2)
+    speed = _number("campaign.speed_mps", c.get("speed_mps", 0.6))
+    if speed <= 0.0:
+        raise InvalidParameterError(f"campaign.speed_mps must be > 0, got {speed}")
+    return CampaignConfig(
+        simulator=simulator,
+        trials=_int("campaign.trials", c["trials"], 1),
+        seed=_int("campaign.seed", c["seed"], 0),
+        steps=steps,
+        terrain_kinds=_choices("terrain.kinds", data["terrain"]["kinds"], TERRAIN_KINDS),
+        push=_push(data["push"], steps) if "push" in data else None,
+        model_error=_model_errors(data.get("model_error", {}), simulator),
+        planner=planner,
+        speed_mps=speed,
+    )
+
+
+def load_config(path: str | Path) -> CampaignConfig:
+    """Read and validate a campaign TOML file.
+
+    Raises:
+        FileFormatError: the file is missing or not valid TOML.
+        InvalidParameterError: see :func:`config_from_dict` (the message names the file).
+    """
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError as exc:
+        raise FileFormatError(f"campaign config {str(path)!r} does not exist") from exc
+    except tomllib.TOMLDecodeError as exc:
+        raise FileFormatError(f"campaign config {str(path)!r} is not valid TOML: {exc}") from exc
+    try:
+        return config_from_dict(data)
+    except InvalidParameterError as exc:
+        raise InvalidParameterError(f"{path}: {exc}") from exc
