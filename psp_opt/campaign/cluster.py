@@ -32,9 +32,7 @@ def require_dask():
     try:
         import distributed
     except ImportError as exc:  # pragma: no cover - the test environment has the extra
-        raise PspError(
-            "psp sweep needs Dask and pyarrow: pip install -e '.[sweep]'"
-        ) from exc
+        raise PspError("psp sweep needs Dask and pyarrow: pip install -e '.[sweep]'") from exc
     return distributed
 
 

@@ -152,5 +152,3 @@ def run_campaign(
 def without_wall_times(rows: list[dict]) -> list[dict]:
     """Rows with ``wall_s`` removed (for comparing two runs of one campaign)."""
     return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
-
-

@@ -106,7 +106,8 @@ def draw_trial(config: CampaignConfig, trial: int) -> TrialSpec:
     noise = errors.get("terrain_height_noise_m", 0.0)
     offsets: tuple[float, ...] = ()
     if noise > 0.0:
-        offsets = tuple(float(x) for x in rng.normal(0.0, noise, _n_blocks(kind, config.steps, terrain_seed)))
+        n_blocks = _n_blocks(kind, config.steps, terrain_seed)
+        offsets = tuple(float(x) for x in rng.normal(0.0, noise, n_blocks))
     return TrialSpec(
         trial,
         seed,
