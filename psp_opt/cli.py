@@ -235,6 +235,7 @@ def build_parser() -> argparse.ArgumentParser:
         "psp_opt.control.cli_commands",
         "psp_opt.sim.cli_commands",
         "psp_opt.optim.cli_commands",
+        "psp_opt.campaign.cli_commands",
     ):
         try:
             mod = __import__(module, fromlist=["add_commands"])

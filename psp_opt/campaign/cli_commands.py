@@ -1,0 +1,98 @@
+"""CLI sub-commands of robustness campaigns: ``sweep`` and ``sweep-report``.
+
+``psp sweep CONFIG.toml --out DIR [--workers N] [--scheduler ADDRESS] [--limit N]
+[--no-progress]``
+    Run the campaign of CONFIG (:mod:`psp_opt.campaign.config`) on Dask: a LocalCluster
+    of N worker processes on 127.0.0.1 (default: the number of cores) or the existing
+    scheduler at ADDRESS (``tcp://host:port``; Dask's TLS configuration applies). Trials
+    already in DIR are skipped; ``--limit`` runs at most N of the missing ones. Writes
+    ``DIR/trials.parquet``.
+
+``psp sweep-report DIR [--report-dir R] [--dv-bins 6] [--phase-bins 3] [--error-bins 4]``
+    Fragility curves, heatmap, model-error success and ``summary.md`` into R (default
+    ``DIR/report``).
+
+Bad configs (unknown keys, empty or inverted ranges, negative noise, unknown directions
+or kinds) raise :class:`~psp_opt.errors.InvalidParameterError`: one line, exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from psp_opt.errors import InvalidParameterError
+
+
+def _positive(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from exc
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
+    return v
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from psp_opt.campaign.cluster import require_dask
+    from psp_opt.campaign.config import load_config
+
+    config = load_config(args.config)
+    require_dask()
+    if args.scheduler is not None and not args.scheduler.strip():
+        raise InvalidParameterError("--scheduler needs an address, e.g. tcp://host:8786")
+    from psp_opt.campaign.sweep import run_campaign
+
+    run = run_campaign(
+        config,
+        args.out,
+        workers=args.workers,
+        scheduler=args.scheduler,
+        limit=args.limit,
+        progress=not args.no_progress,
+    )
+    outcomes = ", ".join(f"{k} {v}" for k, v in run.outcomes)
+    print(
+        f"ran {run.ran} trials ({run.skipped} already done) of {run.total} on "
+        f"{run.workers} workers in {run.wall_s:.1f} s ({run.trials_per_minute:.1f} "
+        f"trials/min); {outcomes} -> {run.path}"
+    )
+    return 0
+
+
+def _cmd_sweep_report(args: argparse.Namespace) -> int:
+    from psp_opt.campaign.report import write_report
+
+    paths = write_report(
+        args.dir,
+        args.report_dir,
+        dv_bins=args.dv_bins,
+        phase_bins=args.phase_bins,
+        error_bins=args.error_bins,
+    )
+    print("wrote " + ", ".join(str(p) for p in paths))
+    return 0
+
+
+def add_commands(subparsers) -> None:
+    """Add ``sweep`` and ``sweep-report`` to an ``argparse`` sub-parser collection."""
+    s = subparsers.add_parser("sweep", help="run a robustness campaign on Dask (Parquet rows)")
+    s.add_argument("config", metavar="CONFIG.toml", help="campaign config (TOML)")
+    s.add_argument("--out", required=True, metavar="DIR", help="results directory")
+    s.add_argument(
+        "--workers", type=_positive, metavar="N", help="LocalCluster workers (default: cores)"
+    )
+    s.add_argument(
+        "--scheduler", metavar="ADDRESS", help="use this Dask scheduler (tcp://host:port)"
+    )
+    s.add_argument("--limit", type=_positive, metavar="N", help="run at most N missing trials")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.set_defaults(func=_cmd_sweep)
+
+    r = subparsers.add_parser("sweep-report", help="fragility plots and a summary of a campaign")
+    r.add_argument("dir", metavar="DIR", help="results directory of psp sweep")
+    r.add_argument("--report-dir", metavar="R", help="output folder (default DIR/report)")
+    r.add_argument("--dv-bins", type=_positive, default=6, help="delta-v bins (default 6)")
+    r.add_argument("--phase-bins", type=_positive, default=3, help="phase bins (default 3)")
+    r.add_argument("--error-bins", type=_positive, default=4, help="model-error bins (default 4)")
+    r.set_defaults(func=_cmd_sweep_report)
