@@ -2,7 +2,8 @@
 
 * Without a scheduler address :func:`dask_client` starts a ``distributed.LocalCluster`` of
   ``workers`` single-threaded worker processes (default: the number of cores) whose
-  scheduler and workers listen on 127.0.0.1 only, with no dashboard. It is closed on exit.
+  scheduler and workers listen on 127.0.0.1 only (the scheduler's HTTP routes too, on a
+  free port). It is closed on exit.
 * With an address (``tcp://host:port`` or ``tls://host:port``) it connects to that
   scheduler (e.g. one started with ``dask scheduler`` and ``dask worker`` on other
   machines) and leaves the cluster running on exit.
@@ -66,7 +67,7 @@ def local_cluster(workers: int | None = None) -> Iterator[object]:
         host=LOCAL_HOST,
         protocol="tls://" if security.require_encryption else "tcp://",
         security=security,
-        dashboard_address=None,
+        dashboard_address=f"{LOCAL_HOST}:0",  # the scheduler's HTTP routes: any free port
         worker_dashboard_address=None,
         silence_logs=logging.ERROR,
     )

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import time
 from collections import Counter
 from dataclasses import dataclass
@@ -143,12 +144,33 @@ def run_campaign(
     or on the scheduler at ``scheduler``; see :func:`run_on_client`."""
     from psp_opt.campaign.cluster import dask_client
 
+    if scheduler is not None and workers is not None:
+        raise InvalidParameterError(
+            "--workers sets the size of the local cluster; with --scheduler the "
+            "cluster's own workers run the trials"
+        )
+    store = ResultStore(out, config)
+    done = {int(r["trial"]) for r in store.existing_rows()}  # refuses another campaign
+    if limit == 0 or done >= set(range(config.trials)):
+        return _nothing_to_do(store, config, done)
     with dask_client(workers, scheduler) as client:
         if scheduler is not None:
             client.wait_for_workers(1, timeout=60)
         return run_on_client(client, config, out, limit=limit, progress=progress)
 
 
+def _nothing_to_do(store: ResultStore, config: CampaignConfig, done: set[int]) -> CampaignRun:
+    """Every trial is in the directory: gather it, start no cluster."""
+    path = store.gather()
+    counts = Counter(r["outcome"] for r in store.existing_rows())
+    n = len(done & set(range(config.trials)))
+    return CampaignRun(path, config.trials, n, 0, tuple(sorted(counts.items())), 0.0, 0)
+
+
 def without_wall_times(rows: list[dict]) -> list[dict]:
-    """Rows with ``wall_s`` removed (for comparing two runs of one campaign)."""
-    return [{k: v for k, v in r.items() if k != "wall_s"} for r in rows]
+    """Rows without ``wall_s`` and with NaN as None, for comparing two runs of a campaign."""
+
+    def same(v):
+        return None if isinstance(v, float) and math.isnan(v) else v
+
+    return [{k: same(v) for k, v in r.items() if k != "wall_s"} for r in rows]

@@ -1,0 +1,207 @@
+"""Campaign configs: validation (one-line errors, exit 2) and seeded trial draws."""
+
+import copy
+
+import numpy as np
+import pytest
+
+from psp_opt.campaign.config import config_from_dict, load_config
+from psp_opt.campaign.runner import perceived_terrain, run_trial
+from psp_opt.campaign.trials import draw_trial, draw_trials, trial_rng
+from psp_opt.cli import main
+from psp_opt.errors import InvalidParameterError
+from psp_opt.terrain.generators import make_terrain
+
+GOOD = {
+    "campaign": {"simulator": "reduced", "trials": 24, "seed": 17, "steps": 8},
+    "terrain": {"kinds": ["flat", "convex", "inclined"]},
+    "push": {
+        "step": 3,
+        "directions": ["forward", "backward", "outward", "inward"],
+        "delta_v_mps": [0.0, 1.2],
+        "phase": [0.2, 0.8],
+        "duration_s": 0.1,
+    },
+    "model_error": {
+        "mass_fraction": [-0.1, 0.1],
+        "friction_coefficient": [0.6, 1.0],
+        "terrain_height_noise_m": 0.01,
+        "com_position_noise_m": 0.005,
+        "com_velocity_noise_mps": 0.02,
+        "latency_s": 0.01,
+    },
+}
+
+ISSUE_TOML = """
+[campaign]
+simulator = "reduced"
+trials = 24
+seed = 17
+steps = 8
+planner = "heuristic"
+
+[terrain]
+kinds = ["flat", "convex", "inclined"]
+
+[push]
+step = 3
+directions = ["forward", "backward", "outward", "inward"]
+delta_v_mps = [0.0, 1.2]
+phase = [0.2, 0.8]
+duration_s = 0.1
+
+[model_error]
+mass_fraction = [-0.1, 0.1]
+friction_coefficient = [0.6, 1.0]
+terrain_height_noise_m = 0.01
+com_position_noise_m = 0.005
+com_velocity_noise_mps = 0.02
+latency_s = 0.01
+"""
+
+
+def _with(path, value):
+    d = copy.deepcopy(GOOD)
+    *head, last = path
+    node = d
+    for k in head:
+        node = node[k]
+    if value is _DELETE:
+        del node[last]
+    else:
+        node[last] = value
+    return d
+
+
+_DELETE = object()
+
+
+def test_the_issue_config_loads_as_written(tmp_path):
+    p = tmp_path / "c.toml"
+    p.write_text(ISSUE_TOML)
+    c = load_config(p)
+    assert c == config_from_dict(GOOD)
+    assert c.push.directions == ("forward", "backward", "outward", "inward")
+    errs = c.model_errors()
+    assert errs["mass_fraction"].to_list() == [-0.1, 0.1]
+    assert errs["terrain_height_noise_m"].fixed and errs["terrain_height_noise_m"].lo == 0.01
+
+
+@pytest.mark.parametrize(
+    "path, value, needle",
+    [
+        (("campaign", "colour"), "red", "unknown key campaign.colour"),
+        (("extra",), {}, "unknown section [extra]"),
+        (("push", "delta_v_mps"), [], "empty"),
+        (("push", "delta_v_mps"), [1.2, 0.3], "inverted range"),
+        (("push", "phase"), [0.2, 1.5], "push.phase must be <= 1.0"),
+        (("push", "delta_v_mps"), [-0.5, 1.0], ">= 0"),
+        (("model_error", "com_position_noise_m"), -0.01, ">= 0 (a noise)"),
+        (("model_error", "latency_s"), [0.02, 0.01], "inverted range"),
+        (("model_error", "friction_coefficient"), [0.0, 1.0], "> 0"),
+        (("model_error", "mass_fraction"), [-1.0, 0.1], "> -1"),
+        (("model_error", "pose_noise"), 0.1, "unknown key model_error.pose_noise"),
+        (("push", "directions"), ["forward", "upward"], "unknown 'upward'"),
+        (("push", "directions"), [], "non-empty list"),
+        (("terrain", "kinds"), ["lava"], "unknown 'lava'"),
+        (("campaign", "simulator"), "mujoco", "campaign.simulator"),
+        (("campaign", "planner"), "greedy", "campaign.planner"),
+        (("campaign", "trials"), 0, "campaign.trials must be an integer >= 1"),
+        (("campaign", "steps"), True, "campaign.steps"),
+        (("campaign", "seed"), _DELETE, "missing key campaign.seed"),
+        (("push", "step"), 7, "push.step 7 out of range"),
+    ],
+)
+def test_bad_configs_are_one_line_errors_with_exit_2(tmp_path, capsys, path, value, needle):
+    with pytest.raises(InvalidParameterError, match="."):
+        config_from_dict(_with(path, value))
+    p = tmp_path / "bad.toml"
+    p.write_text(_toml(_with(path, value)))
+    rc = main(["sweep", str(p), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert err.count("\n") == 1 and err.startswith("error: ")
+    assert needle in err
+    assert not (tmp_path / "o").exists()
+
+
+def _toml(d: dict) -> str:
+    def val(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, str):
+            return f'"{v}"'
+        if isinstance(v, list):
+            return "[" + ", ".join(val(x) for x in v) + "]"
+        return repr(v)
+
+    out = []
+    for section, body in d.items():
+        out.append(f"[{section}]")
+        out += [f"{k} = {val(v)}" for k, v in body.items()]
+    return "\n".join(out) + "\n"
+
+
+def test_drake_refuses_model_errors_it_cannot_apply():
+    d = _with(("campaign", "simulator"), "drake")
+    with pytest.raises(InvalidParameterError, match="mass_fraction cannot be applied"):
+        config_from_dict(d)
+    d["model_error"] = {"terrain_height_noise_m": 0.01}
+    assert config_from_dict(d).simulator == "drake"
+
+
+def test_missing_and_malformed_files(tmp_path, capsys):
+    assert main(["sweep", str(tmp_path / "nope.toml"), "--out", str(tmp_path / "o")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+    p = tmp_path / "broken.toml"
+    p.write_text("[campaign\n")
+    assert main(["sweep", str(p), "--out", str(tmp_path / "o")]) == 2
+    assert "not valid TOML" in capsys.readouterr().err
+    assert main(["sweep-report", str(tmp_path)]) == 2
+    assert "no trials.parquet" in capsys.readouterr().err
+
+
+def test_trial_draws_depend_only_on_campaign_seed_and_index():
+    c = config_from_dict(GOOD)
+    all_specs = draw_trials(c)
+    assert [s.trial for s in all_specs] == list(range(24))
+    # any subset, in any order, gives the same specs
+    some = draw_trials(c, skip={0, 3, 5})
+    assert some == [s for s in all_specs if s.trial not in {0, 3, 5}]
+    assert draw_trial(c, 7) == all_specs[7]
+    # a seed from SeedSequence(seed, spawn_key=(i,)), distinct per trial
+    ss = np.random.SeedSequence(17, spawn_key=(7,))
+    assert all_specs[7].seed == int(ss.generate_state(1, dtype=np.uint32)[0])
+    assert trial_rng(17, 7)[1] == all_specs[7].seed
+    assert len({s.seed for s in all_specs}) == 24
+    # another campaign seed draws other trials; the ranges hold
+    other = draw_trials(config_from_dict(_with(("campaign", "seed"), 18)))
+    assert other[0] != all_specs[0]
+    for s in all_specs:
+        assert 0.0 <= s.push_delta_v_mps <= 1.2 and 0.2 <= s.push_phase <= 0.8
+        assert -0.1 <= s.mass_fraction <= 0.1 and 0.6 <= s.friction_coefficient <= 1.0
+        assert s.terrain_kind in ("flat", "convex", "inclined")
+        n_blocks = len(make_terrain(s.terrain_kind, 8, s.terrain_seed).blocks)
+        assert len(s.height_offsets_m) == n_blocks
+    assert {s.push_direction for s in all_specs} == {"forward", "backward", "outward", "inward"}
+
+
+def test_perceived_terrain_moves_each_block_by_its_offset():
+    t = make_terrain("convex", 5, 2)
+    off = [0.01, -0.02, 0.0, 0.005, 0.03]
+    seen = perceived_terrain(t, off)
+    for b0, b1, dz in zip(t.blocks, seen.blocks, off, strict=True):
+        np.testing.assert_allclose(b1.corners_W[:, 2] - b0.corners_W[:, 2], dz)
+        np.testing.assert_allclose(b1.normal_W, b0.normal_W)
+
+
+def test_a_trial_that_raises_is_an_error_row_not_an_exception():
+    c = config_from_dict(_with(("campaign", "steps"), 4) | {"push": GOOD["push"] | {"step": 1}})
+    spec = draw_trial(c, 0)
+    from dataclasses import replace
+
+    bad = replace(spec, push_step=9)  # a step the plan does not have: the trial raises
+    r = run_trial(bad)
+    assert r.outcome == "error"
+    assert r.message.startswith("IndexError: ") and "robustness.py" in r.message
+    assert r.wall_s > 0.0
