@@ -192,13 +192,13 @@ def model_error_rates(
     return out
 
 
-def _errorbar(ax, bins: tuple[Rate, ...], label: str, **kw) -> None:
-    xs = [0.5 * (b.lo + b.hi) for b in bins if b.n]
+def _errorbar(ax, bins: tuple[Rate, ...], label: str, dodge: float = 0.0, **kw) -> None:
+    xs = [0.5 * (b.lo + b.hi) + dodge * (b.hi - b.lo) for b in bins if b.n]
     ys = [b.rate for b in bins if b.n]
     ci = np.array([b.interval for b in bins if b.n]).reshape(-1, 2)
     if not xs:
         return
-    yerr = np.vstack([np.array(ys) - ci[:, 0], ci[:, 1] - np.array(ys)])
+    yerr = np.clip(np.vstack([np.array(ys) - ci[:, 0], ci[:, 1] - np.array(ys)]), 0.0, None)
     ax.errorbar(xs, ys, yerr=yerr, marker="o", capsize=3, label=label, **kw)
 
 
@@ -210,20 +210,27 @@ def plot_fragility(curves: list[Curve], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     dirs = list(dict.fromkeys(c.direction for c in curves)) or ["none"]
-    fig, axes = plt.subplots(1, len(dirs), figsize=(4.2 * len(dirs), 3.6), squeeze=False)
-    for ax, d in zip(axes[0], dirs, strict=True):
-        for j, c in enumerate([c for c in curves if c.direction == d]):
+    ncol = min(len(dirs), 2)
+    nrow = math.ceil(len(dirs) / ncol)
+    fig, axes = plt.subplots(nrow, ncol, figsize=(5.0 * ncol, 3.4 * nrow), squeeze=False)
+    flat = axes.ravel()
+    for ax in flat[len(dirs) :]:
+        ax.set_visible(False)
+    for ax, d in zip(flat, dirs, strict=False):
+        cs = [c for c in curves if c.direction == d]
+        for j, c in enumerate(cs):
             color = f"C{j}"
-            _errorbar(ax, c.bins, f"phase {c.phase_lo:.2f}-{c.phase_hi:.2f}", color=color)
+            label = f"phase {c.phase_lo:.2f}-{c.phase_hi:.2f}"
+            _errorbar(ax, c.bins, label, 0.08 * (j - (len(cs) - 1) / 2), color=color)
             if math.isfinite(c.p50_mps):
                 ax.axvline(c.p50_mps, color=color, ls="--", lw=1)
         ax.axhline(0.5, color="0.6", lw=0.8)
         ax.set_ylim(-0.05, 1.05)
         ax.set_title(f"{d} push")
         ax.set_xlabel("push delta-v (m/s)")
+        ax.set_ylabel("P(walked), 95 % Wilson")
         ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("P(walked), 95 % Wilson")
-    axes[0][-1].legend(fontsize=8, loc="lower left")
+    flat[0].legend(fontsize=8, loc="lower left")
     fig.suptitle("Fragility: success against push magnitude (dashed: logistic 50 % point)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -239,7 +246,9 @@ def plot_heatmap(curves: list[Curve], path: Path) -> Path:
     import matplotlib.pyplot as plt
 
     dirs = list(dict.fromkeys(c.direction for c in curves)) or ["none"]
-    fig, axes = plt.subplots(1, len(dirs), figsize=(4.0 * len(dirs), 3.4), squeeze=False)
+    fig, axes = plt.subplots(
+        1, len(dirs), figsize=(3.6 * len(dirs) + 1.0, 3.4), squeeze=False, layout="constrained"
+    )
     im = None
     for ax, d in zip(axes[0], dirs, strict=True):
         cs = [c for c in curves if c.direction == d]
