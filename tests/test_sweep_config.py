@@ -205,3 +205,29 @@ def test_a_trial_that_raises_is_an_error_row_not_an_exception():
     assert r.outcome == "error"
     assert r.message.startswith("IndexError: ") and "robustness.py" in r.message
     assert r.wall_s > 0.0
+
+
+def test_a_drake_trial_walks_and_lists_the_model_errors_it_cannot_apply():
+    pytest.importorskip("pydrake")
+    c = config_from_dict(
+        {
+            "campaign": {"simulator": "drake", "trials": 1, "seed": 2, "steps": 3},
+            "terrain": {"kinds": ["flat"]},
+            "model_error": {"terrain_height_noise_m": 0.005},
+        }
+    )
+    (spec,) = draw_trials(c)
+    assert spec.push_direction == "none" and len(spec.height_offsets_m) == 1
+    r = run_trial(spec)
+    assert r.outcome == "walked", r.message
+    assert r.steps_completed == 3 and r.constraint is None
+    # the plan was made on a floor perceived |offset| off; the feet land on the true one
+    assert r.max_touchdown_error_m >= abs(spec.height_offsets_m[0]) - 2e-3
+    assert r.max_touchdown_error_m < 0.05 and 0.0 < r.max_friction_ratio < 1.0
+    assert r.model_errors_not_applied.split(",") == [
+        "mass_fraction",
+        "friction_coefficient",
+        "com_position_noise_m",
+        "com_velocity_noise_mps",
+        "latency_s",
+    ]
