@@ -22,12 +22,14 @@ from psp_opt.campaign.config import CampaignConfig
 from psp_opt.campaign.results import ResultStore
 from psp_opt.campaign.runner import TrialResult, run_trial
 from psp_opt.campaign.trials import draw_trials
-from psp_opt.errors import InvalidParameterError
+from psp_opt.errors import InvalidParameterError, PspError
 
 FLUSH_ROWS = 20
 """A batch of finished rows is written when it holds this many ..."""
 FLUSH_S = 5.0
 """... or this many seconds after the previous batch (s)."""
+WAIT_FOR_WORKERS_S = 60.0
+"""How long a remote scheduler may take to offer its first worker (s)."""
 
 
 @dataclass(frozen=True)
@@ -155,7 +157,13 @@ def run_campaign(
         return _nothing_to_do(store, config, done)
     with dask_client(workers, scheduler) as client:
         if scheduler is not None:
-            client.wait_for_workers(1, timeout=60)
+            try:
+                client.wait_for_workers(1, timeout=WAIT_FOR_WORKERS_S)
+            except TimeoutError as exc:
+                raise PspError(
+                    f"the Dask scheduler {scheduler!r} has no workers after "
+                    f"{WAIT_FOR_WORKERS_S:.0f} s"
+                ) from exc
         return run_on_client(client, config, out, limit=limit, progress=progress)
 
 
