@@ -87,7 +87,7 @@ def test_plan_feedforward_brings_contact_forces_and_wheel_torques_closer_to_the_
     gains = ControllerGains()
     assert gains.w_ff_force > 0 and gains.w_ff_wheel > 0
     off = ControllerGains(w_ff_force=0.0, w_ff_wheel=0.0)
-    wheel_only = ControllerGains(w_ff_force=0.0, w_ff_wheel=1e-2)
+    wheel_only = ControllerGains(w_ff_force=0.0, w_ff_wheel=10.0 * gains.w_ff_wheel)
     runs = [simulate_plan(plan, config=SimulationConfig(gains=g)) for g in (gains, off, wheel_only)]
     for res in runs:
         assert not res.fell

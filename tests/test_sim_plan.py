@@ -50,7 +50,9 @@ def test_recovers_from_sagittal_push_by_stepping_further():
     # `planned` is the foothold in force (re-placed); `plan_W` the plan's.
     shift = after[0].planned_W[0] - after[0].plan_W[0]
     shift0 = next(td for td in res0.touchdowns if td.step == after[0].step)
-    assert shift > 0.03 and abs(shift0.planned_W[0] - shift0.plan_W[0]) < 0.02
+    # (2.2 cm with the QP's CoM weight 200, 3.5 at 10: the stiffer CoM task takes more of
+    # the push before the capture point moves)
+    assert shift > 0.015 and abs(shift0.planned_W[0] - shift0.plan_W[0]) < 0.25 * shift
     assert after[0].replaced and not shift0.replaced
     # The DCM rule (no DP policies here) moves the target late in the swing: the foot lands
     # 3.3 cm short of it (the Eq. 16 path, tests/test_sim_robust.py, lands within 3 cm).

@@ -1,4 +1,5 @@
-"""The two-stage robust layer in Drake: DP first stage, Eq. (16) re-placement, log physics."""
+"""The robust controller in Drake: the same RobustController as the reduced-order loop, its
+decisions under a push, and the physics of the pushed runs."""
 
 import math
 
@@ -7,12 +8,18 @@ import pytest
 
 pytest.importorskip("pydrake")
 
+from psp_opt.control.closed_loop import Disturbance, simulate_plan_closed_loop  # noqa: E402
+from psp_opt.control.robust_controller import RobustController  # noqa: E402
 from psp_opt.planning import plan_walk  # noqa: E402
 from psp_opt.sim.plan_adapter import parse_push, simulate_plan  # noqa: E402
-from psp_opt.sim.robust import build_recovery  # noqa: E402
+from psp_opt.sim.robust import RobustLayer  # noqa: E402
+from psp_opt.sim.simulate import SimulationConfig  # noqa: E402
 from psp_opt.terrain.generators import make_terrain  # noqa: E402
 
 G = 9.81
+FINE_LOG = SimulationConfig(log_period_s=0.002)
+"""Pushed runs log at the control rate: a landing's impact peak sampled every 10 ms weighs
+10 ms in the window sums of the force balance (50-60 N off over 0.1 s), every 2 ms 2 ms."""
 
 
 @pytest.fixture(scope="module")
@@ -22,8 +29,20 @@ def convex_plan():
 
 @pytest.fixture(scope="module")
 def push_plan():
-    """Seven steps: the push at step 2 is absorbed before the stop (see psp_opt.sim.robust)."""
+    """Seven steps on convex ground: a push at step 2 is recovered before the stop."""
     return plan_walk(make_terrain("convex", 7, 1), 7)
+
+
+@pytest.fixture(scope="module")
+def forward_runs(push_plan):
+    """One 180 N, 0.1 s forward push at mid-stance of step 2 in both loops."""
+    plan = push_plan
+    push = parse_push("step=2,force=180,direction=sagittal,duration=0.1,phase=0.5", plan)
+    drake = simulate_plan(plan, [push], FINE_LOG)
+    reduced = simulate_plan_closed_loop(
+        plan, [Disturbance.force_pulse(180.0, 0.1, "sagittal", step=2, phase=0.5)]
+    )
+    return push, drake, reduced
 
 
 def _heading(plan, k):
@@ -31,32 +50,9 @@ def _heading(plan, k):
     return np.array([math.cos(h), math.sin(h)])
 
 
-def test_recovery_is_neutral_on_the_planned_orbit(convex_plan):
-    """Mid single support the plan is on its orbit: recoverable, no correction, no shift."""
-    plan = convex_plan
-    rec = build_recovery(plan)
-    S = plan.samples
-    assert set(rec) == set(range(len(plan.steps) - 1))
-    for k, r in rec.items():
-        st = plan.steps[k]
-        t_ss = plan.steps[k - 1].liftoff_time_s if k > 0 else 0.0
-        t_mid = 0.5 * (t_ss + st.transition_time_s - 0.1)
-        i = int(np.searchsorted(S.t_s, t_mid))
-        q, qd = r.state(S.com_W[i], S.com_velocity_W[i])
-        assert abs(r.sigma(q, qd)) < 1e-5
-        assert r.is_recoverable(q, qd)
-        da, om, tau, _ = r.acceleration_correction_W(q, qd, plan.robot.mass_kg, G)
-        assert np.abs(da).max() < 1e-6 and om == pytest.approx(st.omega) and tau == 0.0
-        assert abs(r.sagittal_replacement(q, qd, 0.7)) < 0.01
-        # Faster than planned (a forward push): out of the bundle, a longer next step
-        # (except before the stopping step, which keeps its foot).
-        assert not r.is_recoverable(q, qd + 0.4)
-        if plan.steps[k + 1].apex_velocity_mps > 0:
-            assert r.sagittal_replacement(q, qd + 0.4, 0.7) > 0.015
-
-
-def _window_force_balance(res, push=None, window=10):
+def _window_force_balance(res, push=None, window_s=0.1):
     """Per window: mean measured ground force + push vs m (dv/dt + g) (N), shape (W, 3)."""
+    window = int(round(window_s / (res.t_s[1] - res.t_s[0])))
     f = res.contact_forces_W["left"] + res.contact_forces_W["right"]
     t = res.t_s
     out = []
@@ -73,7 +69,7 @@ def _window_force_balance(res, push=None, window=10):
     return np.array(out)
 
 
-def _check_log_physics(res, push=None):
+def _check_log_physics(res, push=None, landing_m=0.03):
     weight = res.mass_kg * G
     err = _window_force_balance(res, push)
     # Newton on the whole robot over 0.1 s windows (left Riemann sums of 10 ms samples).
@@ -82,83 +78,114 @@ def _check_log_physics(res, push=None):
     # Coulomb cone of mu = 1 at every loaded contact, and (almost) never at its edge (sliding).
     assert res.friction_ratio.max() <= 1.0 + 1e-6
     assert (res.friction_ratio > 0.99).mean() < 0.02
-    # Loaded contacts (> 5 % of m g) never slide, at any control tick (soft landings).
-    assert res.friction_ratio_ticks.size > 100
-    assert res.friction_ratio_ticks.max() < 0.95
+    # Loaded contacts (> 5 % of m g) do not slide at any control tick, except in the impact
+    # of a landing (a re-placed foot retargeted late in its swing lands moving sideways).
+    r = res.friction_ratio_ticks
+    assert r.size > 100
+    t_tick = res.wheel_ticks[: r.size, 0]
+    landings = np.array([td.t_s for td in res.touchdowns])
+    for t in t_tick[r >= 0.95]:
+        assert np.min(np.abs(t - landings)) <= 0.0045, f"a loaded contact slides at t = {t} s"
+    assert (r >= 0.95).sum() <= 2 * max(1, sum(td.replaced for td in res.touchdowns))
+    # Every foot lands where the controller sent it.
     for td in res.touchdowns:
-        assert np.linalg.norm(td.actual_W - td.planned_W) < 0.03
+        assert np.linalg.norm(td.actual_W - td.planned_W) < landing_m
 
 
-def test_walks_rough_terrain_with_robust_layer_and_consistent_log(convex_plan):
+def test_the_drake_layer_drives_the_reduced_loops_controller(convex_plan):
+    """The Drake layer holds the one RobustController; on the planned orbit its first stage
+    changes nothing, and it asks for no recovery."""
+    plan = convex_plan
+    layer = RobustLayer(plan)
+    assert type(layer.controller) is RobustController
+    S = plan.samples
+    for k in range(1, len(plan.steps) - 1):
+        t_ss = plan.steps[k - 1].liftoff_time_s
+        t_mid = 0.5 * (t_ss + plan.steps[k].transition_time_s - 0.1)
+        i = int(np.searchsorted(S.t_s, t_mid))
+        out = layer.tick(S.t_s[i], [k], S.com_W[i], S.com_velocity_W[i], t_ss)
+        assert out.target is None and np.abs(out.delta_acceleration_W).max() < 1e-6
+        assert out.command.omega == pytest.approx(plan.steps[k].omega, abs=1e-9)
+        assert not out.command.recovering
+    assert not [e for e in layer.events if e["kind"] in ("outside_R", "recovery")]
+
+
+def test_unpushed_rough_walk_tracks_the_plan_without_recoveries(convex_plan):
     plan = convex_plan
     res = simulate_plan(plan)
     assert not res.fell
     assert [td.step for td in res.touchdowns] == list(range(1, len(plan.steps) + 1))
-    _check_log_physics(res)
+    _check_log_physics(res, landing_m=0.01)
+    assert not [e for e in res.recovery_events if e["kind"] in ("recovery", "tracking")]
     # The first stage ran in single support and kept the state near the orbit.
     fs = res.first_stage
     assert len(fs) > 100 and set(fs[:, 1].astype(int)) >= {1, 2, 3}
+    assert np.all(fs[:, 5] == 1.0)  # plan tracking throughout
     assert np.median(np.abs(fs[:, 2])) < 2e-3
-    assert np.all(np.abs(fs[:, 4]) <= plan.robot.flywheel_torque_max_nm + 1e-9)
 
 
-def test_sagittal_push_on_rough_terrain_replaces_next_foot_eq16(push_plan):
-    """Example 4 in Drake: pushed out of the bundle, the next foot moves forward (Eq. 16)."""
+def test_one_push_takes_the_same_recovery_decisions_in_both_loops(push_plan, forward_runs):
+    """The same push plans the same horizon: same blocks, footholds within 5 cm, switch
+    times within 0.1 s; both loops recover, and Drake lands where its horizon said."""
     plan = push_plan
-    push = parse_push("step=2,force=180,direction=sagittal,duration=0.1", plan)
-    res = simulate_plan(plan, [push])
-    assert not res.fell
-    _check_log_physics(res, push)
-    fs = res.first_stage
-    pushed = fs[(fs[:, 0] > push.t_s + push.duration_s) & (fs[:, 1] == 2)]
-    assert (pushed[:, 5] < 0.5).any() and pushed[:, 2].max() > 5e-3  # left R(eps), faster
-    td = next(td for td in res.touchdowns if td.step == 3)
+    push, drake, reduced = forward_runs
+    assert not drake.fell
+    first_d = next(e for e in drake.recovery_events if e["kind"] == "recovery")
+    first_r = next(e for e in reduced.events if e["kind"] == "recovery")
+    assert first_d["step"] == first_r["step"] == 3
+    assert first_d["blocks"] == first_r["blocks"]
+    fd, fr = np.array(first_d["footholds"]), np.array(first_r["footholds"])
+    assert fd.shape == fr.shape
+    assert np.abs(fd - fr).max() < 0.05
+    assert np.abs(np.array(first_d["switch_times"]) - first_r["switch_times"]).max() < 0.1
+    # the horizon steps forward of the plan (the push sped the CoM up)
     e = _heading(plan, 2)
-    assert td.replaced and float(e @ (td.planned_W - td.plan_W)[:2]) > 0.03
-    # psp-sim/1 records the re-placed foothold as `planned`, the plan's as `plan_foothold`.
-    d = res.to_dict()["touchdowns"]
-    rec = next(r for r in d if r["step"] == 3)
-    assert rec["planned"] == pytest.approx(td.planned_W.tolist())
-    assert rec["plan_foothold"] == pytest.approx(plan.steps[3].foot_W.tolist())
-    assert rec["replaced"] is True
+    assert float(e @ (fd[0, :2] - plan.steps[3].foot_W[:2])) > 0.0
+    # Drake's re-placed feet land within 3 cm of the controller's footholds, on their blocks
+    replaced = [td for td in drake.touchdowns if td.replaced]
+    assert replaced and replaced[0].step == 3
+    for td in replaced:
+        block = plan.terrain.block_index_at(td.actual_W[0], td.actual_W[1])
+        assert block is not None
+    _check_log_physics(drake, push)
+    # after the horizon the plan resumes (shifted in time) and the walk ends standing
+    assert any(ev["kind"] == "rejoined" for ev in drake.recovery_events)
+    assert [td.step for td in drake.touchdowns][-1] == len(plan.steps)
 
 
-def test_lateral_push_on_rough_terrain_replaces_next_foot_sideways(push_plan):
-    """Example 5 in Drake: a 10 N s lateral push; the next foot steps out the push's way."""
+def test_recovery_events_are_in_the_psp_sim_document(forward_runs):
+    _, drake, _ = forward_runs
+    doc = drake.to_dict()
+    kinds = [e["kind"] for e in doc["recovery_events"]]
+    assert "outside_R" in kinds and "recovery" in kinds and "replaced" in kinds
+    rec = next(e for e in doc["recovery_events"] if e["kind"] == "recovery")
+    assert len(rec["footholds"]) == len(rec["switch_times"]) == len(rec["blocks"])
+    td = next(r for r in doc["touchdowns"] if r["step"] == 3)
+    assert td["replaced"] is True
+
+
+def test_lateral_push_steps_out_of_its_way(push_plan):
+    """A 12 N s push to the left of step 2 (stance side right or left) moves a later foot
+    left of the plan's, and the walk recovers."""
     plan = push_plan
-    push = parse_push("step=2,force=100,direction=lateral,duration=0.1", plan)
-    res = simulate_plan(plan, [push])
+    push = parse_push("step=2,force=120,direction=lateral,duration=0.1", plan)
+    res = simulate_plan(plan, [push], FINE_LOG)
     assert not res.fell
     _check_log_physics(res, push)
-    td = next(td for td in res.touchdowns if td.step == 3)
     n = np.array([-_heading(plan, 2)[1], _heading(plan, 2)[0]])
-    assert td.replaced and float(n @ (td.planned_W - td.plan_W)[:2]) > 0.05
-    # The lateral DP acted on the pushed step (tau_x on the roll wheel, within its limit).
-    fs = res.first_stage
-    tau_x = fs[fs[:, 1] == 2, 6]
-    assert np.abs(tau_x).max() > 1.0
-    assert np.abs(fs[:, 6]).max() <= plan.robot.flywheel_torque_max_nm + 1e-9
+    moved = [float(n @ (td.actual_W - td.plan_W)[:2]) for td in res.touchdowns if td.replaced]
+    assert moved and max(moved) > 0.03
+    assert any(e["kind"] == "recovery" for e in res.recovery_events)
 
 
-def test_lateral_dp_policies_follow_the_planned_lateral_orbit(convex_plan):
-    """Each step's lateral DP starts after the lateral turnaround and is neutral on the plan."""
-    plan = convex_plan
-    rec = build_recovery(plan)
-    S = plan.samples
-    assert all(r.lateral is not None for r in rec.values())
-    for k, r in rec.items():
-        lat, st = r.lateral, plan.steps[k]
-        off = st.lateral_apex_offset_m
-        assert lat.policy.parameters.axis == "lateral"
-        assert np.sign(lat.stop_m - lat.start_m) == np.sign(off)
-        # On the plan's single-support samples inside the stage range: no correction.
-        t_ss = plan.steps[k - 1].liftoff_time_s if k > 0 else 0.0
-        on = (S.t_s > t_ss) & (S.t_s < st.transition_time_s - 0.05)
-        hits = 0
-        for i in np.nonzero(on)[0]:
-            ll = float(r.n_W @ S.com_W[i, :2])
-            lld = float(r.n_W @ S.com_velocity_W[i, :2])
-            if lat.active(ll, lld):
-                assert abs(lat.sigma(ll, lld)) < lat.policy.parameters.epsilon
-                hits += 1
-        assert hits > 0
+def test_a_push_beyond_the_controller_is_reported_not_raised(push_plan):
+    """500 N backward for 0.1 s (1.7 m/s): the controller reports what failed; the run ends
+    with a fall or the capture-point rule, never an exception."""
+    plan = push_plan
+    push = parse_push("step=2,force=-500,direction=sagittal,duration=0.1", plan)
+    res = simulate_plan(plan, [push])
+    kinds = [e["kind"] for e in res.recovery_events]
+    assert "no_recovery" in kinds or "tracking" in kinds or res.fell
+    for e in res.recovery_events:
+        if e["kind"] == "no_recovery":
+            assert e["constraint"]

@@ -63,6 +63,8 @@ class ControllerOptions:
             (their retiming is limited to +- half of it).
         recovery_torque_share: share of the flywheel limit the horizon may use as a pivot
             shift in single support (the DP is off on recovery stances).
+        replan_position_m, replan_velocity_mps: the horizon is re-solved when the CoM is
+            this far (m, m/s) from where its first stance predicts it.
         retime_dual_support: pick the duration of a perturbed dual-support phase by the
             least flywheel moment (else ``tau_guard + half`` plus the plan's stretch).
         stop_distance_m: the final stop ends this close to its foot (m).
@@ -84,6 +86,8 @@ class ControllerOptions:
     sagittal_recovery_mps: float = 0.0
     recovery_half_ds_s: float = 0.1
     recovery_torque_share: float = 0.6
+    replan_position_m: float = 0.005
+    replan_velocity_mps: float = 0.02
     retime_dual_support: bool = True
     stop_distance_m: float = 0.02
     stop_speed_tolerance_mps: float = 0.1
@@ -831,7 +835,10 @@ class RobustController:
     def _on_prediction(self, rec: _Recovery, t: float, p, v) -> bool:
         """True while the state is where the horizon's first stance predicts it."""
         pp, vv = self._predict(rec.stance, rec.t_solved, rec.com_W, rec.com_velocity_W, t)
-        return bool(np.linalg.norm(pp - p[:2]) < 0.005 and np.linalg.norm(vv - v[:2]) < 0.02)
+        return bool(
+            np.linalg.norm(pp - p[:2]) < self.opt.replan_position_m
+            and np.linalg.norm(vv - v[:2]) < self.opt.replan_velocity_mps
+        )
 
     def _predict(self, k: int, t0: float, p, v, t: float):
         """Horizontal (P, V) at ``t`` of stance k from (p, v) at ``t0`` under the horizon's

@@ -40,7 +40,7 @@ def add_commands(subparsers) -> None:
         "--controller",
         choices=("robust", "track"),
         default="robust",
-        help="robust: plan tracking + DP first stage + Eq. 16 re-placement (default); "
+        help="robust: the robust controller (DP first stage, recovery horizons; default); "
         "track: plan tracking with the capture-point step adjustment only",
     )
     sim.set_defaults(func=_simulate)

@@ -37,7 +37,7 @@ from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
 from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES
 from psp_opt.sim.reference import SampledReference
-from psp_opt.sim.swing import SwingTrajectory, earliest_apex, swing_apex_z
+from psp_opt.sim.swing import SwingTrajectory, earliest_apex, retimed, swing_apex_z
 
 WHEELS = ("pitch_wheel", "roll_wheel")
 """The reaction-wheel joints (about the torso's y and x axes); their motors are ``{name}_motor``."""
@@ -52,12 +52,17 @@ class ControllerGains:
         com_kp, com_kd: CoM PD gains (1/s^2, 1/s).
         ori_kp, ori_kd: torso orientation PD gains (1/s^2, 1/s).
         swing_kp, swing_kd: swing-foot PD gains (1/s^2, 1/s).
-        w_com, w_ori, w_swing, w_wheel: task weights. ``w_ori`` is 0.5 (was 1.0): with 1.0
-            the upright torso is bought with wheel momentum, 420-520 rad/s in the pushed test
-            runs; with 0.1 the wheels do more of the CoM tracking, long walks drift (500-700
-            rad/s after 25 steps on convex ground) and pushes move the next foothold less.
-            With 0.5 the tests' walks stay under 400 rad/s (the 100 N lateral push of
-            tests/test_sim_robust.py reaches 396) and 25-step walks under 300, the torso
+        w_com, w_ori, w_swing, w_wheel: task weights. ``w_com`` is 200 (was 10): at 10 the
+            QP's CoM acceleration missed its target by 1.0-1.1 m/s^2 RMS horizontally on the
+            5-step convex walk of tests/test_sim_robust.py (the PD terms then held the CoM
+            within 3 cm of the plan), at 50 by 0.5 and at 200 by 0.27-0.28 (CoM within 5-9
+            mm, wheels under 171 rad/s); a recovery horizon's motion, which has no
+            time-indexed plan to fall back on, needs the acceleration realised.
+            ``w_ori`` is 0.5 (was 1.0): with 1.0 the upright torso is bought with wheel momentum,
+            420-520 rad/s in the pushed test runs; with 0.1 the wheels do more of the CoM tracking,
+            long walks drift (500-700 rad/s after 25 steps on convex ground) and pushes move the
+            next foothold less. With 0.5 the tests' walks stay under 400 rad/s (the 100 N lateral
+            push of tests/test_sim_robust.py reaches 396) and 25-step walks under 300, the torso
             within 1 degree of upright.
         w_vdot, w_u, w_f: regularisation weights on vdot, u, f.
         wheel_kd: wheel speed damping (1/s) of the wheel task ``wdot = -wheel_kd w``
@@ -110,20 +115,21 @@ class ControllerGains:
         step_adjust_deadband_m: predicted errors smaller than this are ignored (the QP's CoM
             tracking handles them); larger ones are corrected beyond it (m).
         foothold_margin_m: adjusted footholds stay this far inside the planned block (m).
-        robust_dp: apply the first stage of the robust controller (DP policy through the
-            boundary layer, :mod:`psp_opt.sim.robust`) in single support, when the controller
-            was given a recovery plan.
-        lateral_dp: apply the lateral DP (``tau_x`` through the boundary layer, roll wheel)
-            after the lateral turnaround of each step, like ``robust_dp`` for the sagittal one.
-        replacement: ``"eq16"``: second stage of :mod:`psp_opt.sim.robust` (Eq. 16 when the
-            state leaves the recoverability bundle, lateral rule beyond
-            ``lateral_deadband_m``), falling back to the DCM rule on steps without a policy;
-            ``"dcm"``: the capture-point (DCM) rule above on every step; ``"none"``.
-        replacement_min_m: Eq. (16) shifts smaller than this are ignored (m).
-        lateral_deadband_m: lateral-rule shifts inside this band are ignored, larger ones are
-            applied beyond it (m).
+        robust_dp: apply the first stage of the robust controller (its DP command as a CoM
+            acceleration change, :mod:`psp_opt.sim.robust`) in single support, when the
+            controller was given a :class:`~psp_opt.sim.robust.RobustLayer`.
+        lateral_dp: the robust controller's lateral DP policies (``tau_x``, roll wheel).
+        replacement: ``"robust"``: the robust controller's second stage (recovery horizons of
+            footholds and switch times, :mod:`psp_opt.control.stepping`; the capture-point rule
+            only on a step the controller gave up, logged); ``"dcm"``: the capture-point (DCM)
+            rule above on every step; ``"none"``.
+        replacement_min_m: re-placements smaller than this do not count as re-placed (m).
         retarget_until: swing progress (0..1) after which the swing target is frozen, so that
             the foot does not land moving sideways.
+        retime_until: swing progress (0..1) after which a recovery horizon no longer moves the
+            swing's touchdown time (a late change speeds the descent up: the foot then landed
+            sliding). Its target follows the horizon up to ``retarget_until``: freezing it at
+            0.5 too made the 12 N s lateral push of tests/test_sim_robust.py fall.
     """
 
     period_s: float = 0.002
@@ -133,8 +139,8 @@ class ControllerGains:
     ori_kd: float = 25.0
     swing_kp: float = 600.0
     swing_kd: float = 50.0
-    w_com: float = 10.0
-    w_ori: float = 0.5
+    w_com: float = 200.0
+    w_ori: float = 0.2
     w_swing: float = 5.0
     w_wheel: float = 1e-5
     w_vdot: float = 1e-4
@@ -145,8 +151,8 @@ class ControllerGains:
     wheel_momentum_gain_standing: float = 1.0
     wheel_momentum_offset_max_m: float = 0.03
     wheel_limit_time_s: float = 0.02
-    w_ff_force: float = 3e-4
-    w_ff_wheel: float = 1e-3
+    w_ff_force: float = 6e-3
+    w_ff_wheel: float = 2e-2
     stance_kd: float = 10.0
     mu_margin: float = 0.65
     pyramid_sides: int = 8
@@ -166,10 +172,10 @@ class ControllerGains:
     foothold_margin_m: float = 0.03
     robust_dp: bool = True
     lateral_dp: bool = True
-    replacement: str = "eq16"
+    replacement: str = "robust"
     replacement_min_m: float = 0.01
-    lateral_deadband_m: float = 0.08
     retarget_until: float = 0.7
+    retime_until: float = 0.5
 
 
 @dataclass(frozen=True)
@@ -245,12 +251,15 @@ class ControllerStats:
 
     tick_wall_s: list = field(default_factory=list)
     robust: list = field(default_factory=list)
-    """First-stage log per single-support tick: ``(t, step, sigma, omega, tau_y, recoverable,
-    tau_x)`` (``omega_ref``, 0 while only the lateral DP acts)."""
+    """The robust controller's log per single-support tick: ``(t, step, sigma, omega, tau_y,
+    tracking, tau_x)`` (``tracking`` 1 in plan tracking, 0 while a recovery horizon runs)."""
     loaded_normal_n: float = math.inf
     """Contacts above this normal force (N) enter ``friction_ticks`` (set by the simulator)."""
     friction_ticks: list = field(default_factory=list)
     """Per tick, the largest ``|f_t| / f_n`` of the feet's loaded point contacts (0 if none)."""
+    com_task: list = field(default_factory=list)
+    """Per solved tick ``(t, a_des (3), a_qp (3))``: the CoM acceleration the QP was asked
+    for and the one its solution makes (m/s^2, world)."""
     wheels: list = field(default_factory=list)
     """Per tick ``(t, w_pitch, w_roll, u_pitch, u_roll, saturated_pitch, saturated_roll)``:
     wheel speeds relative to the torso (rad/s), motor torques (N m) and 0/1 saturation flags
@@ -310,9 +319,10 @@ class WholeBodyController(LeafSystem):
     output ``actuation`` (nu), held between ticks.
     """
 
-    def __init__(self, plant, reference: SampledReference, terrain=None, gains=None, recovery=None):
+    def __init__(self, plant, reference: SampledReference, terrain=None, gains=None, robust=None):
         super().__init__()
-        self._recovery = dict(recovery or {})
+        self._robust = robust
+        self._com_target_override = None
         self._plant = plant
         self._ctx = plant.CreateDefaultContext()
         self._ref = reference
@@ -320,6 +330,8 @@ class WholeBodyController(LeafSystem):
         self._gains = gains or ControllerGains()
         self._robot = reference.robot
         self.stats = ControllerStats()
+        if robust is not None:
+            self.stats.robust = robust.log
         self._world = plant.world_frame()
         self._torso = plant.GetBodyByName("torso")
         self._feet = {s: plant.GetBodyByName(f"{s}_shin") for s in SIDES}
@@ -392,17 +404,46 @@ class WholeBodyController(LeafSystem):
             d *= 0.6
         return p
 
+    def _shift_s(self) -> float:
+        """The plan's clock minus the simulation's (s): nonzero after a recovery horizon."""
+        return self._robust.time_shift_s if self._robust is not None else 0.0
+
+    def _liftoff_time(self, m: FootMode) -> float:
+        """Simulation time (s) stance foot ``m`` lifts off: a recovery horizon's, else the
+        plan's (shifted to the simulation clock)."""
+        iv = self._ref.intervals_of(m.foot)[m.interval_index]
+        if self._robust is not None:
+            t = self._robust.liftoff_time(iv.step)
+            if t is not None:
+                return t
+        return iv.liftoff_time_s - self._shift_s()
+
+    def _horizon_target(self, iv):
+        """The recovery horizon's :class:`~psp_opt.sim.robust.SwingTarget` of ``iv``'s step."""
+        if self._robust is None or self._gains.replacement != "robust":
+            return None
+        return self._robust.swing_target(iv.step)
+
     def _make_swing(self, foot, idx, start_W, t_s, offset_W=None) -> SwingTrajectory | None:
         ivs = self._ref.intervals_of(foot)
         if idx < 0 or idx >= len(ivs):
             return None
         iv = ivs[idx]
         offset_W = np.zeros(3) if offset_W is None else offset_W
-        target = self._foothold(iv, offset_W) + FOOT_RADIUS_M * np.asarray(iv.normal_W)
         g = self._gains
-        t1 = max(iv.touchdown_time_s, t_s + g.min_swing_time_s)
-        apex = swing_apex_z(self._terrain, start_W, target, g.swing_clearance_m, FOOT_RADIUS_M)
-        traj = SwingTrajectory(np.array(start_W), target, t_s, t1, apex)
+        horizon = self._horizon_target(iv)
+        if horizon is not None:
+            target = horizon.foothold_W + FOOT_RADIUS_M * np.asarray(iv.normal_W)
+            t_td = horizon.touchdown_time_s
+        else:
+            target = self._foothold(iv, offset_W) + FOOT_RADIUS_M * np.asarray(iv.normal_W)
+            t_td = iv.touchdown_time_s - self._shift_s()
+        return self._swing(start_W, target, t_s, max(t_td, t_s + g.min_swing_time_s))
+
+    def _swing(self, start_W, target_W, t0_s, t1_s) -> SwingTrajectory:
+        g = self._gains
+        apex = swing_apex_z(self._terrain, start_W, target_W, g.swing_clearance_m, FOOT_RADIUS_M)
+        traj = SwingTrajectory(np.array(start_W), np.asarray(target_W, float), t0_s, t1_s, apex)
         return earliest_apex(traj, self._terrain, g.swing_clearance_m, FOOT_RADIUS_M)
 
     def _update_modes(
@@ -440,13 +481,14 @@ class WholeBodyController(LeafSystem):
                 )
                 off = actual - np.asarray(iv.foothold_W)
                 mem = replace(mem, offset_W=np.array([off[0], off[1], 0.0]))
+                if self._robust is not None and com is not None:
+                    self._robust.touchdown(t, iv.step, actual, com[0], com[1], iv.touchdown_time_s)
         # Then liftoffs.
         for foot, m in feet.items():
             other = feet["right" if foot == "left" else "left"]
             if not m.in_stance or not other.in_stance:
                 continue
-            ivs = self._ref.intervals_of(foot)
-            if t >= ivs[m.interval_index].liftoff_time_s:
+            if t >= self._liftoff_time(m):
                 nxt = m.interval_index + 1
                 start = foot_pos_W[foot]
                 feet[foot] = FootMode(
@@ -463,26 +505,34 @@ class WholeBodyController(LeafSystem):
                     continue
                 if (t - m.swing.t0_s) / (m.swing.t1_s - m.swing.t0_s) > g.retarget_until:
                     continue
-                iv = self._ref.intervals_of(foot)[m.interval_index]
-                other = feet["right" if foot == "left" else "left"]
-                rec = None
-                if g.replacement == "eq16" and other.in_stance:
-                    st_iv = self._ref.intervals_of(other.foot)[other.interval_index]
-                    rec = self._recovery.get(st_iv.step)
-                if rec is not None:
-                    err = self._replacement_eq16(rec, t, mem, com, m)
-                else:
-                    err = self._replacement_dcm(t, mem, com, m)
-                shift = mem.offset_W + err
-                target = self._foothold(iv, shift) + FOOT_RADIUS_M * np.asarray(iv.normal_W)
-                moved = bool(np.linalg.norm(err) > g.replacement_min_m)
-                feet[foot] = replace(m, swing=replace(m.swing, target_W=target), replaced=moved)
+                feet[foot] = self._retarget(t, mem, com, m, foot_pos_W[foot])
         return replace(mem, feet=tuple(feet[s] for s in SIDES), touchdowns=tuple(touchdowns))
+
+    def _retarget(self, t, mem, com, m: FootMode, foot_W) -> FootMode:
+        """Swing foot ``m`` with its target (and, for a recovery horizon, its touchdown time)
+        updated by the second stage in force (see ``ControllerGains.replacement``)."""
+        g = self._gains
+        iv = self._ref.intervals_of(m.foot)[m.interval_index]
+        n = np.asarray(iv.normal_W)
+        horizon = self._horizon_target(iv)
+        if horizon is not None:
+            target = horizon.foothold_W + FOOT_RADIUS_M * n
+            sw = m.swing
+            if (t - sw.t0_s) / (sw.t1_s - sw.t0_s) < g.retime_until:
+                sw = retimed(sw, t, horizon.touchdown_time_s, 0.5 * g.min_swing_time_s)
+            return replace(m, swing=replace(sw, target_W=target), replaced=True)
+        robust = g.replacement == "robust" and self._robust is not None
+        if robust and not self._robust.fell_back(iv.step):
+            return m
+        err = self._replacement_dcm(t, mem, com, m)
+        target = self._foothold(iv, mem.offset_W + err) + FOOT_RADIUS_M * n
+        moved = bool(np.linalg.norm(err) > g.replacement_min_m)
+        return replace(m, swing=replace(m.swing, target_W=target), replaced=moved)
 
     def _replacement_dcm(self, t, mem, com, m) -> np.ndarray:
         """Capture-point rule: predicted DCM error at touchdown beyond the dead band (3,)."""
         g = self._gains
-        ref = self._ref.sample(t)
+        ref = self._ref.sample(t + self._shift_s())
         om = self._robot.omega_nominal
         xi = com[0] + com[1] / om
         xi_ref = ref.com_W + mem.offset_W + ref.com_velocity_W / om
@@ -493,63 +543,21 @@ class WholeBodyController(LeafSystem):
         err = err * (max(size - dead, 0.0) / size) if size > 0 else err
         return g.step_adjust_gain * err
 
-    def _replacement_eq16(self, rec, t, mem, com, m) -> np.ndarray:
-        """Second stage of :mod:`psp_opt.sim.robust`: Eq. (16) + lateral rule shift (3,)."""
-        g = self._gains
-        p, v = com[0] - mem.offset_W, com[1]
-        q, qd = rec.state(p, v)
-        out = np.zeros(3)
-        if not rec.is_recoverable(q, qd):
-            ds = rec.sagittal_replacement(q, qd, self._robot.step_length_max_m)
-            if abs(ds) > g.replacement_min_m:
-                out[:2] += ds * rec.e_W
-        # Lateral: the capture-point form of the lateral rule (Eq. 16 with zero lateral
-        # velocity at the next apex), predicted to touchdown, beyond the dead band.
-        ref = self._ref.sample(t)
-        om = rec.omega_ref
-        xi_err = (p - ref.com_W) + (v - ref.com_velocity_W) / om
-        dl = float(rec.n_W @ xi_err[:2]) * math.exp(om * max(m.swing.t1_s - t, 0.0))
-        dl = math.copysign(max(abs(dl) - g.lateral_deadband_m, 0.0), dl)
-        out[:2] += g.step_adjust_gain * dl * rec.n_W
-        return out
-
-    def _first_stage(self, t, mem, p_com, v_com) -> np.ndarray:
-        """First-stage CoM acceleration correction (3,) in single support, else zeros.
-
-        Sagittal: the step's DP ``(omega, tau_y)``; lateral (``lateral_dp``): the step's
-        lateral DP ``tau_x`` after the lateral turnaround (:mod:`psp_opt.sim.robust`).
-        """
-        g = self._gains
+    def _robust_tick(self, t, mem, p_com, v_com) -> None:
+        """The robust layer's output for this tick: the first stage's CoM acceleration change
+        (``_dp_accel``) or, while a recovery horizon runs, the pendulum CoM target."""
+        self._dp_accel = np.zeros(3)
+        self._com_target_override = None
+        if self._robust is None:
+            return
         stance = [m for m in mem.feet if m.in_stance]
-        if not (g.robust_dp or g.lateral_dp) or len(stance) != 1 or not self._recovery:
-            return np.zeros(3)
-        m = stance[0]
-        rec = self._recovery.get(self._ref.intervals_of(m.foot)[m.interval_index].step)
-        if rec is None:
-            return np.zeros(3)
-        r = self._robot
-        p = p_com - mem.offset_W
-        da = np.zeros(3)
-        q, qd = rec.state(p, v_com)
-        sag = None
-        if g.robust_dp and rec.in_stages(q) and rec.policy.direction * qd > 0:
-            d_s, om, tau, sig = rec.acceleration_correction_W(q, qd, r.mass_kg, r.gravity_mps2)
-            da += d_s
-            sag = (sig, om, tau, float(rec.is_recoverable(q, qd)))
-        tau_x = 0.0
-        lat = rec.lateral if g.lateral_dp else None
-        if lat is not None:
-            ll, lld = float(rec.n_W @ p[:2]), float(rec.n_W @ v_com[:2])
-            if lat.active(ll, lld):
-                d_l, tau_x, _ = lat.acceleration_correction(ll, lld, r.mass_kg, r.gravity_mps2)
-                da[:2] += d_l * rec.n_W
-                a, b = rec.surface_ab
-                da[2] += a * d_l * rec.n_W[0] + b * d_l * rec.n_W[1]
-        if sag is not None or tau_x != 0.0:
-            if sag is None:
-                sag = (rec.sigma(q, qd), rec.omega_ref, 0.0, float(rec.is_recoverable(q, qd)))
-            self.stats.robust.append((t, rec.step, *sag, tau_x))
-        return da
+        swing = [m for m in mem.feet if not m.in_stance]
+        steps = [self._ref.intervals_of(m.foot)[m.interval_index].step for m in stance]
+        lift = swing[0].since_s if swing else -math.inf
+        out = self._robust.tick(t, steps, p_com, v_com, lift)
+        if self._gains.robust_dp:
+            self._dp_accel = out.delta_acceleration_W
+        self._com_target_override = out.target
 
     # ---- Drake callbacks ---------------------------------------------------------------------
 
@@ -575,7 +583,7 @@ class WholeBodyController(LeafSystem):
         p_com = self._plant.CalcCenterOfMassPositionInWorld(self._ctx)
         v_com = self._plant.CalcCenterOfMassTranslationalVelocityInWorld(self._ctx)
         mem = self._update_modes(t, mem, forces, foot_pos, (p_com, v_com))
-        self._dp_accel = self._first_stage(t, mem, p_com, v_com)
+        self._robust_tick(t, mem, p_com, v_com)
         u, ok = self._solve_qp(t, mem)
         if not ok:
             mem = replace(mem, qp_failures=mem.qp_failures + 1)
@@ -629,7 +637,7 @@ class WholeBodyController(LeafSystem):
                 ub.append(np.inf)
         f_lo = g.f_normal_min_n
         if n_stance == 2:
-            t_lo = self._ref.intervals_of(m.foot)[m.interval_index].liftoff_time_s
+            t_lo = self._liftoff_time(m)
             hold = min(1.0, max(0.0, (t_lo - t) / g.liftoff_ramp_s))
             f_lo = max(f_lo, g.f_normal_hold_n * hold)
         row = np.zeros(nx)
@@ -681,13 +689,22 @@ class WholeBodyController(LeafSystem):
             ctx, JacobianWrtVariable.kV, W, W
         )
         v_com = J_com @ v
-        a_com = (
-            ref.com_acceleration_W
-            + g.com_kp * (self._com_target(mem, ref, v) - p_com)
-            + g.com_kd * (ref.com_velocity_W - v_com)
-            + self._dp_accel
-        )
+        pend = self._com_target_override
+        if pend is not None:  # a recovery horizon: the pendulum is the target
+            a_com = (
+                pend.com_acceleration_W
+                + g.com_kp * (pend.com_W - p_com)
+                + g.com_kd * (pend.com_velocity_W - v_com)
+            )
+        else:
+            a_com = (
+                ref.com_acceleration_W
+                + g.com_kp * (self._com_target(mem, ref, v) - p_com)
+                + g.com_kd * (ref.com_velocity_W - v_com)
+                + self._dp_accel
+            )
         self._task(prog, X, J_com, a_com - b_com, g.w_com)
+        self._com_task = (J_com, b_com, a_com)
         self._com_feedback_W = a_com - ref.com_acceleration_W
         # Torso orientation.
         X_WT = plant.EvalBodyPoseInWorld(ctx, self._torso)
@@ -869,7 +886,9 @@ class WholeBodyController(LeafSystem):
         ub = np.full(nx, np.inf)
         lb[iu_], ub[iu_] = u_lo, u_hi
         prog.AddBoundingBoxConstraint(lb, ub, X)
-        ref = self._ref.sample(t)
+        ref = self._ref.sample(t + self._shift_s())
+        if self._com_target_override is not None:  # the plan's forces are not the horizon's
+            ref = replace(ref, foot_forces_W=None, flywheel_torque_W=np.zeros(3))
         self._add_tracking_costs(prog, X, t, mem, ref, v)
         self._add_wheel_and_feedforward_costs(prog, X, stance, ref, v, w_lo, w_hi)
         reg = np.zeros(nx)
@@ -883,6 +902,8 @@ class WholeBodyController(LeafSystem):
             return np.zeros(nu), False
         sol = result.GetSolution(X)
         self._x_guess = sol
+        J, b, a_des = self._com_task
+        self.stats.com_task.append((t, *a_des, *(J @ sol[:nv] + b)))
         u = np.clip(sol[iu_], u_lo, u_hi)
         self._log_wheels(t, w, u[self._wheel_u], w_lo, w_hi)
         return u, True

@@ -2,7 +2,7 @@
 
 :func:`run_sim_demo` plans the walk (:func:`psp_opt.planning.plan_walk` on
 ``make_terrain("circular", 25, seed)``), executes it in Drake under the whole-body QP with the
-two-stage robust layer (:func:`psp_opt.sim.plan_adapter.simulate_plan`), with one sagittal push
+robust controller (:func:`psp_opt.sim.plan_adapter.simulate_plan`), with one sagittal push
 (:data:`DEMO_PUSH`), and writes into ``out_dir``:
 
 * ``sim.json``: the psp-sim/1 record;
@@ -35,7 +35,8 @@ def run_sim_demo(out_dir: Path, seed: int, plan=None) -> dict:
 
     Returns:
         ``{"fell": bool, "touchdowns": int, "touchdown_errors_m": [..],
-        "max_touchdown_error_m": float, "replaced_steps": [..], "max_friction_ratio": float,
+        "max_touchdown_error_m": float, "replaced_steps": [..], "recovery_events": [(kind,
+        step), ..], "max_friction_ratio": float,
         "real_time_factor": float, "sim_seconds": float, "wall_seconds": float,
         "push": {...}, "files": {name: path}}``.
     """
@@ -68,6 +69,7 @@ def run_sim_demo(out_dir: Path, seed: int, plan=None) -> dict:
         "touchdown_errors_m": errors,
         "max_touchdown_error_m": max(errors) if errors else float("nan"),
         "replaced_steps": [int(td.step) for td in result.touchdowns if td.replaced],
+        "recovery_events": [(e["kind"], int(e["step"])) for e in result.recovery_events],
         "max_friction_ratio": float(result.friction_ratio.max())
         if result.friction_ratio.size
         else 0.0,

@@ -17,6 +17,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -268,10 +269,11 @@ def simulate_plan(
         plan: a :class:`psp_opt.plan.Plan` (its terrain is simulated).
         pushes: :class:`~psp_opt.sim.simulate.Push` pulses.
         config: settings (gains ``robust_dp`` / ``lateral_dp`` / ``replacement`` select the
-            robust stages).
+            robust controller's stages).
         record_html, meshcat: see :func:`~psp_opt.sim.simulate.simulate`.
-        robust: build the DP policies and bundles (:func:`psp_opt.sim.robust.build_recovery`);
-            default: if the gains use either stage.
+        robust: run the robust controller (:class:`psp_opt.sim.robust.RobustLayer` around
+            :class:`psp_opt.control.robust_controller.RobustController`, the reduced-order
+            loop's); default: if the gains use either stage.
 
     Returns:
         The :class:`~psp_opt.sim.simulate.SimulationResult`.
@@ -279,12 +281,17 @@ def simulate_plan(
     config = config or SimulationConfig()
     g = config.gains
     if robust is None:
-        robust = g.robust_dp or g.lateral_dp or g.replacement == "eq16"
-    recovery = None
+        robust = g.robust_dp or g.lateral_dp or g.replacement == "robust"
+    layer = None
     if robust:
-        from psp_opt.sim.robust import build_recovery
+        from psp_opt.sim.robust import DRAKE_OPTIONS, RobustLayer
 
-        recovery = build_recovery(plan, lateral=g.lateral_dp)
+        layer = RobustLayer(
+            plan,
+            replace(DRAKE_OPTIONS, lateral_dp=g.lateral_dp),
+            first_stage=g.robust_dp,
+            replacement=g.replacement == "robust",
+        )
     return simulate(
         reference_from_plan(plan),
         plan.terrain,
@@ -292,5 +299,5 @@ def simulate_plan(
         config,
         meshcat=meshcat,
         record_html=record_html,
-        recovery=recovery,
+        robust=layer,
     )

@@ -73,10 +73,11 @@ def _plot_wheels(ax, result) -> None:
 
 
 def plot_first_stage(result, path: str | Path | None = None):
-    """The robust layer of a run: sigma (Eq. 12), the DP's omega, tau_y and tau_x vs time.
+    """The robust controller in a run: sigma (Eq. 12), the commanded omega, tau_y and tau_x
+    vs time.
 
-    Marks the ticks outside the recoverability bundle and the touchdowns on a re-placed
-    foothold (Eq. 16). Returns the figure; saved to ``path`` if given.
+    Marks the ticks under a recovery horizon (second stage) and the touchdowns on a
+    re-placed foothold. Returns the figure; saved to ``path`` if given.
     """
     import matplotlib
 
@@ -89,13 +90,13 @@ def plot_first_stage(result, path: str | Path | None = None):
     t = fs[:, 0]
     out = fs[:, 5] < 0.5
     axes[0].plot(t, fs[:, 2], ".", ms=1.5, label="sigma (single support)")
-    axes[0].plot(t[out], fs[out, 2], ".", ms=2.5, color="red", label="outside R(eps)")
+    axes[0].plot(t[out], fs[out, 2], ".", ms=2.5, color="red", label="recovery horizon")
     axes[0].set_ylabel("sigma (m^4/s^2)")
     axes[1].plot(t, fs[:, 3], ".", ms=1.5)
     axes[1].set_ylabel("omega (1/s)")
-    axes[2].plot(t, fs[:, 4], ".", ms=1.5, label="tau_y (sagittal DP)")
+    axes[2].plot(t, fs[:, 4], ".", ms=1.5, label="tau_y (sagittal)")
     if fs.shape[1] > 6:
-        axes[2].plot(t, fs[:, 6], ".", ms=1.5, label="tau_x (lateral DP)")
+        axes[2].plot(t, fs[:, 6], ".", ms=1.5, label="tau_x (lateral)")
         axes[2].legend(loc="best", fontsize=7)
     axes[2].set_ylabel("flywheel moment (N m)")
     axes[2].set_xlabel("t (s)")
@@ -107,7 +108,7 @@ def plot_first_stage(result, path: str | Path | None = None):
         for ax in axes:
             ax.axvspan(p.t_s, p.t_s + p.duration_s, color="red", alpha=0.2)
     axes[0].legend(loc="best", fontsize=7)
-    axes[0].set_title("first stage (DP + boundary layer); orange: re-placed footholds")
+    axes[0].set_title("robust controller (DP + boundary layer, horizons); orange: re-placed feet")
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=100)

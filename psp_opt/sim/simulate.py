@@ -18,8 +18,9 @@ psp-sim/1 (JSON)::
                      "plan_foothold": [x,y,z], "replaced": bool}],
      "pushes": [{"t", "force": [fx,fy,fz], "duration", "step", "phase", "direction",
                  "force_n"}],
-     "first_stage": {"t", "step", "sigma", "omega", "tau_y", "recoverable", "tau_x"}
+     "first_stage": {"t", "step", "sigma", "omega", "tau_y", "tracking", "tau_x"}
                     (lists, 100 Hz),
+     "recovery_events": [{"t", "step", "kind", ...}]  (the robust controller's decisions),
      "fell": bool, "sim_seconds": s, "wall_seconds": s}
 
 ``contact_forces`` are the net forces of the ground on each foot, world frame (N).
@@ -151,6 +152,15 @@ class SimulationConfig:
     realtime_rate: float = 0.0
 
 
+def _plain(x):
+    """JSON fallback for numpy values in event details."""
+    if isinstance(x, np.ndarray):
+        return x.tolist()
+    if isinstance(x, np.generic):
+        return x.item()
+    raise TypeError(f"{type(x).__name__} is not JSON serialisable")
+
+
 @dataclass(frozen=True)
 class SimulationResult:
     """A run: time samples (N,), (N, 3) arrays, touchdowns, pushes (see module docstring)."""
@@ -176,7 +186,8 @@ class SimulationResult:
     friction_ratio_ticks: np.ndarray = field(compare=False, default_factory=lambda: np.zeros(0))
     """The same at every control tick (the controller's contact results, 500 Hz)."""
     first_stage: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 7)))
-    """(M, 7) per single-support tick: t, step, sigma, omega, tau_y, recoverable (0/1), tau_x."""
+    """(M, 7) per single-support tick: t, step, sigma, omega, tau_y, tracking (0/1: 0 while a
+    recovery horizon runs), tau_x."""
     wheel_speed_radps: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 2)))
     """(N, 2) per log sample, the (pitch, roll) wheel speeds relative to the torso (rad/s)."""
     wheel_ticks: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 7)))
@@ -184,6 +195,10 @@ class SimulationResult:
     N m), saturated_pitch, saturated_roll (0/1)."""
     wheel_speed_max_radps: float = math.inf
     """The wheels' speed limit (rad/s)."""
+    recovery_events: tuple = field(compare=False, default=())
+    """The robust controller's events (dicts ``{"t", "step", "kind", ...}``: ``outside_R``,
+    ``recovery``, ``replanned``, ``replaced``, ``no_recovery``, ``fallback``, ``rejoined``,
+    ``tracking``), as :meth:`psp_opt.control.robust_controller.ControllerEvent.to_dict`."""
 
     @property
     def wheel_saturated_fraction(self) -> np.ndarray:
@@ -244,9 +259,10 @@ class SimulationResult:
             "first_stage": {
                 name: self.first_stage[::5, j].tolist()
                 for j, name in enumerate(
-                    ("t", "step", "sigma", "omega", "tau_y", "recoverable", "tau_x")
+                    ("t", "step", "sigma", "omega", "tau_y", "tracking", "tau_x")
                 )
             },
+            "recovery_events": json.loads(json.dumps(list(self.recovery_events), default=_plain)),
             "fell": bool(self.fell),
             "sim_seconds": float(self.sim_seconds),
             "wall_seconds": float(self.wall_seconds),
@@ -426,12 +442,12 @@ def build_diagram(
     pushes=(),
     config: SimulationConfig | None = None,
     meshcat=None,
-    recovery=None,
+    robust=None,
 ) -> BuiltDiagram:
     """Plant + scene graph + biped + terrain + controller + pushes (+ meshcat).
 
-    ``recovery``: ``{step: StepRecovery}`` of :func:`psp_opt.sim.robust.build_recovery` for the
-    controller's two-stage robust layer, or None.
+    ``robust``: the :class:`psp_opt.sim.robust.RobustLayer` (the robust controller) of the
+    whole-body controller, or None (plan tracking).
     """
     config = config or SimulationConfig()
     robot = reference.robot
@@ -445,7 +461,7 @@ def build_diagram(
     register_terrain(plant, terrain, robot)
     plant.Finalize()
     controller = builder.AddSystem(
-        WholeBodyController(plant, reference, terrain, config.gains, recovery)
+        WholeBodyController(plant, reference, terrain, config.gains, robust)
     )
     builder.Connect(plant.get_state_output_port(), controller.get_input_port(0))
     builder.Connect(plant.get_contact_results_output_port(), controller.get_input_port(1))
@@ -468,7 +484,7 @@ def simulate(
     config: SimulationConfig | None = None,
     meshcat=None,
     record_html: str | Path | None = None,
-    recovery=None,
+    robust=None,
 ) -> SimulationResult:
     """Simulate the biped executing ``reference`` on ``terrain``.
 
@@ -480,8 +496,8 @@ def simulate(
         meshcat: a ``pydrake.geometry.Meshcat`` to draw into, or None. With ``record_html`` and
             no meshcat one is created on a free port.
         record_html: write a self-contained StaticHtml replay here.
-        recovery: per-step DP policies and bundles (:func:`psp_opt.sim.robust.build_recovery`)
-            for the robust layer; None = plan tracking with the DCM step adjustment only.
+        robust: the :class:`psp_opt.sim.robust.RobustLayer` (the robust controller, shared
+            with the reduced-order loop); None = plan tracking with the DCM step adjustment.
 
     Returns:
         The :class:`SimulationResult`; the run stops early at a fall.
@@ -493,7 +509,7 @@ def simulate(
         params = MeshcatParams()
         params.port = 0
         meshcat = Meshcat(params)
-    built = build_diagram(reference, terrain, pushes, config, meshcat, recovery)
+    built = build_diagram(reference, terrain, pushes, config, meshcat, robust)
     if meshcat is not None:
         draw_reference(meshcat, reference)
     plant, controller = built.plant, built.controller
@@ -538,6 +554,7 @@ def simulate(
         wheel_speed_radps=np.array(log["wheel"]).reshape(-1, 2),
         wheel_ticks=np.array(stats.wheels, dtype=float).reshape(-1, 7),
         wheel_speed_max_radps=float(reference.robot.flywheel_speed_max_radps),
+        recovery_events=tuple(dict(e) for e in robust.events) if robust is not None else (),
     )
 
 

@@ -169,3 +169,24 @@ def earliest_apex(
         if np.all(ok):
             return cand
     return trajectory
+
+
+def retimed(
+    traj: SwingTrajectory, t_s: float, t1_s: float, min_remaining_s: float
+) -> SwingTrajectory:
+    """``traj`` landing at ``t1_s`` instead, from ``t_s`` on, without a jump in position.
+
+    The progress ``(t_s - t0) / (t1 - t0)`` at ``t_s`` is kept (so the foot's commanded
+    position is continuous; only its speed changes): the remaining fraction of the swing is
+    stretched or shrunk to end at ``max(t1_s, t_s + min_remaining_s)``. Before liftoff
+    progress or after touchdown the trajectory is returned unchanged.
+    """
+    T = traj.t1_s - traj.t0_s
+    s = (t_s - traj.t0_s) / T
+    if not 0.0 <= s < 1.0:
+        return traj
+    t1 = max(float(t1_s), t_s + min_remaining_s)
+    if abs(t1 - traj.t1_s) < 1e-4:
+        return traj
+    T_new = (t1 - t_s) / (1.0 - s)
+    return replace(traj, t0_s=t1 - T_new, t1_s=t1)
