@@ -9,7 +9,11 @@ runs of :func:`psp_opt.control.closed_loop.simulate_plan_closed_loop` with a vel
 at ``--phase`` of the push step's single support, both stages on. Directions: forward,
 backward, outward (towards the stance foot's side), inward (towards the swing foot's side).
 With ``--viability`` the table also prints the reduced model's viability limit
-(:mod:`psp_opt.control.viability`) and the ratio recovered / limit.
+(:mod:`psp_opt.control.viability`) and the ratio recovered / limit, twice: ``limit`` with
+instantaneous transfers and the whole flywheel (an idealised bound), ``loop`` under the loop's
+own rules (dual supports of 0.1 s around each switch, the shortest its recovery horizons use,
+the pivot shift off in them, and the horizons' 0.6 share of the flywheel torque). ``nan``: the
+NLP found no verified recovery.
 """
 
 from __future__ import annotations
@@ -19,21 +23,34 @@ import itertools
 import time
 from concurrent.futures import ProcessPoolExecutor
 
+from psp_opt.control.robust_controller import DEFAULT_OPTIONS
 from psp_opt.control.robustness import PUSH_DIRECTIONS, largest_push
 from psp_opt.planning import plan_walk
 from psp_opt.terrain.generators import make_terrain
+
+LOOP_MODEL = {"dual_support_s": 0.1, "flywheel_share": DEFAULT_OPTIONS.recovery_torque_share}
+"""The viability options that give the closed loop's own rules (see the module docstring)."""
+
+
+def _limit(plan, k, direction, phase, **kw) -> float:
+    from psp_opt.control.viability import ViabilityOptions, viability_limit
+    from psp_opt.errors import InfeasiblePlanError
+
+    try:
+        return viability_limit(plan, k, direction, phase, ViabilityOptions(**kw)).dv_mps
+    except InfeasiblePlanError:
+        return float("nan")
 
 
 def _one(job):
     kind, steps, seed, k, direction, phase, iterations, viability = job
     plan = plan_walk(make_terrain(kind, steps, seed), steps)
     dv = largest_push(plan, direction, k, phase, iterations=iterations)
-    limit = float("nan")
+    limit = loop = float("nan")
     if viability:
-        from psp_opt.control.viability import viability_limit
-
-        limit = viability_limit(plan, k, direction, phase).dv_mps
-    return kind, direction, phase, dv, limit
+        limit = _limit(plan, k, direction, phase)
+        loop = _limit(plan, k, direction, phase, **LOOP_MODEL)
+    return kind, direction, phase, dv, limit, loop
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -57,11 +74,17 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.perf_counter()
     with ProcessPoolExecutor(args.jobs) as pool:
         rows = list(pool.map(_one, jobs))
-    head = f"{'terrain':<9} {'direction':<9} {'phase':>5} {'dv (m/s)':>9} {'limit':>7} {'ratio':>6}"
+    head = (
+        f"{'terrain':<9} {'direction':<9} {'phase':>5} {'dv (m/s)':>9} {'limit':>7} {'ratio':>6}"
+        f" {'loop':>7} {'ratio':>6}"
+    )
     print(head)
     print("-" * len(head))
-    for kind, direction, phase, dv, limit in rows:
-        print(f"{kind:<9} {direction:<9} {phase:5.2f} {dv:9.3f} {limit:7.3f} {dv / limit:6.2f}")
+    for kind, direction, phase, dv, limit, loop in rows:
+        print(
+            f"{kind:<9} {direction:<9} {phase:5.2f} {dv:9.3f} {limit:7.3f} {dv / limit:6.2f}"
+            f" {loop:7.3f} {dv / loop:6.2f}"
+        )
     print(f"({args.iterations} bisection steps per value, {time.perf_counter() - t0:.0f} s wall)")
     return 0
 

@@ -95,9 +95,9 @@ def test_plan_feedforward_brings_contact_forces_and_wheel_torques_closer_to_the_
     (com_ff, force_ff, _), (com_0, force_0, wheel_0), (_, _, wheel_w) = (
         _plan_tracking(plan, r) for r in runs
     )
-    # Measured: forces 30.9 vs 37.6 N RMS from the plan's, CoM error 17.0 vs 17.4 mm.
+    # Measured: forces 22.7 vs 32.6 N RMS from the plan's, CoM error 2.4 vs 2.4 mm.
     assert force_ff < 0.9 * force_0
     assert com_ff < 1.03 * com_0
     # The wheel term alone (a larger weight than the default) pulls the motor torques to the
-    # plan's flywheel torque: 10.8 vs 11.7 N m RMS.
+    # plan's flywheel torque: 6.5 vs 8.7 N m RMS.
     assert wheel_w < 0.96 * wheel_0

@@ -64,6 +64,8 @@ def violations(plan, k, direction, phase, dv, T, U, R, opt):
     c, v = np.broadcast_to(c, U.shape[:-2] + (2,)), v + dv * d
     stp = [steps[min(k + j, last)] for j in range(n + 1)]
     r_max = rob.flywheel_torque_max_nm / (rob.mass_kg * rob.gravity_mps2) if opt.flywheel else 0.0
+    r_max *= opt.flywheel_share
+    h = 0.5 * opt.dual_support_s  # half dual support around each switch (s)
     ((t_ss, _),) = [(a, b) for m, a, b, s in plan.modes if m != "dual" and tuple(s) == (k,)]
     liftoff = steps[k - 1].liftoff_time_s if k > 0 else t_ss
     bad = {}
@@ -72,22 +74,39 @@ def violations(plan, k, direction, phase, dv, T, U, R, opt):
         bad[name] = np.maximum(bad.get(name, -np.inf), x)
 
     t_first = max(tp + opt.reaction_time_s, liftoff + rob.min_swing_time_s)
-    worst("first_touchdown", t_first - T[..., 0])
+    worst("first_touchdown", t_first - (T[..., 0] - h))
     starts = np.concatenate([np.broadcast_to(tp, T[..., :1].shape), T[..., :-1]], -1)
     worst("stance_time", np.max(T - starts, axis=-1) - opt.max_stance_s)
     if n > 1:
-        worst("swing_time", rob.min_swing_time_s - np.min(np.diff(T, axis=-1), -1))
+        swing = rob.min_swing_time_s + opt.dual_support_s
+        worst("swing_time", swing - np.min(np.diff(T, axis=-1), -1))
     worst("pivot_shift", np.max(np.abs(R), axis=(-1, -2)) - r_max)
     foot, z_foot, t_prev = np.broadcast_to(steps[k].foot_W[:2], c.shape), steps[k].foot_W[2], tp
     side = 1.0 if steps[k].stance == "left" else -1.0
+    def lip(c, v, p, w, dt):  # through the capture point and the convergent component
+        xi, zeta = c + v / w, c - v / w
+        xi, zeta = p + (xi - p) * np.exp(w * dt), p + (zeta - p) * np.exp(-w * dt)
+        return (xi + zeta) / 2, w * (xi - zeta) / 2
+
+    def legs(c, s, z_st, fz, feet):  # CoM on stance surface s, moved with its foot's height
+        z_com = s.a * c[..., 0] + s.b * c[..., 1] + s.c + (z_st - fz)
+        for f, zf in feet:
+            leg = np.sqrt(np.sum((c - f) ** 2, axis=-1) + (z_com - zf) ** 2)
+            worst("leg_length", np.maximum(rob.leg_length_min_m - leg, leg - rob.leg_length_max_m))
+
+    after = []  # (state at T_j + h, stance surface, foot height, feet) of the last switch
     for j in range(n):
         e, nn = _frame(stp[j])
         w = stp[j].omega
         p = foot + R[..., j, :1] * e + R[..., j, 1:] * nn
-        dt = (T[..., j] - t_prev)[..., None]
-        xi, zeta = c + v / w, c - v / w
-        xi, zeta = p + (xi - p) * np.exp(w * dt), p + (zeta - p) * np.exp(-w * dt)
-        c, v = (xi + zeta) / 2, w * (xi - zeta) / 2
+        a = h if j > 0 else 0.0  # the previous dual support's second half: unforced
+        c, v = lip(c, v, foot, w, a)
+        if after:
+            legs(c, stp[j].surface, z_foot, stp[j].foot_W[2], after.pop())
+        dt = (T[..., j] - t_prev - a - h)[..., None]
+        c, v = lip(c, v, p, w, dt)
+        c_before = c
+        c, v = lip(c, v, foot, w, h)  # the first half of the next dual support
         u = U[..., j, :]
         side = -side
         width = side * ((u - foot) @ _frame(stp[j + 1])[1])
@@ -95,12 +114,15 @@ def violations(plan, k, direction, phase, dv, T, U, R, opt):
         worst("step_length", np.linalg.norm(u - foot, axis=-1) - rob.step_length_max_m)
         blk = plan.terrain.blocks[stp[j + 1].block_index] if opt.blocks == "planned" else None
         z_u = _height(plan, u, blk, opt.foot_margin_m, worst)
-        s = stp[j].surface
-        z_com = s.a * c[..., 0] + s.b * c[..., 1] + s.c + (z_foot - stp[j].foot_W[2])
-        for f, zf in ((u, z_u), (foot, z_foot)):
-            leg = np.sqrt(np.sum((c - f) ** 2, axis=-1) + (z_com - zf) ** 2)
-            worst("leg_length", np.maximum(rob.leg_length_min_m - leg, leg - rob.leg_length_max_m))
+        feet = ((u, z_u), (foot, z_foot))
+        legs(c, stp[j].surface, z_foot, stp[j].foot_W[2], feet)
+        if h > 0.0:
+            legs(c_before, stp[j].surface, z_foot, stp[j].foot_W[2], feet)
+            after.append(feet)
         foot, z_foot, t_prev = u, z_u, T[..., j]
+    if after:
+        c_after, _ = lip(c, v, foot, stp[n].omega, h)
+        legs(c_after, stp[n].surface, z_foot, stp[n].foot_W[2], after.pop())
     _terminal(plan, k, n, c, v, foot, r_max, opt, worst)
     return bad
 
@@ -166,8 +188,11 @@ def brute_force_limit(plan, k, direction, phase, opt, dt=0.01, du=0.0025, bisect
     rob, st0, st1 = plan.robot, plan.steps[k], plan.steps[k + 1]
     e, n = _frame(st0)
     w, r = st0.omega, rob.flywheel_torque_max_nm / rob.weight_n if opt.flywheel else 0.0
+    r *= opt.flywheel_share
+    h = 0.5 * opt.dual_support_s  # the switch T is h after the touchdown
     tp, c0, v0, d = push_state(plan, k, direction, phase)
     t_lo = max(tp + opt.reaction_time_s, plan.steps[k - 1].liftoff_time_s + rob.min_swing_time_s)
+    t_lo += h
     T = np.unique(np.r_[np.arange(t_lo, tp + opt.max_stance_s, dt), tp + opt.max_stance_s])
     levels = np.unique([-r, -r / 2, 0.0, r / 2, r])
     shifts = np.array([(a, b) for a in levels for b in levels])
@@ -179,8 +204,9 @@ def brute_force_limit(plan, k, direction, phase, opt, dt=0.01, du=0.0025, bisect
 
     def feasible(dv):
         p = f + shifts[:, :1] * e + shifts[:, 1:] * n  # (S, 2)
-        ex = np.exp(w * (T - tp))[:, None, None]  # (T, 1, 1)
+        ex = np.exp(w * (T - h - tp))[:, None, None]  # (T, 1, 1): shifted until touchdown
         xi, zeta = p + (c0 + (v0 + dv * d) / w - p) * ex, p + (c0 - (v0 + dv * d) / w - p) / ex
+        xi, zeta = f + (xi - f) * math.exp(w * h), f + (zeta - f) * math.exp(-w * h)
         c, vel = (xi + zeta) / 2, w * (xi - zeta) / 2  # (T, S, 2)
         dq, vq = (c @ e)[..., None] - uq, (vel @ e)[..., None]  # (T, S, Q)
         en = vq**2 - w**2 * dq**2
@@ -224,6 +250,22 @@ def test_nlp_limit_agrees_with_brute_force(flat, direction, flywheel):
     assert res.success
     assert grid - 2e-3 <= res.dv_mps <= grid + 0.015, (res.dv_mps, grid)
     assert 0.3 < grid < opt.dv_max_mps  # a non-trivial limit
+
+
+@pytest.mark.parametrize("direction", ["inward", "outward", "backward"])
+def test_the_loops_model_with_dual_supports_agrees_with_brute_force(flat, direction):
+    """The limit of the closed loop's own model: 0.2 s dual supports around each switch (the
+    pivot shift off in them, legs checked at both ends) and 0.6 of the flywheel torque."""
+    opt = ViabilityOptions(n_steps=1, dual_support_s=0.2, flywheel_share=0.6)
+    res = viability_limit(flat, 2, direction, 0.5, opt)
+    grid = brute_force_limit(flat, 2, direction, 0.5, opt)
+    assert res.success
+    assert grid - 2e-3 <= res.dv_mps <= grid + 0.015, (res.dv_mps, grid)
+    assert 0.1 < grid < opt.dv_max_mps
+    # the instantaneous transfers and the whole flywheel bound it from above
+    free = viability_limit(flat, 2, direction, 0.5, ViabilityOptions(n_steps=1))
+    assert res.dv_mps <= free.dv_mps + 1e-6
+    assert worst_violation(flat, res, opt)[1] <= TOL
 
 
 def test_closed_form_matches_numerical_integration():

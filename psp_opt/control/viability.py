@@ -57,6 +57,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from psp_opt.control.viability_blocks import combinations, project
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.plan import Plan
 from psp_opt.validation import finite, non_negative, positive
@@ -67,8 +68,6 @@ FEASIBILITY_TOL = 1e-6
 """Largest constraint violation (native units) of an accepted solution."""
 BINDING_TOL = 1e-5
 """A constraint whose margin is below this (native units) is reported as binding."""
-MAX_COMBINATIONS = 27
-"""Most block combinations solved per push (the planned one first)."""
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 _NOT_REPORTED = ("dv:min", "terminal_tau:min", "terminal_tau:max")
 
@@ -89,6 +88,13 @@ class ViabilityOptions:
         max_stance_s: longest stance (s); keeps ``e^{w t}`` bounded.
         block_radius_m: a block is a candidate for step j within this distance of the planned
             foothold of step k+j (m); at most :data:`MAX_COMBINATIONS` combinations are solved.
+        dual_support_s: a dual support of this length (s) around each switch ``T_j``: the foot
+            lands ``d/2`` before it, the previous one lifts ``d/2`` after it (swings then last
+            ``min_swing_time_s`` between them), the pendulum switches feet at ``T_j`` with the
+            pivot shift off over the dual support, both legs within limits at its two ends; 0:
+            instantaneous transfers. The reduced closed loop's recovery horizons have 0.1-0.2 s.
+        flywheel_share: share of ``flywheel_torque_max_nm`` the pivot shift may use (the loop's
+            horizons use ``recovery_torque_share``).
     """
 
     n_steps: int = 3
@@ -101,13 +107,19 @@ class ViabilityOptions:
     foot_margin_m: float = 0.03
     max_stance_s: float = 1.0
     block_radius_m: float = 0.5
+    dual_support_s: float = 0.0
+    flywheel_share: float = 1.0
 
     def __post_init__(self) -> None:
         if isinstance(self.n_steps, bool) or not isinstance(self.n_steps, int) or self.n_steps < 1:
             raise InvalidParameterError(f"n_steps must be an integer >= 1, got {self.n_steps!r}")
         if not isinstance(self.flywheel, bool):
             raise InvalidParameterError(f"flywheel must be a bool, got {self.flywheel!r}")
-        for name in ("reaction_time_s", "foot_margin_m"):
+        if not 0.0 < finite("flywheel_share", self.flywheel_share) <= 1.0:
+            raise InvalidParameterError(
+                f"flywheel_share must be in (0, 1], got {self.flywheel_share}"
+            )
+        for name in ("reaction_time_s", "foot_margin_m", "dual_support_s"):
             non_negative(name, getattr(self, name))
         for name in ("energy_tol_mps", "lateral_tol_m", "dv_max_mps", "max_stance_s"):
             positive(name, getattr(self, name))
@@ -187,7 +199,7 @@ def _setup(plan: Plan, k: int, opt: ViabilityOptions) -> SimpleNamespace:
         side=(1.0 if steps[k].stance == "left" else -1.0) * (-1.0) ** np.arange(n + 1),
         t_ss=(float(ss[0][0]), float(ss[0][1])),
         liftoff_s=float(steps[k - 1].liftoff_time_s) if k > 0 else float(ss[0][0]),
-        r_eff=rob.flywheel_torque_max_nm / rob.weight_n if opt.flywheel else 0.0,
+        r_eff=opt.flywheel_share * rob.flywheel_torque_max_nm / rob.weight_n if opt.flywheel else 0,
         u_nom=np.array(u_nom, float),
         t_nom=np.array(t_nom),
         planned_blocks=tuple(s.block_index for s in st[1:]),
@@ -198,35 +210,9 @@ def _setup(plan: Plan, k: int, opt: ViabilityOptions) -> SimpleNamespace:
         w = out.w[n]
         q_end = v / w * math.sinh(math.asinh(w * q_end / v) - w * rob.min_swing_time_s)
         out.target = ((v - tol) ** 2, (v + tol) ** 2, tgt.lateral_apex_offset_m, sgn, q_end)
-    out.combos = _combinations(plan, out, opt)
+    out.combos = combinations(plan, out, opt)
     out.nx = 1 + 3 * n + (2 * n if opt.flywheel else 0) + (1 if out.walk else 0)
     return out
-
-
-def _gap(block, pts: np.ndarray) -> float:
-    """Lower bound (m) of the distance from a block's face to the hull of ``pts`` (k, 2)."""
-    inward, off = block.half_planes
-    return max(0.0, float(np.max(np.min(off[:, None] - inward @ pts.T, axis=1))))
-
-
-def _combinations(plan: Plan, st, opt: ViabilityOptions) -> list[tuple[int, ...]]:
-    """Block combinations, the planned one first, pruned by the step length."""
-    blocks, reach = plan.terrain.blocks, plan.robot.step_length_max_m
-    if opt.blocks == "planned":
-        return [st.planned_blocks]
-    cands = []
-    for j, (p, u) in enumerate(zip(st.planned_blocks, st.u_nom, strict=True)):
-        near = [i for i, b in enumerate(blocks) if _gap(b, u[None]) <= opt.block_radius_m]
-        near = {i for i in near if _gap(blocks[i], st.foot0[None, :2]) <= (j + 1) * reach}
-        cands.append(sorted(near | {p}, key=lambda i, p=p: (i != p, abs(i - p))))
-
-    def ok(combo):
-        pts = [st.foot0[None, :2]] + [blocks[b].corners_W[:, :2] for b in combo]
-        return all(_gap(blocks[b], pts[j]) <= reach for j, b in enumerate(combo))
-
-    combos = [c for c in itertools.product(*cands) if ok(c)]
-    combos.sort(key=lambda c: sum(a != b for a, b in zip(c, st.planned_blocks, strict=True)))
-    return combos[:MAX_COMBINATIONS] or [st.planned_blocks]
 
 
 def _unpack(x, st) -> dict:
@@ -244,19 +230,32 @@ def _params(p, st) -> dict:
     return {"c0": p[0:2], "v0": p[2:4], "d": p[4:6], "tp": p[6], "t1": p[7], "faces": faces}
 
 
-def _chain(dec: dict, prm: dict, st) -> list[tuple]:
-    """States ``(c, v)`` (pairs of scalars) at the touchdowns T_1..T_N."""
+def _chain(dec: dict, prm: dict, st) -> tuple[list[tuple], list[tuple]]:
+    """States ``(c, v)`` (pairs of scalars) at the switches T_1..T_N, and at the two ends
+    ``T_j -+ d/2`` of each dual support (``[(before, after)]``)."""
+    h = 0.5 * st.opt.dual_support_s
     c, v = prm["c0"], [prm["v0"][i] + dec["dv"] * prm["d"][i] for i in range(2)]
-    foot, t_prev, out = st.foot0, prm["tp"], []
+    foot, t_prev, out, ends = st.foot0, prm["tp"], [], []
+
+    def go(c, v, piv, w, tau):
+        new = [lip_propagate(c[i], v[i], piv[i], w, tau) for i in range(2)]
+        return (new[0][0], new[1][0]), (new[0][1], new[1][1])
+
     for j in range(st.n):
         r = dec["R"][j] if dec["R"] is not None else (0.0, 0.0)
         piv = [foot[i] + r[0] * st.e[j][i] + r[1] * st.nl[j][i] for i in range(2)]
-        tau = dec["T"][j] - t_prev
-        new = [lip_propagate(c[i], v[i], piv[i], st.w[j], tau) for i in range(2)]
-        c, v = (new[0][0], new[1][0]), (new[0][1], new[1][1])
+        a = h if j > 0 else 0.0  # the rest of the previous dual support, unforced
+        c, v = go(c, v, foot, st.w[j], a)
+        if j > 0:
+            ends[-1] = (ends[-1][0], (c, v))
+        c, v = go(c, v, piv, st.w[j], dec["T"][j] - t_prev - a - h)
+        before = (c, v)
+        c, v = go(c, v, foot, st.w[j], h)
         out.append((c, v))
+        ends.append((before, None))
         foot, t_prev = dec["U"][j], dec["T"][j]
-    return out
+    ends[-1] = (ends[-1][0], go(c, v, foot, st.w[st.n], h))
+    return out, ends
 
 
 def _dot(a, b):
@@ -266,15 +265,18 @@ def _dot(a, b):
 def _rows(lib, x, p, st, rob) -> list[tuple]:
     """Every constraint as ``(name, g, lb, ub)``: the NLP's and the NumPy re-evaluation's."""
     opt, inf, dec, prm = st.opt, math.inf, _unpack(x, st), _params(p, st)
-    T, U, states, stance = dec["T"], dec["U"], _chain(dec, prm, st), opt.max_stance_s
-    rows = [("dv", dec["dv"], 0.0, opt.dv_max_mps), ("first_touchdown", T[0] - prm["t1"], 0, inf)]
+    (states, ends), h = _chain(dec, prm, st), 0.5 * opt.dual_support_s
+    T, U, stance = dec["T"], dec["U"], opt.max_stance_s
+    rows = [("dv", dec["dv"], 0.0, opt.dv_max_mps)]
+    rows.append(("first_touchdown", T[0] - h - prm["t1"], 0, inf))
     rows.append(("max_stance[1]", T[0] - prm["tp"], -inf, stance))
     legs = rob.leg_length_min_m**2, rob.leg_length_max_m**2
     z_prev, u_prev = st.foot0[2], st.foot0
     for j in range(1, st.n + 1):
         u, (inward, off, plane), c = U[j - 1], prm["faces"][j - 1], states[j - 1][0]
         if j > 1:
-            rows.append((f"swing_time[{j}]", T[j - 1] - T[j - 2], rob.min_swing_time_s, inf))
+            swing = rob.min_swing_time_s + opt.dual_support_s
+            rows.append((f"swing_time[{j}]", T[j - 1] - T[j - 2], swing, inf))
             rows.append((f"max_stance[{j}]", T[j - 1] - T[j - 2], -inf, stance))
         du = (u[0] - u_prev[0], u[1] - u_prev[1])
         width = st.side[j] * _dot(st.nl[j], du)
@@ -283,11 +285,16 @@ def _rows(lib, x, p, st, rob) -> list[tuple]:
         for i in range(4):
             g = inward[2 * i] * u[0] + inward[2 * i + 1] * u[1] - off[i]
             rows.append((f"foothold_on_block[{j}]", g, opt.foot_margin_m, inf))
-        z, (a, b, c0, fz) = plane[0] * u[0] + plane[1] * u[1] + plane[2], st.surf[j - 1]
-        z_com = a * c[0] + b * c[1] + c0 + z_prev - fz
-        for name, f, zf in (("landing", u, z), ("trailing", u_prev, z_prev)):
-            leg2 = (c[0] - f[0]) ** 2 + (c[1] - f[1]) ** 2 + (z_com - zf) ** 2
-            rows.append((f"leg_length_{name}[{j}]", leg2, *legs))
+        z = plane[0] * u[0] + plane[1] * u[1] + plane[2]
+        points = [(c, j - 1, z_prev)]  # (CoM, stance whose surface it is on, its foot height)
+        if h > 0.0:
+            points += [(ends[j - 1][0][0], j - 1, z_prev), (ends[j - 1][1][0], j, z)]
+        for cc, i_s, z_st in points:
+            a, b, c0, fz = st.surf[i_s]
+            z_com = a * cc[0] + b * cc[1] + c0 + z_st - fz
+            for name, f, zf in (("landing", u, z), ("trailing", u_prev, z_prev)):
+                leg2 = (cc[0] - f[0]) ** 2 + (cc[1] - f[1]) ** 2 + (z_com - zf) ** 2
+                rows.append((f"leg_length_{name}[{j}]", leg2, *legs))
         z_prev, u_prev, shift = z, u, dec["R"][j - 1] if st.r_eff else ()
         for ax, r in zip(("sagittal", "lateral"), shift, strict=False):
             rows.append((f"pivot_shift_{ax}[{j - 1}]", r, -st.r_eff, st.r_eff))
@@ -374,20 +381,14 @@ def _margins(plan: Plan, st, p, x) -> list[tuple[str, float]]:
     return [(nm, -math.inf if math.isnan(m) else m) for nm, m in out]
 
 
-def _project(u: np.ndarray, block, margin: float) -> np.ndarray:
-    """``u`` moved towards the block face's centre until ``margin`` (m) inside its edges."""
-    (inward, off), centre = block.half_planes, block.corners_W[:, :2].mean(axis=0)
-    pts = [u + s * (centre - u) for s in np.linspace(0.0, 1.0, 11)]
-    return next((q for q in pts if np.all(inward @ q - off >= margin + 1e-3)), centre)
-
-
 def _guesses(plan: Plan, st, p: np.ndarray, combo, warm=None) -> list[np.ndarray]:
     """Starts: the plan's continuation (dv = 0) and it shifted along pushes of 0.75, 1.5 and
     2.25 m/s with the shortest swings and the pivot shifted along the push (feet moved onto the
     blocks); with ``warm`` (another combination's best) that, and the shift along its push."""
     n, prm, swing = st.n, _params(p, st), plan.robot.min_swing_time_s + 1e-3
     blocks = [plan.terrain.blocks[b] for b in combo]
-    fast = prm["t1"] + 1e-3 + swing * np.arange(n)
+    d = st.opt.dual_support_s
+    fast = prm["t1"] + 0.5 * d + 1e-3 + (swing + d) * np.arange(n)
     t = np.maximum(st.t_nom, fast)
     out = []
     for dv in (None, float(warm[0])) if warm is not None else (0.0, 0.75, 1.5, 2.25):
@@ -400,10 +401,10 @@ def _guesses(plan: Plan, st, p: np.ndarray, combo, warm=None) -> list[np.ndarray
                 frame = np.array([st.e[0] @ prm["d"], st.nl[0] @ prm["d"]])  # pivot along the push
                 x[1 + 3 * n : 1 + 5 * n] = np.tile(st.r_eff * frame * (dv > 0), n)
         feet = zip(x[1 + n : 1 + 3 * n].reshape(n, 2), blocks, strict=True)
-        x[1 + n : 1 + 3 * n] = np.ravel([_project(u, b, st.opt.foot_margin_m) for u, b in feet])
+        x[1 + n : 1 + 3 * n] = np.ravel([project(u, b, st.opt.foot_margin_m) for u, b in feet])
         if st.walk and dv is not None:  # time from the last touchdown to the apex
             dec = _unpack(x, st)
-            (c, v), u, w = _chain(dec, prm, st)[-1], dec["U"][-1], st.w[n]
+            (c, v), u, w = _chain(dec, prm, st)[0][-1], dec["U"][-1], st.w[n]
             ratio = -w * _dot(st.e[n], (c[0] - u[0], c[1] - u[1])) / _dot(st.e[n], v)
             x[-1] = math.atanh(np.clip(ratio, -0.95, 0.95)) / w
         out.append(x)

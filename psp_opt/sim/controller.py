@@ -81,13 +81,13 @@ class ControllerGains:
         w_ff_force: weight (1/N^2; the tasks' residuals are in m/s^2 and rad/s^2) of the
             feedforward pulling each stance contact force towards that foot's planned force
             plus its share of the CoM feedback (``_planned_stance_forces``; off when the
-            reference has no forces). On the tests' convex walk 3e-4 brings the contact
-            forces 18 % closer to the plan's (30.9 vs 37.6 N RMS) and the CoM 2 % closer;
-            1e-3 does better there (24 N, 9 %) but re-places pushed steps less (the 120 N
-            push of tests/test_sim_plan.py then moves the next foot 2.6 instead of 3.5 cm).
+            reference has no forces). 6e-3, scaled with ``w_com`` (3e-4 at ``w_com`` 10): on
+            the tests' convex walk it brings the contact forces 31 % closer to the plan's
+            (22.7 vs 32.6 N RMS), the CoM error unchanged (2.4 mm).
         w_ff_wheel: weight (1/(N m)^2) pulling the wheel motor torques towards the ones that
-            exert the plan's flywheel torque on the torso (``planned_wheel_torques``). Small:
-            1e-2 brings them 8 % closer to the plan's but adds 10 % CoM error there.
+            exert the plan's flywheel torque on the torso (``planned_wheel_torques``). Small
+            (2e-2, scaled with ``w_com``): 10x that brings them 24 % closer to the plan's
+            (6.5 vs 8.7 N m RMS) on that walk.
         stance_kd: contact velocity damping (1/s) in the stance constraint.
         mu_margin: fraction of the friction coefficient used by the QP's friction pyramid
             (``pyramid_sides`` faces inscribed in the cone of ``mu_margin mu``: the largest
