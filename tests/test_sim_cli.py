@@ -144,11 +144,12 @@ def test_negative_pushes_from_the_cli_push_backward_and_to_the_right(tmp_path):
         h = plan.steps[k].heading_rad
         e = np.array([np.cos(h), np.sin(h)]) if k == 2 else np.array([-np.sin(h), np.cos(h)])
         # 6 N s on 30 kg: the CoM velocity along e drops by up to 0.2 m/s against the plan's
-        # (measured 0.19 and 0.16: the CoM feedback already acts during the pulse).
+        # (the CoM feedback already acts during the pulse: measured 0.19 and 0.16 with the
+        # QP's CoM weight 10, 0.12 laterally with 200).
         i0, i1 = np.searchsorted(t, [push["t"] - 0.005, push["t"] + push["duration"] + 0.005])
 
         def gap(i, e=e):
             plan_v = [np.interp(t[i], S.t_s, S.com_velocity_W[:, j]) for j in range(2)]
             return float(e @ (v[i, :2] - plan_v))
 
-        assert -0.25 < gap(i1) - gap(i0) < -0.12
+        assert -0.25 < gap(i1) - gap(i0) < -0.09

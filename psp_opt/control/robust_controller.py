@@ -56,6 +56,10 @@ class ControllerOptions:
             after the push.
         lateral_recovery_m: the state also counts as outside R when the lateral capture point
             predicted at the next switch is this far from the planned one (m).
+        lateral_prediction_max_s: ... with the error's growth counted over at most this time
+            (s): a loop that tracks the plan (Drake's QP) corrects small lateral errors itself,
+            so that their free-pendulum growth until a distant switch (up to 12x before a
+            stop) overstates them.
         sagittal_recovery_mps: with a value > 0, a state outside R sagittally counts only when
             the speed it reaches the transition with is this far from the plan's (m/s): a
             whole-body loop tracks the plan with errors that leave the thin bundle B(eps).
@@ -83,6 +87,7 @@ class ControllerOptions:
     max_recovery_steps: int = 3
     recovery_steps: int = 3
     lateral_recovery_m: float = 0.03
+    lateral_prediction_max_s: float = math.inf
     sagittal_recovery_mps: float = 0.0
     recovery_half_ds_s: float = 0.1
     recovery_torque_share: float = 0.6
@@ -876,7 +881,10 @@ class RobustController:
         n_pl = st.n
         ref = float(n_pl @ (pl.transition_com_W[:2] - pl.foot_W[:2]))
         ref += float(n_pl @ pl.transition_com_velocity_W[:2]) / pl.omega
-        return abs(xl + xd / w - ref) > self.opt.lateral_recovery_m
+        err = abs(xl + xd / w - ref)
+        if tau > self.opt.lateral_prediction_max_s:
+            err *= math.exp(-w * (tau - self.opt.lateral_prediction_max_s))
+        return err > self.opt.lateral_recovery_m
 
     def _problem(
         self, state: ControllerState, k: int, end: int, p, v, half: float

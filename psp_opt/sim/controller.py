@@ -69,11 +69,16 @@ class ControllerGains:
             (``wdot`` the wheel's acceleration relative to the torso), weight ``w_wheel``.
         wheel_momentum_gain: momentum management while walking (1/s): the CoM target leans
             so that gravity spins the wheels down at this rate (``_momentum_dump_offset``).
-            Off: at 0.25 it lowered some walks' peak wheel speeds but made others fall.
+            0.25, with ``w_wheel`` 2e-4 (scaled with ``w_com``): the demo's 25-step circular
+            walk (``psp demo``) saturated both wheels at 400 rad/s and fell at step 22
+            without either, at step 25 with only one of them, and walked with both (wheels
+            under 260 rad/s). With ``w_com`` 10 the lean made some walks fall.
         wheel_momentum_gain_standing: the same in the final double support (1/s), where the
             CoM target is also kept on the line between the feet (``_com_target``): without
             it the QP held the CoM 1-2 cm off that line with the wheels, which then spun up
-            without end (the 25-step walks ended at 600-700 rad/s).
+            without end (the 25-step walks ended at 600-700 rad/s). 0.5: at 1.0 the torso
+            tilted up to 0.46 rad while the demo's walk dumped 200 rad/s of wheel speed at
+            its end, 0.34 at 0.5.
         wheel_momentum_offset_max_m: bound on that lean (m).
         wheel_limit_time_s: the wheels' speed-limit margin (s): towards its limit a wheel may
             get at most the torque that would bring it there in this time (so the torque that
@@ -142,13 +147,13 @@ class ControllerGains:
     w_com: float = 200.0
     w_ori: float = 0.2
     w_swing: float = 5.0
-    w_wheel: float = 1e-5
+    w_wheel: float = 2e-4
     w_vdot: float = 1e-4
     w_u: float = 1e-6
     w_f: float = 1e-6
     wheel_kd: float = 1.0
-    wheel_momentum_gain: float = 0.0
-    wheel_momentum_gain_standing: float = 1.0
+    wheel_momentum_gain: float = 0.25
+    wheel_momentum_gain_standing: float = 0.5
     wheel_momentum_offset_max_m: float = 0.03
     wheel_limit_time_s: float = 0.02
     w_ff_force: float = 6e-3

@@ -57,6 +57,7 @@ from psp_opt.planning.multicontact import quintic_coefficients, quintic_eval
 DRAKE_OPTIONS = ControllerOptions(
     sagittal_recovery_mps=0.1,
     lateral_recovery_m=0.08,
+    lateral_prediction_max_s=0.3,
     replan_position_m=0.02,
     replan_velocity_mps=0.08,
     recovery_torque_share=0.3,
