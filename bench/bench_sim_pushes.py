@@ -13,7 +13,10 @@ biped does not fall and lands every planned step. Directions: forward, backward,
 velocity change is ``F duration / m``; with ``--viability`` the table also prints the reduced
 model's viability limit for an impulse at the same phase (:mod:`psp_opt.control.viability`)
 and the ratio (a 0.1 s pulse is a little weaker than the impulse of the same size: the CoM
-moves on under it).
+moves on under it), idealised (``limit``) and under the reduced loop's own rules (``loop``,
+``bench.bench_robustness.LOOP_MODEL``). Bisection assumes that recovery is monotonic in the
+force; in Drake it is not quite (a failed force can lie below a recovered one), so the values
+are the largest forces recovered along the bisection.
 """
 
 from __future__ import annotations
@@ -50,15 +53,16 @@ def _one(job) -> dict:
                 lo = mid
             else:
                 up = mid
-    limit = float("nan")
+    limit = loop = float("nan")
     if viability:
-        from psp_opt.control.viability import viability_limit
+        from bench.bench_robustness import LOOP_MODEL, _limit
         from psp_opt.planning import plan_walk
         from psp_opt.terrain.generators import make_terrain
 
         plan = plan_walk(make_terrain(kind, steps, seed), steps)
-        limit = viability_limit(plan, step, direction, phase).dv_mps
-    return {"ok": lo, "fail": up, "limit": limit}
+        limit = _limit(plan, step, direction, phase)
+        loop = _limit(plan, step, direction, phase, **LOOP_MODEL)
+    return {"ok": lo, "fail": up, "limit": limit, "loop": loop}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -99,14 +103,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(
         f"{'kind':<9}{'direction':<10}{'phase':>6}{'recovered N':>13}{'failed N':>10}"
-        f"{'dv m/s':>8}{'limit':>7}{'ratio':>7}"
+        f"{'dv m/s':>8}{'limit':>7}{'ratio':>7}{'loop':>7}{'ratio':>7}"
     )
     for (kind, d, ph), r in zip(cases, rows, strict=True):
         dv = r["ok"] * args.duration / m
-        ratio = dv / r["limit"] if r["limit"] == r["limit"] and r["limit"] > 0 else float("nan")
+        ratio, ratio_loop = (dv / r[x] if r[x] > 0 else float("nan") for x in ("limit", "loop"))
         print(
             f"{kind:<9}{d:<10}{ph:>6.2f}{r['ok']:>13.1f}{r['fail']:>10.1f}{dv:>8.2f}"
-            f"{r['limit']:>7.2f}{ratio:>7.2f}"
+            f"{r['limit']:>7.2f}{ratio:>7.2f}{r['loop']:>7.2f}{ratio_loop:>7.2f}"
         )
     print(f"total wall {time.perf_counter() - t0:.0f} s")
     return 0
