@@ -20,17 +20,8 @@ from __future__ import annotations
 
 import argparse
 
+from psp_opt.cli import positive_int
 from psp_opt.errors import InvalidParameterError
-
-
-def _positive(text: str) -> int:
-    try:
-        v = int(text)
-    except ValueError as exc:
-        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from exc
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be a positive integer, got {text!r}")
-    return v
 
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
@@ -80,19 +71,21 @@ def add_commands(subparsers) -> None:
     s.add_argument("config", metavar="CONFIG.toml", help="campaign config (TOML)")
     s.add_argument("--out", required=True, metavar="DIR", help="results directory")
     s.add_argument(
-        "--workers", type=_positive, metavar="N", help="LocalCluster workers (default: cores)"
+        "--workers", type=positive_int, metavar="N", help="LocalCluster workers (default: cores)"
     )
     s.add_argument(
         "--scheduler", metavar="ADDRESS", help="use this Dask scheduler (tcp://host:port)"
     )
-    s.add_argument("--limit", type=_positive, metavar="N", help="run at most N missing trials")
+    s.add_argument("--limit", type=positive_int, metavar="N", help="run at most N missing trials")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_sweep)
 
     r = subparsers.add_parser("sweep-report", help="fragility plots and a summary of a campaign")
     r.add_argument("dir", metavar="DIR", help="results directory of psp sweep")
     r.add_argument("--report-dir", metavar="R", help="output folder (default DIR/report)")
-    r.add_argument("--dv-bins", type=_positive, default=6, help="delta-v bins (default 6)")
-    r.add_argument("--phase-bins", type=_positive, default=3, help="phase bins (default 3)")
-    r.add_argument("--error-bins", type=_positive, default=4, help="model-error bins (default 4)")
+    r.add_argument("--dv-bins", type=positive_int, default=6, help="delta-v bins (default 6)")
+    r.add_argument("--phase-bins", type=positive_int, default=3, help="phase bins (default 3)")
+    r.add_argument(
+        "--error-bins", type=positive_int, default=4, help="model-error bins (default 4)"
+    )
     r.set_defaults(func=_cmd_sweep_report)
