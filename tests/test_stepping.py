@@ -200,9 +200,6 @@ def test_one_step_optimum_against_brute_force():
         xf = float(e @ P) + math.sqrt(rad) / w1  # Eq. (16): energy met exactly
         for yf in np.linspace(-0.6, 0.6, 241):
             u = np.array([xf, yf, 0.0])
-            fake = type(sol)(np.array([T1]), u[None, :], (0,), 0.0, True, {}, "", np.zeros((1, 2)))
-            if _check(problem, fake, robot, plan.terrain):
-                continue
             lat = float(st.n @ (P - u[:2]))
             latd = float(st.n @ V)
             q = float(e @ (P - u[:2]))
@@ -211,6 +208,10 @@ def test_one_step_optimum_against_brute_force():
             vel = lat * w1 * math.sinh(w1 * tau) + latd * math.cosh(w1 * tau)
             err = zeta - problem.terminal_lateral_m
             if abs(err) > 0.02 or abs(vel) > 0.02 * w1:  # the terminal lateral condition
+                continue
+            # ... and every other constraint (checked last: it is the slow one)
+            fake = type(sol)(np.array([T1]), u[None, :], (0,), 0.0, True, {}, "", np.zeros((1, 2)))
+            if _check(problem, fake, robot, plan.terrain):
                 continue
             cost = 100.0 * float(np.sum((u[:2] - st.planned_foot_W[:2]) ** 2))
             cost += 200.0 * (err**2 + (vel / w1) ** 2)
