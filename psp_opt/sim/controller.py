@@ -58,12 +58,14 @@ class ControllerGains:
             within 3 cm of the plan), at 50 by 0.5 and at 200 by 0.27-0.28 (CoM within 5-9
             mm, wheels under 171 rad/s); a recovery horizon's motion, which has no
             time-indexed plan to fall back on, needs the acceleration realised.
-            ``w_ori`` is 0.5 (was 1.0): with 1.0 the upright torso is bought with wheel momentum,
-            420-520 rad/s in the pushed test runs; with 0.1 the wheels do more of the CoM tracking,
-            long walks drift (500-700 rad/s after 25 steps on convex ground) and pushes move the
-            next foothold less. With 0.5 the tests' walks stay under 400 rad/s (the 100 N lateral
-            push of tests/test_sim_robust.py reaches 396) and 25-step walks under 300, the torso
-            within 1 degree of upright.
+            ``w_ori`` is 0.2 (0.5 at ``w_com`` 10, 1.0 before that): at 0.5 with ``w_com`` 200 the
+            QP still missed the horizon's CoM acceleration in pushed runs (a 10 N s backward push
+            fell, recovered at 0.2). At ``w_com`` 10: with 1.0 the upright torso is bought with
+            wheel momentum, 420-520 rad/s in the pushed test runs; with 0.1 the wheels do more of
+            the CoM tracking, long walks drift (500-700 rad/s after 25 steps on convex ground) and
+            pushes move the next foothold less. With 0.5 the tests' walks stay under 400 rad/s (the
+            100 N lateral push of tests/test_sim_robust.py reaches 396) and 25-step walks under 300,
+            the torso within 1 degree of upright.
         w_vdot, w_u, w_f: regularisation weights on vdot, u, f.
         wheel_kd: wheel speed damping (1/s) of the wheel task ``wdot = -wheel_kd w``
             (``wdot`` the wheel's acceleration relative to the torso), weight ``w_wheel``.
