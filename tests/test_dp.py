@@ -482,7 +482,7 @@ def test_cli_commands_policy_and_recover(tmp_path, capsys):
     import argparse
     import json
 
-    from psp_opt.control.cli_commands import add_commands
+    from psp_opt.cli.control import add_commands
 
     ap = argparse.ArgumentParser()
     add_commands(ap.add_subparsers(required=True))

@@ -8,8 +8,8 @@ import pytest
 
 pytest.importorskip("pydrake")
 
+from psp_opt.cli.sim import add_commands  # noqa: E402
 from psp_opt.planning import plan_walk  # noqa: E402
-from psp_opt.sim.cli_commands import add_commands  # noqa: E402
 from psp_opt.terrain.generators import make_terrain  # noqa: E402
 
 

@@ -9,6 +9,7 @@ the next stage position.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,6 +21,9 @@ from psp_opt.errors import InvalidParameterError
 from psp_opt.validation import finite
 
 _SNAP_M = 1e-9
+
+RECOVERY_FORMAT = "psp-recovery/1"
+"""Format tag of :func:`recovery_document`."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -62,6 +66,39 @@ class ClosedLoopResult:
             "tau_y": self.tau_nm.tolist(),
             "sigma": self.sigma.tolist(),
         }
+
+
+def recovery_document(policy: Policy, result: ClosedLoopResult, initial, build_s: float) -> dict:
+    """The psp-recovery/1 JSON document of one closed-loop step.
+
+    Keys: ``format``, ``mass`` (kg), ``gravity`` (m/s^2), ``parameters`` (the policy's DP
+    parameters; ``stages`` = [start, stop, step] in m, ``weights`` alpha, beta, gamma1,
+    gamma2), ``initial`` ([x m, xdot m/s]), ``trajectory`` (:meth:`ClosedLoopResult.to_dict`),
+    ``cost`` (None if infinite), ``recovered`` and ``build_seconds`` (the policy's build, s).
+    """
+    p = policy.parameters
+    return {
+        "format": RECOVERY_FORMAT,
+        "mass": p.mass_kg,
+        "gravity": p.gravity_mps2,
+        "parameters": {
+            "axis": p.axis,
+            "foot": p.foot_m,
+            "omega_ref": p.omega_ref,
+            "apex_velocity": p.apex_velocity_mps,
+            "omega_range": list(p.omega_range),
+            "tau_range": list(p.tau_range),
+            "stages": [p.stage_start_m, p.stage_stop_m, p.stage_step_m],
+            "epsilon": p.epsilon,
+            "discount": p.discount,
+            "weights": {"alpha": p.alpha, "beta": p.beta, "gamma1": p.gamma1, "gamma2": p.gamma2},
+        },
+        "initial": [float(initial[0]), float(initial[1])],
+        "trajectory": result.to_dict(),
+        "cost": result.cost if math.isfinite(result.cost) else None,
+        "recovered": result.recovered,
+        "build_seconds": build_s,
+    }
 
 
 def segment_positions(policy: Policy, q0: float) -> np.ndarray:

@@ -66,13 +66,15 @@ optimal trajectories "not recovered".
 from __future__ import annotations
 
 import math
+import os
 import time
+import tomllib
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Literal
 
 import numpy as np
 
-from psp_opt.errors import InvalidParameterError
+from psp_opt.errors import FileFormatError, InvalidParameterError
 from psp_opt.robot import DEFAULT_ROBOT, GRAVITY_MPS2, RobotDescription
 from psp_opt.validation import finite, non_negative, positive
 
@@ -332,6 +334,29 @@ class DPParameters:
             if k in kw:
                 kw[k] = tuple(kw[k])
         return cls(**kw)
+
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike) -> DPParameters:
+        """Parameters from a TOML file: its top-level keys, or those of a ``[dp]`` table,
+        override the defaults by field name.
+
+        Raises:
+            FileFormatError: the file is missing or not valid TOML.
+            InvalidParameterError: unknown or invalid fields.
+        """
+        try:
+            with open(path, "rb") as fh:
+                data = tomllib.load(fh)
+        except FileNotFoundError as exc:
+            raise FileFormatError(f"config file {str(path)!r} does not exist") from exc
+        except tomllib.TOMLDecodeError as exc:
+            raise FileFormatError(f"config file {str(path)!r} is not valid TOML: {exc}") from exc
+        if "dp" in data and isinstance(data["dp"], dict):
+            data = data["dp"]
+        try:
+            return cls.from_dict(data)
+        except TypeError as exc:
+            raise InvalidParameterError(f"config file {str(path)!r}: {exc}") from exc
 
 
 def table_one_parameters(**overrides) -> DPParameters:

@@ -1,4 +1,4 @@
-"""CLI sub-commands of robustness campaigns: ``sweep`` and ``sweep-report``.
+"""``psp sweep`` and ``psp sweep-report``: robustness campaigns on Dask.
 
 ``psp sweep CONFIG.toml --out DIR [--workers N] [--scheduler ADDRESS] [--limit N]
 [--no-progress]``
@@ -20,11 +20,12 @@ from __future__ import annotations
 
 import argparse
 
-from psp_opt.cli import positive_int
+from psp_opt.cli.args import positive_int
 from psp_opt.errors import InvalidParameterError
 
 
-def _cmd_sweep(args: argparse.Namespace) -> int:
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``psp sweep``: run (or resume) a campaign."""
     from psp_opt.campaign.cluster import require_dask
     from psp_opt.campaign.config import load_config
 
@@ -51,7 +52,8 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_sweep_report(args: argparse.Namespace) -> int:
+def cmd_sweep_report(args: argparse.Namespace) -> int:
+    """``psp sweep-report``: figures and a summary of a campaign."""
     from psp_opt.campaign.report import write_report
 
     paths = write_report(
@@ -66,7 +68,7 @@ def _cmd_sweep_report(args: argparse.Namespace) -> int:
 
 
 def add_commands(subparsers) -> None:
-    """Add ``sweep`` and ``sweep-report`` to an ``argparse`` sub-parser collection."""
+    """Add ``sweep`` and ``sweep-report`` to the ``psp`` sub-parsers."""
     s = subparsers.add_parser("sweep", help="run a robustness campaign on Dask (Parquet rows)")
     s.add_argument("config", metavar="CONFIG.toml", help="campaign config (TOML)")
     s.add_argument("--out", required=True, metavar="DIR", help="results directory")
@@ -78,7 +80,7 @@ def add_commands(subparsers) -> None:
     )
     s.add_argument("--limit", type=positive_int, metavar="N", help="run at most N missing trials")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
-    s.set_defaults(func=_cmd_sweep)
+    s.set_defaults(func=cmd_sweep)
 
     r = subparsers.add_parser("sweep-report", help="fragility plots and a summary of a campaign")
     r.add_argument("dir", metavar="DIR", help="results directory of psp sweep")
@@ -88,4 +90,4 @@ def add_commands(subparsers) -> None:
     r.add_argument(
         "--error-bins", type=positive_int, default=4, help="model-error bins (default 4)"
     )
-    r.set_defaults(func=_cmd_sweep_report)
+    r.set_defaults(func=cmd_sweep_report)

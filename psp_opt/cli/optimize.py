@@ -1,34 +1,26 @@
-"""CLI sub-command of the keyframe optimiser: ``optimize``.
+"""``psp optimize``: optimise keyframes, CoM surfaces and footholds (CasADi + IPOPT).
 
 ``psp optimize --terrain KIND --steps N --seed S [--speed 0.6] [--robustness-weight W]
 --out plan.json [--plot plan.png]``
-    Optimise keyframes, CoM surfaces and footholds over a generated terrain (CasADi +
-    IPOPT, warm-started from the heuristic planner) and write psp-plan/1 JSON with an
+    Optimise over a generated terrain, warm-started from the heuristic planner
+    (:func:`psp_opt.optim.keyframe_nlp.optimize_plan`), and write psp-plan/1 JSON with an
     ``"optimizer"`` block (status, solve_seconds, iterations, objective, ...).
 """
 
 from __future__ import annotations
 
+import argparse
 import time
 
-from psp_opt.cli import finite_float, positive_int
-from psp_opt.errors import InvalidParameterError
-from psp_opt.optim.keyframe_nlp import DEFAULT_ROBUSTNESS_WEIGHT
+from psp_opt.cli.args import add_seed, add_terrain_kind, number
+from psp_opt.cli.plan import write_summary_plot
 
 
-def cmd_optimize(args) -> int:
+def cmd_optimize(args: argparse.Namespace) -> int:
     """``psp optimize``: optimise a plan and write it (and a plot)."""
     from psp_opt.optim.keyframe_nlp import optimize_plan
     from psp_opt.terrain.generators import make_terrain
 
-    if args.steps < 2:
-        raise InvalidParameterError(f"--steps must be at least 2 to optimise, got {args.steps}")
-    if not 0.05 <= args.speed <= 2.0:
-        raise InvalidParameterError(f"--speed must be in 0.05..2 m/s, got {args.speed}")
-    if args.robustness_weight < 0.0:
-        raise InvalidParameterError(
-            f"--robustness-weight must be >= 0, got {args.robustness_weight}"
-        )
     terrain = make_terrain(args.terrain, args.steps, args.seed)
     t0 = time.perf_counter()
     plan = optimize_plan(
@@ -56,27 +48,29 @@ def cmd_optimize(args) -> int:
     for w in plan.warnings:
         print(f"warning: {w}")
     if args.plot:
-        from psp_opt.viz.plan_plots import plot_plan_summary, save_figure
-
-        save_figure(plot_plan_summary(plan), args.plot)
-        print(f"plot -> {args.plot}")
+        write_summary_plot(plan, args.plot)
     return 0
 
 
 def add_commands(subparsers) -> None:
-    """Add ``optimize`` to the main CLI's sub-parsers."""
-    from psp_opt.terrain.generators import TERRAIN_KINDS
+    """Add ``optimize`` to the ``psp`` sub-parsers."""
+    from psp_opt.optim.keyframe_nlp import DEFAULT_ROBUSTNESS_WEIGHT
 
     p = subparsers.add_parser(
         "optimize", help="optimise keyframes, CoM surfaces and footholds (CasADi + IPOPT)"
     )
-    p.add_argument("--terrain", choices=TERRAIN_KINDS, required=True, help="terrain kind")
-    p.add_argument("--steps", type=positive_int, required=True, help="number of steps (>= 2)")
-    p.add_argument("--seed", type=int, default=0, help="terrain seed (default 0)")
-    p.add_argument("--speed", type=finite_float, default=0.6, help="mean apex speed goal, m/s")
+    add_terrain_kind(p, required=True)
+    p.add_argument("--steps", type=number(int, lo=2), required=True, help="number of steps")
+    add_seed(p)
+    p.add_argument(
+        "--speed",
+        type=number(float, lo=0.05, hi=2.0),
+        default=0.6,
+        help="mean apex speed goal, m/s (0.05..2)",
+    )
     p.add_argument(
         "--robustness-weight",
-        type=finite_float,
+        type=number(float, lo=0.0),
         default=DEFAULT_ROBUSTNESS_WEIGHT,
         help="weight of the recoverable-push margin (default 5, 0 switches it off)",
     )

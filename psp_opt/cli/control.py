@@ -1,0 +1,191 @@
+"""``psp policy``, ``psp recover`` and ``psp push``: the recovery controller's commands.
+
+``psp policy [--config F.toml] --out policy.npz``
+    Build the sagittal DP policy (Table I defaults, overridden by
+    :meth:`~psp_opt.control.dp.DPParameters.from_toml`) and write it; prints the build time
+    and the table size.
+
+``psp recover --initial X XDOT [--policy policy.npz] --out rec.json [--plot rec.png]``
+    Closed-loop recovery of one step from (X m, XDOT m/s) with the policy (built with
+    Table I defaults if none is given), written as psp-recovery/1
+    (:func:`psp_opt.control.closed_loop_1d.recovery_document`).
+
+``psp push --terrain KIND --steps N [--seed S] --push-step K [--phase P] (--delta-v DV |
+--force F --duration D) --direction {sagittal,lateral} --out push.json [--plot push.png]``
+    Plan a walk, push the robot at the fraction P of step K's single support by a velocity
+    impulse of DV m/s or a force pulse of F N lasting D s, and run the robust controller in
+    closed loop (:func:`psp_opt.control.closed_loop.simulate_plan_closed_loop`); writes the
+    run as psp-plan/1 with ``disturbances`` (and ``recovery``, ``controls``,
+    ``nominal_footholds``; a force pulse adds ``samples.external_force``). A push that no
+    recovery within the limits absorbs is an :class:`~psp_opt.errors.InfeasiblePlanError`
+    naming the limit (exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+from psp_opt.cli.args import add_seed, add_terrain_kind, finite_float, number
+from psp_opt.errors import InvalidParameterError
+
+
+def cmd_policy(args: argparse.Namespace) -> int:
+    """``psp policy``: build a DP policy and write it as ``.npz``."""
+    from psp_opt.control.dp import DPParameters
+    from psp_opt.control.policy import build_policy
+
+    params = DPParameters.from_toml(args.config) if args.config else DPParameters()
+    t0 = time.perf_counter()
+    policy = build_policy(params)
+    dt = time.perf_counter() - t0
+    policy.save(args.out)
+    print(
+        f"built {args.out} in {dt:.3f} s: {policy.n_stages} stages x "
+        f"{len(policy.states_mps)} states ({policy.table_size} entries), "
+        f"{params.control_resolution[0]}x{params.control_resolution[1]} controls"
+    )
+    return 0
+
+
+def cmd_recover(args: argparse.Namespace) -> int:
+    """``psp recover``: one closed-loop step from the given state, as psp-recovery/1."""
+    from psp_opt.control.closed_loop_1d import recovery_document, simulate_closed_loop
+    from psp_opt.control.dp import DPParameters
+    from psp_opt.control.policy import build_policy, load_policy
+
+    x0, xd0 = args.initial
+    if args.policy:
+        policy = load_policy(args.policy)
+        build_s = float(policy.build_seconds)
+    else:
+        t0 = time.perf_counter()
+        policy = build_policy(DPParameters())
+        build_s = time.perf_counter() - t0
+    result = simulate_closed_loop(policy, x0, xd0)
+    doc = recovery_document(policy, result, (x0, xd0), build_s)
+    with open(args.out, "w", encoding="utf-8") as fh:
+        json.dump(doc, fh, indent=1)
+    if args.plot:
+        from psp_opt.viz.recovery import plot_recoveries
+
+        plot_recoveries(policy, [result], path=args.plot)
+    state = "recovered" if result.recovered else "NOT recovered"
+    print(
+        f"{state}: sigma {result.sigma[0]:.3g} -> {result.sigma[-1]:.3g} "
+        f"(epsilon {result.epsilon:.3g}), J = {result.cost:.4g}; wrote {args.out}"
+    )
+    return 0
+
+
+def _disturbance(args: argparse.Namespace):
+    """``(Disturbance, description)`` of the push command's arguments."""
+    from psp_opt.control.closed_loop import Disturbance
+
+    n, k = args.steps, args.push_step
+    if k > n - 2:
+        raise InvalidParameterError(
+            f"--push-step {k} out of range: a {n}-step walk can be pushed at steps 0..{n - 2}"
+        )
+    if (args.delta_v is None) == (args.force is None):
+        raise InvalidParameterError("give either --delta-v DV or --force F --duration D")
+    if args.force is None:
+        if args.duration is not None:
+            raise InvalidParameterError("--duration goes with --force, not --delta-v")
+        dist = Disturbance(args.delta_v, args.direction, step=k, phase=args.phase)
+        return dist, f"{args.delta_v:+.3f} m/s"
+    if args.duration is None:
+        raise InvalidParameterError("--force needs --duration D (s)")
+    if args.duration <= 0.0:
+        raise InvalidParameterError(f"--duration must be > 0, got {args.duration!r}")
+    dist = Disturbance.force_pulse(
+        args.force, args.duration, args.direction, step=k, phase=args.phase
+    )
+    return dist, f"{args.force:+.1f} N x {args.duration:.3f} s"
+
+
+def cmd_push(args: argparse.Namespace) -> int:
+    """``psp push``: a pushed walk in the reduced-order closed loop, as psp-plan/1."""
+    from psp_opt.control.closed_loop import simulate_plan_closed_loop
+    from psp_opt.planning import plan_walk
+    from psp_opt.terrain.generators import make_terrain
+
+    dist, what = _disturbance(args)
+    n = args.steps
+    plan = plan_walk(make_terrain(args.terrain, n, args.seed), n)
+    t0 = time.perf_counter()
+    result = simulate_plan_closed_loop(plan, [dist])
+    dt = time.perf_counter() - t0
+    result.plan.to_json(args.out)
+    if args.plot:
+        from psp_opt.viz.push import plot_push
+
+        plot_push(result, path=args.plot)
+    moved = ", ".join(str(i) for i in result.replaced_steps) or "none"
+    print(
+        f"recovered from a {what} {args.direction} push at step {args.push_step} in {dt:.2f} s; "
+        f"re-placed steps: {moved}; max flywheel moment {result.max_flywheel_torque_nm:.1f} N m; "
+        f"wrote {args.out}"
+    )
+    return 0
+
+
+def add_commands(subparsers) -> None:
+    """Add ``policy``, ``recover`` and ``push`` to the ``psp`` sub-parsers."""
+    p = subparsers.add_parser("policy", help="build a DP recovery policy (Eq. 13) to .npz")
+    p.add_argument("--config", metavar="F", help="TOML file with DPParameters fields")
+    p.add_argument("--out", required=True, metavar="policy.npz", help="output file")
+    p.set_defaults(func=cmd_policy)
+
+    r = subparsers.add_parser("recover", help="closed-loop recovery of one step (psp-recovery/1)")
+    r.add_argument(
+        "--initial",
+        nargs=2,
+        type=finite_float,
+        required=True,
+        metavar=("X", "XDOT"),
+        help="initial CoM position (m) and velocity (m/s)",
+    )
+    r.add_argument("--policy", metavar="policy.npz", help="policy file (default: Table I)")
+    r.add_argument("--out", required=True, metavar="rec.json", help="output JSON")
+    r.add_argument("--plot", metavar="rec.png", help="optional figure")
+    r.set_defaults(func=cmd_recover)
+
+    u = subparsers.add_parser(
+        "push", help="closed-loop walk with a mid-stance push (psp-plan/1 + disturbances)"
+    )
+    add_terrain_kind(u, required=True)
+    u.add_argument(
+        "--steps", type=number(int, lo=2), required=True, metavar="N", help="number of steps"
+    )
+    add_seed(u)
+    u.add_argument(
+        "--push-step", type=number(int, lo=0), required=True, metavar="K", help="step pushed"
+    )
+    u.add_argument(
+        "--phase",
+        type=number(float, lo=0.0, hi=1.0),
+        default=0.5,
+        metavar="F",
+        help="when in the push step's single support, 0..1 (default 0.5, mid-stance)",
+    )
+    u.add_argument(
+        "--delta-v",
+        type=finite_float,
+        metavar="DV",
+        help="velocity impulse, m/s (< 0: backward or to -y)",
+    )
+    u.add_argument(
+        "--force",
+        type=finite_float,
+        metavar="F",
+        help="force pulse on the CoM, N (with --duration; signed)",
+    )
+    u.add_argument(
+        "--duration", type=finite_float, metavar="D", help="duration of the force pulse, s"
+    )
+    u.add_argument("--direction", choices=("sagittal", "lateral"), default="sagittal")
+    u.add_argument("--out", required=True, metavar="push.json", help="output JSON")
+    u.add_argument("--plot", metavar="push.png", help="optional figure")
+    u.set_defaults(func=cmd_push)

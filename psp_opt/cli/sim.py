@@ -1,0 +1,119 @@
+"""``psp simulate`` and ``psp playback``: the Drake biped (needs the ``sim`` extra).
+
+Drake is imported only when a command runs.
+
+``psp simulate --terrain KIND --steps N --seed S [--plan plan.json] [--push SPEC ...]
+[--record sim.html] [--controller robust|track] --out sim.json [--plot sim.png]``
+    Plan a walk (or read ``--plan``) and execute it in Drake
+    (:func:`psp_opt.sim.plan_adapter.simulate_plan`); writes psp-sim/1. Exit code 1 if the
+    robot fell.
+
+``psp playback plan.json [--record plan.html]``
+    Kinematic replay of a plan (IK from CoM and feet, no dynamics) in meshcat.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+from psp_opt.cli.args import add_seed, add_terrain_kind, positive_int
+
+
+def _load_or_plan(args: argparse.Namespace):
+    from psp_opt.plan import Plan
+
+    if args.plan:
+        return Plan.from_json(args.plan)
+    from psp_opt.planning import plan_walk
+    from psp_opt.terrain.generators import make_terrain
+
+    terrain = make_terrain(args.terrain, args.steps, args.seed)
+    return plan_walk(terrain, args.steps)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """``psp simulate``: execute a plan in Drake and write psp-sim/1."""
+    from psp_opt.sim.controller import ControllerGains
+    from psp_opt.sim.plan_adapter import parse_push, simulate_plan
+    from psp_opt.sim.simulate import SimulationConfig
+
+    plan = _load_or_plan(args)
+    pushes = [parse_push(spec, plan) for spec in args.push]
+    gains = ControllerGains()
+    if args.controller == "track":
+        gains = ControllerGains(robust_dp=False, lateral_dp=False, replacement="dcm")
+    config = SimulationConfig(gains=gains)
+    result = simulate_plan(plan, pushes, config, record_html=args.record)
+    result.write_json(args.out)
+    if args.plot:
+        from psp_opt.sim.plots import plot_simulation
+
+        plot_simulation(result, plan, args.plot)
+    ticks = result.qp_tick_wall_s
+    wheels = result.to_dict()["wheels"]
+    print(
+        f"{'FELL' if result.fell else 'ok'}: {len(result.touchdowns)} touchdowns, "
+        f"{result.sim_seconds:.2f} s simulated in {result.wall_seconds:.2f} s "
+        f"(real-time factor {result.real_time_factor:.2f}, "
+        f"QP tick {1e3 * (ticks.mean() if ticks.size else 0):.2f} ms), wheels up to "
+        f"{max(wheels['max_abs_speed']):.0f} of {wheels['speed_max']:.0f} rad/s, saturated "
+        f"{100 * max(wheels['saturated_fraction']):.1f} % of ticks -> {args.out}"
+    )
+    return 1 if result.fell else 0
+
+
+def cmd_playback(args: argparse.Namespace) -> int:
+    """``psp playback``: IK replay of a plan in meshcat."""
+    from psp_opt.plan import Plan
+    from psp_opt.sim.playback import playback
+
+    plan = Plan.from_json(args.plan)
+    err = playback(plan, record_html=args.record)
+    print(
+        f"posed {err.size} frames, CoM pose error max {1e3 * err.max():.2f} mm"
+        + (f" -> {args.record}" if args.record else "")
+    )
+    return 0
+
+
+def add_commands(subparsers) -> None:
+    """Add ``simulate`` and ``playback`` to the ``psp`` sub-parsers."""
+    sim = subparsers.add_parser(
+        "simulate",
+        help="execute a plan on the Drake biped (whole-body QP, real contact)",
+        description="Plan a walk (or read --plan) and execute it in Drake; writes psp-sim/1.",
+    )
+    add_terrain_kind(sim, default="flat")
+    sim.add_argument("--steps", type=positive_int, default=6, help="number of steps to plan")
+    add_seed(sim)
+    sim.add_argument("--plan", help="psp-plan/1 JSON to execute instead of planning")
+    sim.add_argument(
+        "--push",
+        action="append",
+        default=[],
+        metavar="SPEC",
+        help='force pulse "step=K,force=F,direction=sagittal|lateral,duration=D,phase=P" '
+        "(repeatable): F newtons (signed: negative pushes backward, or to the right of the "
+        "step's heading) along (sagittal, default) or across (lateral) step K's heading for "
+        "D seconds (default 0.1), starting at the fraction P in [0, 1] (default 0.5) of "
+        "step K's single support",
+    )
+    sim.add_argument("--record", help="write a self-contained meshcat replay (HTML)")
+    sim.add_argument("--out", required=True, help="psp-sim/1 JSON output")
+    sim.add_argument("--plot", help="write a figure of the run (PNG)")
+    sim.add_argument(
+        "--controller",
+        choices=("robust", "track"),
+        default="robust",
+        help="robust: the robust controller (DP first stage, recovery horizons; default); "
+        "track: plan tracking with the capture-point step adjustment only",
+    )
+    sim.set_defaults(func=cmd_simulate)
+
+    play = subparsers.add_parser(
+        "playback",
+        help="kinematic replay of a plan on the biped (IK from CoM and feet, no dynamics)",
+    )
+    play.add_argument("plan", help="psp-plan/1 JSON")
+    play.add_argument("--record", help="write a self-contained meshcat replay (HTML)")
+    play.set_defaults(func=cmd_playback)
