@@ -6,14 +6,19 @@ import pytest
 from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
 from psp_opt.sim.biped_model import URDF_PATH, biped_urdf
 
-pydrake = pytest.importorskip("pydrake")
-
 
 def test_checked_in_urdf_equals_generated():
+    """Needs no Drake: the URDF text is generated from the robot description alone."""
     assert URDF_PATH.read_text() == biped_urdf(DEFAULT_ROBOT)
 
 
+def _drake():
+    """Skip the calling test when Drake is not installed."""
+    pytest.importorskip("pydrake")
+
+
 def _load(text=None):
+    _drake()
     from pydrake.all import MultibodyPlant, Parser
 
     plant = MultibodyPlant(1e-3)

@@ -264,7 +264,3 @@ def write_default_model(directory: Path = MODEL_DIR) -> Path:
     path = directory / "psp_biped.urdf"
     path.write_text(biped_urdf())
     return path
-
-
-if __name__ == "__main__":
-    print(write_default_model())

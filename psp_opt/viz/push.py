@@ -261,7 +261,3 @@ def main(argv: list[str] | None = None) -> int:
     rows = robustness_table(plans, iterations=8)
     plot_robustness(rows, path=os.path.join(out, "robustness.png"))
     return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

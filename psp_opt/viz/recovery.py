@@ -1,14 +1,11 @@
 """Fig. 5 of the paper: recoveries from a positive and a negative impulse (Table I setup).
 
-Headless (Agg canvas, no pyplot). Run as a script to write ``fig5_recovery.png``::
-
-    .venv/bin/python -m psp_opt.viz.recovery [out.png]
+Headless (Agg canvas, no pyplot). :func:`fig5_recoveries` writes the figure.
 """
 
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Sequence
 
 import numpy as np
@@ -97,10 +94,3 @@ def fig5_recoveries(
     labels = [f"+impulse ({nominal + abs(dv):.3f} m/s)", f"-impulse ({nominal - abs(dv):.3f} m/s)"]
     fig = plot_recoveries(policy, runs, labels, path=path)
     return fig, runs
-
-
-if __name__ == "__main__":
-    out = sys.argv[1] if len(sys.argv) > 1 else "fig5_recovery.png"
-    _, res = fig5_recoveries(out)
-    for r in res:
-        print(f"sigma {r.sigma[0]:.3g} -> {r.sigma[-1]:.3g}, recovered={r.recovered}")
