@@ -54,7 +54,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
 
 def add_commands(subparsers) -> None:
     """Add ``optimize`` to the ``psp`` sub-parsers."""
-    from psp_opt.optim.keyframe_nlp import DEFAULT_ROBUSTNESS_WEIGHT
+    from psp_opt.optim.keyframe.options import DEFAULT_ROBUSTNESS_WEIGHT
 
     p = subparsers.add_parser(
         "optimize", help="optimise keyframes, CoM surfaces and footholds (CasADi + IPOPT)"

@@ -31,7 +31,9 @@ import casadi as ca
 import numpy as np
 
 from psp_opt.errors import InvalidParameterError
-from psp_opt.optim.keyframe_nlp import (
+from psp_opt.optim.ipopt import solve_opti
+from psp_opt.optim.keyframe.closed_forms import orbit_time, recoverable_push
+from psp_opt.optim.keyframe.options import (
     DEFAULT_NLP_OPTIONS,
     DEFAULT_PLANNER_OPTIONS,
     DEFAULT_ROBUSTNESS_WEIGHT,
@@ -41,10 +43,8 @@ from psp_opt.optim.keyframe_nlp import (
     V_SCALE_MPS,
     KeyframeDesign,
     KeyframeNlpOptions,
-    _inward_edges,
-    orbit_time,
-    recoverable_push,
 )
+from psp_opt.optim.keyframe.variables import inward_edges
 from psp_opt.planning.keyframes import FootholdHint
 from psp_opt.planning.planner import PlannerOptions
 from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
@@ -254,7 +254,7 @@ class CollocationNlp:
         dz_du = np.array(
             [b.plane[0] * e[k, 0] + b.plane[1] * e[k, 1] for k, b in enumerate(blocks)]
         )
-        edges = [_inward_edges(b.corners_W[:, :2]) for b in blocks]
+        edges = [inward_edges(b.corners_W[:, :2]) for b in blocks]
         nse = []
         for k, b in enumerate(blocks):
             n = b.normal_W
@@ -279,8 +279,6 @@ class CollocationNlp:
             "v_ref": float(speed_mps),
             "w_rob": float(robustness_weight),
         }
-        for k, val in values.items():
-            opti.set_value(P[k], val)
         # warm start: sample the closed-form orbits of the design at the nodes
         d = warm_start
         g = self.robot.gravity_mps2
@@ -312,21 +310,15 @@ class CollocationNlp:
             "v": d.apex_velocity_mps[:-1],
             "rmin": 0.0,
         }
-        for k, val in init.items():
-            opti.set_initial(X[k], val)
-        opti.set_initial(opti.lam_g, 0)
-        t0 = time.perf_counter()
-        try:
-            value = opti.solve_limited().value
-        except RuntimeError:  # IPOPT gave up (e.g. infeasible): inspect the last iterate
-            value = opti.debug.value
-        seconds = time.perf_counter() - t0
-        stats = opti.stats()
+        run = solve_opti(
+            opti, [(P[k], val) for k, val in values.items()], [(X[k], v) for k, v in init.items()]
+        )
+        value = run.value
         return CollocationResult(
-            status=str(stats.get("return_status", "unknown")),
-            success=bool(stats.get("success", False)),
-            solve_seconds=seconds,
-            iterations=int(stats.get("iter_count", -1)),
+            status=run.status,
+            success=run.success,
+            solve_seconds=run.seconds,
+            iterations=run.iterations,
             objective=float(value(self._J)),
             durations_s=np.asarray(value(X["T"]), float).ravel(),
             apex_velocity_mps=np.append(np.asarray(value(X["v"]), float).ravel(), 0.0),
