@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from psp_opt.errors import FileFormatError
+from psp_opt.limits import plan_margins
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.robot import RobotDescription
 from psp_opt.terrain.blocks import Terrain
@@ -137,7 +138,8 @@ class PlanSamples:
         contacts: N tuples of the step indices in contact.
         forces_W: N arrays (len(contacts[i]), 3) of ground reaction forces on the robot (N).
         flywheel_torque_W: (N, 3) torque of the flywheel on the body (N m).
-        lam: (N,) share of the total force on the leading foot (1 in single support).
+        lam: (N,) share of the total force on the leading foot (1 in single support), or
+            ``None``; psp-plan/1 stores it as ``samples.lam`` (optional).
         external_force_W: (N, 3) external force on the CoM (N), e.g. a push, or ``None``.
             With it, ``sum f + external_force = m (p'' + g e_z)``; it acts at the CoM, so
             the moment balance is unchanged.
@@ -166,6 +168,8 @@ class PlanSamples:
             "forces": [f.tolist() for f in self.forces_W],
             "flywheel_torque": self.flywheel_torque_W.tolist(),
         }
+        if self.lam is not None:
+            d["lam"] = np.asarray(self.lam, dtype=float).tolist()
         if self.external_force_W is not None:
             d["external_force"] = np.asarray(self.external_force_W).tolist()
         return d
@@ -182,8 +186,9 @@ class PlanSamples:
             ("contacts", None),
             ("forces", None),
             ("external_force", 3),
+            ("lam", None),
         ):
-            if key == "external_force" and d.get(key) is None:
+            if key in ("external_force", "lam") and d.get(key) is None:
                 continue
             rows = d[key]
             if len(rows) != n:
@@ -203,6 +208,7 @@ class PlanSamples:
             contacts=tuple(tuple(int(k) for k in c) for c in d["contacts"]),
             forces_W=tuple(np.asarray(f, dtype=float).reshape(-1, 3) for f in d["forces"]),
             flywheel_torque_W=np.asarray(d["flywheel_torque"], dtype=float),
+            lam=None if d.get("lam") is None else np.asarray(d["lam"], dtype=float),
             external_force_W=None
             if d.get("external_force") is None
             else np.asarray(d["external_force"], dtype=float),
@@ -242,24 +248,10 @@ class Plan:
 
         Returns ``max_flywheel_torque_nm`` (largest |component| of the flywheel moment the
         dual-support phases need), ``max_friction_angle_deg`` (largest angle of a contact
-        force from its block's normal), ``leg_length_min_m`` and ``leg_length_max_m``.
+        force from its contact normal, :func:`psp_opt.limits.contact_normals`),
+        ``leg_length_min_m`` and ``leg_length_max_m``.
         """
-        s = self.samples
-        feet = np.array([st.foot_W for st in self.steps])
-        normals = np.array([self.terrain.blocks[st.block_index].normal_W for st in self.steps])
-        si = np.array([i for i, c in enumerate(s.contacts) for _ in c])
-        ki = np.array([k for c in s.contacts for k in c])
-        f = np.concatenate(s.forces_W, axis=0)
-        fn = np.einsum("ij,ij->i", f, normals[ki])
-        ft = np.linalg.norm(f - fn[:, None] * normals[ki], axis=1)
-        loaded = fn > 1e-6 * self.robot.weight_n
-        legs = np.linalg.norm(s.com_W[si] - feet[ki], axis=1)
-        return {
-            "max_flywheel_torque_nm": float(np.max(np.abs(s.flywheel_torque_W))),
-            "max_friction_angle_deg": float(np.degrees(np.max(np.arctan2(ft[loaded], fn[loaded])))),
-            "leg_length_min_m": float(legs.min()),
-            "leg_length_max_m": float(legs.max()),
-        }
+        return plan_margins(self)
 
     def to_dict(self) -> dict:
         """The psp-plan/1 JSON object."""

@@ -1,10 +1,15 @@
-"""Robot-limit checks of a plan: leg lengths, unilateral contact, friction cones, flywheel."""
+"""Robot-limit checks of a plan: leg lengths, unilateral contact, friction cones, flywheel.
+
+:func:`check_plan_limits` is the one check; it reads the contact quantities from
+:func:`psp_opt.limits.contact_samples`, as :meth:`~psp_opt.plan.Plan.margins` does.
+"""
 
 from __future__ import annotations
 
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError
+from psp_opt.limits import contact_samples
 from psp_opt.plan import Plan
 
 
@@ -12,20 +17,15 @@ def check_plan_limits(plan: Plan, normals: list[np.ndarray] | None = None) -> No
     """Raise :class:`InfeasiblePlanError` at the first sample violating a robot limit.
 
     Checks leg lengths of every contact, unilateral contact and friction cones, and the
-    flywheel torque bound.
+    flywheel torque bound. ``normals`` are the steps' contact normals (default
+    :func:`psp_opt.limits.contact_normals`: each step's block, the block under the foot
+    for ``block_index`` -1).
     """
     r = plan.robot
     s = plan.samples
-    if normals is None:
-        normals = [plan.terrain.blocks[st.block_index].normal_W for st in plan.steps]
     mu = r.friction_coefficient
-    rows = [(i, k) for i, c in enumerate(s.contacts) for k in c]
-    si = np.array([i for i, _ in rows])
-    ki = np.array([k for _, k in rows])
-    f = np.concatenate(s.forces_W, axis=0)
-    feet = np.array([st.foot_W for st in plan.steps])
-    nrm = np.array(normals)
-    leg = np.linalg.norm(s.com_W[si] - feet[ki], axis=1)
+    c = contact_samples(plan, normals)
+    si, ki, leg = c.sample, c.step, c.leg_length_m
     bad = np.nonzero((leg < r.leg_length_min_m - 1e-9) | (leg > r.leg_length_max_m + 1e-9))[0]
     if bad.size:
         j = bad[0]
@@ -35,14 +35,13 @@ def check_plan_limits(plan: Plan, normals: list[np.ndarray] | None = None) -> No
             constraint="leg_length",
             step=int(ki[j]),
         )
-    fn = np.einsum("ij,ij->i", f, nrm[ki])
-    ft = np.linalg.norm(f - fn[:, None] * nrm[ki], axis=1)
+    fn, ft = c.normal_force_n, c.tangential_force_n
     bad = np.nonzero((fn < -1e-9) | (ft > mu * fn + 1e-6))[0]
     if bad.size:
         j = bad[0]
         raise InfeasiblePlanError(
-            f"contact force {np.round(f[j], 2).tolist()} N at t = {s.t_s[si[j]]:.3f} s leaves "
-            f"the friction cone (mu = {mu})",
+            f"contact force {np.round(c.force_W[j], 2).tolist()} N at t = {s.t_s[si[j]]:.3f} s "
+            f"leaves the friction cone (mu = {mu})",
             constraint="friction_cone",
             step=int(ki[j]),
         )

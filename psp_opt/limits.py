@@ -1,0 +1,97 @@
+"""The robot-limit quantities of a plan's contacts, computed in one place.
+
+Every limit check of a :class:`~psp_opt.plan.Plan` (the planner's
+:func:`psp_opt.planning.checks.check_plan_limits`, :meth:`Plan.margins`, the figures and
+the closed loop) reads them from :func:`contact_samples`: per loaded contact (sample, step)
+the force, the contact normal, its normal and tangential parts and the leg length.
+
+The contact normal of a step is that of its block. A step whose ``block_index`` is -1 (a
+psp-plan/1 file without ``"block"``) or out of range takes the normal of the highest block
+under its foot, and the vertical if there is none.
+
+This module sits beside :mod:`psp_opt.plan` (it imports only the terrain and numpy), so
+that ``Plan`` and everything above it can use it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from psp_opt.plan import Plan
+
+VERTICAL = np.array([0.0, 0.0, 1.0])
+"""The normal used for a foot on no block."""
+
+
+def step_normal(terrain, block_index: int, foot_W) -> np.ndarray:
+    """Upward unit contact normal (3,) of a foot at ``foot_W`` on block ``block_index``."""
+    blocks = terrain.blocks
+    if not 0 <= block_index < len(blocks):
+        found = terrain.block_index_at(float(foot_W[0]), float(foot_W[1]), 1e-6)
+        if found is None:
+            return VERTICAL.copy()
+        block_index = found
+    return np.asarray(blocks[block_index].normal_W, dtype=float)
+
+
+def contact_normals(plan: Plan) -> np.ndarray:
+    """Contact normal of every step, (N, 3) (see the module docstring for ``block_index -1``)."""
+    return np.array([step_normal(plan.terrain, st.block_index, st.foot_W) for st in plan.steps])
+
+
+@dataclass(frozen=True, eq=False)
+class ContactSamples:
+    """One row per (sample, contact) of a plan, in sample order.
+
+    Attributes:
+        sample: (M,) sample index; step: (M,) step index of the contact.
+        force_W: (M, 3) contact force (N); normal_W: (M, 3) contact normal.
+        normal_force_n: (M,) force along the normal (N); tangential_force_n: (M,) norm of
+            the rest (N).
+        leg_length_m: (M,) CoM-to-foot distance (m).
+    """
+
+    sample: np.ndarray
+    step: np.ndarray
+    force_W: np.ndarray
+    normal_W: np.ndarray
+    normal_force_n: np.ndarray
+    tangential_force_n: np.ndarray
+    leg_length_m: np.ndarray
+
+    def friction_angle_deg(self) -> np.ndarray:
+        """Angle of each force from its normal, ``atan2(f_t, f_n)`` (deg), (M,)."""
+        return np.degrees(np.arctan2(self.tangential_force_n, self.normal_force_n))
+
+
+def contact_samples(plan: Plan, normals=None) -> ContactSamples:
+    """The contact rows of ``plan`` (``normals``: per-step normals, default
+    :func:`contact_normals`)."""
+    s = plan.samples
+    nrm = contact_normals(plan) if normals is None else np.asarray(normals, dtype=float)
+    si = np.array([i for i, c in enumerate(s.contacts) for _ in c], dtype=int)
+    ki = np.array([k for c in s.contacts for k in c], dtype=int)
+    f = np.concatenate(s.forces_W, axis=0)
+    feet = np.array([st.foot_W for st in plan.steps])
+    n_k = nrm[ki]
+    fn = np.einsum("ij,ij->i", f, n_k)
+    ft = np.linalg.norm(f - fn[:, None] * n_k, axis=1)
+    legs = np.linalg.norm(s.com_W[si] - feet[ki], axis=1)
+    return ContactSamples(si, ki, f, n_k, fn, ft, legs)
+
+
+def plan_margins(plan: Plan) -> dict[str, float]:
+    """How close ``plan`` comes to the robot's limits (the dict of :meth:`Plan.margins`)."""
+    c = contact_samples(plan)
+    loaded = c.normal_force_n > 1e-6 * plan.robot.weight_n
+    angles = np.arctan2(c.tangential_force_n[loaded], c.normal_force_n[loaded])
+    return {
+        "max_flywheel_torque_nm": float(np.max(np.abs(plan.samples.flywheel_torque_W))),
+        "max_friction_angle_deg": float(np.degrees(np.max(angles))),
+        "leg_length_min_m": float(c.leg_length_m.min()),
+        "leg_length_max_m": float(c.leg_length_m.max()),
+    }

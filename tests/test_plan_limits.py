@@ -1,0 +1,97 @@
+"""psp-plan/1 round trip of every field, and the one limit computation (psp_opt.limits)."""
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+
+from psp_opt.errors import InfeasiblePlanError
+from psp_opt.limits import contact_normals, contact_samples
+from psp_opt.plan import Plan
+from psp_opt.planning import check_plan_limits, plan_walk
+from psp_opt.terrain.generators import make_terrain
+
+
+@pytest.fixture(scope="module")
+def inclined():
+    return plan_walk(make_terrain("inclined", 6, 3), 6)
+
+
+def _same(a, b, where):
+    if dataclasses.is_dataclass(a) and not isinstance(a, type):
+        assert type(a) is type(b), where
+        for f in dataclasses.fields(a):
+            _same(getattr(a, f.name), getattr(b, f.name), f"{where}.{f.name}")
+    elif isinstance(a, np.ndarray) or isinstance(b, np.ndarray):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=where)
+    elif isinstance(a, tuple | list):
+        assert len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b, strict=True)):
+            _same(x, y, f"{where}[{i}]")
+    elif isinstance(a, float) and np.isnan(a):
+        assert isinstance(b, float) and np.isnan(b), where
+    else:
+        assert a == b, where
+
+
+def test_json_round_trip_keeps_every_field(inclined):
+    assert inclined.samples.lam is not None
+    back = Plan.from_dict(json.loads(json.dumps(inclined.to_dict())))
+    _same(inclined.samples, back.samples, "samples")
+    _same(inclined.steps, back.steps, "steps")
+    _same(inclined.robot, back.robot, "robot")
+    _same(inclined.modes, back.modes, "modes")
+    _same(inclined.warnings, back.warnings, "warnings")
+    assert back.to_dict() == json.loads(json.dumps(inclined.to_dict()))
+
+
+def test_a_step_without_block_uses_the_block_under_its_foot(inclined):
+    """block_index -1 (a file without "block") must not read the normal of blocks[-1]."""
+    d = inclined.to_dict()
+    for s in d["steps"]:
+        del s["block"]
+    unknown = Plan.from_dict(json.loads(json.dumps(d)))
+    assert all(st.block_index == -1 for st in unknown.steps)
+    # the inclined blocks do not all share one normal, so blocks[-1] would differ
+    last = unknown.terrain.blocks[-1].normal_W
+    truth = contact_normals(inclined)
+    assert not np.allclose(truth, last)
+    np.testing.assert_array_equal(contact_normals(unknown), truth)
+    assert unknown.margins() == inclined.margins()
+    check_plan_limits(unknown)
+
+
+def test_a_foot_on_no_block_gets_the_vertical_normal(inclined):
+    steps = list(inclined.steps)
+    far = dataclasses.replace(steps[0], block_index=-1, foot_W=steps[0].foot_W + [50.0, 0, 0])
+    plan = dataclasses.replace(inclined, steps=(far, *steps[1:]))
+    np.testing.assert_array_equal(contact_normals(plan)[0], [0.0, 0.0, 1.0])
+
+
+def test_contact_samples_match_a_per_sample_loop(inclined):
+    c = contact_samples(inclined)
+    s = inclined.samples
+    row = 0
+    for i, (contacts, forces) in enumerate(zip(s.contacts, s.forces_W, strict=True)):
+        for k, f in zip(contacts, forces, strict=True):
+            n = inclined.terrain.blocks[inclined.steps[k].block_index].normal_W
+            assert (c.sample[row], c.step[row]) == (i, k)
+            assert c.normal_force_n[row] == pytest.approx(f @ n, abs=1e-9)
+            ft = np.linalg.norm(f - (f @ n) * n)
+            assert c.tangential_force_n[row] == pytest.approx(ft, abs=1e-9)
+            leg = np.linalg.norm(s.com_W[i] - inclined.steps[k].foot_W)
+            assert c.leg_length_m[row] == pytest.approx(leg, abs=1e-12)
+            row += 1
+    assert row == len(c.sample)
+
+
+def test_check_names_the_violated_limit(inclined):
+    weak = dataclasses.replace(inclined.robot, flywheel_torque_max_nm=1.0)
+    with pytest.raises(InfeasiblePlanError) as info:
+        check_plan_limits(dataclasses.replace(inclined, robot=weak))
+    assert info.value.constraint == "flywheel_torque"
+    slippery = dataclasses.replace(inclined.robot, friction_coefficient=0.05)
+    with pytest.raises(InfeasiblePlanError) as info:
+        check_plan_limits(dataclasses.replace(inclined, robot=slippery))
+    assert info.value.constraint == "friction_cone"
