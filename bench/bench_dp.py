@@ -4,7 +4,7 @@ Run:  .venv/bin/python bench/bench_dp.py [--repeat 3]
 
 Measures in one run, side by side, the Table I DP build (21 x 21 controls) and a
 101 x 101 control grid with :func:`psp_opt.control.solve_dp_tables` and with the plain
-per-state reference :func:`psp_opt.control.solve_dp_reference`, checks that both give
+per-state reference :func:`bench.dp_reference.solve_dp_reference`, checks that both give
 the same value tables, and times the online lookup ``policy(x, xdot)``; prints a
 markdown table.
 """
@@ -12,12 +12,17 @@ markdown table.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 
-from psp_opt.control import DPParameters, Policy, solve_dp_reference, solve_dp_tables
+sys.path.append(str(Path(__file__).resolve().parents[1]))
+
+from bench.dp_reference import solve_dp_reference  # noqa: E402
+from psp_opt.control import DPParameters, Policy, solve_dp_tables  # noqa: E402
 
 
 def best_of(fn, repeat: int) -> tuple[float, object]:

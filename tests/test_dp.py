@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 import pytest
 from scipy.integrate import quad, solve_ivp
 
-from psp_opt.control import (
+sys.path.append(str(Path(__file__).resolve().parents[1]))
+
+from bench.dp_reference import solve_dp_reference  # noqa: E402
+from psp_opt.control import (  # noqa: E402
     BoundaryLayerController,
     DPParameters,
     Policy,
@@ -18,16 +23,15 @@ from psp_opt.control import (
     load_policy,
     scaled_to_robot,
     simulate_closed_loop,
-    solve_dp_reference,
     solve_dp_tables,
     stage_cost,
     stage_transition,
     terminal_cost,
 )
-from psp_opt.control.steps import StepSpec, build_step_policies
-from psp_opt.errors import FileFormatError, InvalidParameterError
-from psp_opt.model import lateral_sigma, sigma_apex
-from psp_opt.robot import RobotDescription
+from psp_opt.control.steps import StepSpec, build_step_policies  # noqa: E402
+from psp_opt.errors import FileFormatError, InvalidParameterError  # noqa: E402
+from psp_opt.model import lateral_sigma, sigma_apex  # noqa: E402
+from psp_opt.robot import RobotDescription  # noqa: E402
 
 G = 9.81
 
