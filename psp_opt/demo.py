@@ -125,8 +125,9 @@ def run_demo(
         report: called with one line of text per stage.
 
     Returns:
-        ``{"plan": Plan, "optimized": Plan, "pushes": (sagittal, lateral) closed-loop
-        results, "sim": run_sim_demo's summary or None without Drake}``.
+        A dict: ``plan`` and ``optimized`` (the two plans), ``pushes`` (the sagittal and
+        lateral closed-loop results) and ``sim`` (the summary of
+        :func:`psp_opt.sim.demo.run_sim_demo`, or None without Drake).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

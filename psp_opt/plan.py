@@ -246,7 +246,7 @@ class Plan:
     def margins(self) -> dict[str, float]:
         """How close the plan comes to the robot's limits.
 
-        Returns ``max_flywheel_torque_nm`` (largest |component| of the flywheel moment the
+        Returns ``max_flywheel_torque_nm`` (largest absolute component of the flywheel moment the
         dual-support phases need), ``max_friction_angle_deg`` (largest angle of a contact
         force from its contact normal, :func:`psp_opt.limits.contact_normals`),
         ``leg_length_min_m`` and ``leg_length_max_m``.

@@ -46,7 +46,7 @@ class KeyframeNlpOptions:
         foothold_weight: weight of footholds off their path points.
         slope_smoothness_weight: weight of squared consecutive slope changes.
         velocity_min_mps, velocity_max_mps: bounds of the apex velocities (m/s).
-        slope_max: bound of |slope|.
+        slope_max: bound of the slope's magnitude.
         foothold_shift_max_m: largest shift of a foothold from its path point, each axis (m).
         leg_margin_m: margin inside the leg-length range (m).
         step_length_margin_m: margin below ``step_length_max_m`` and inside the width range (m).
