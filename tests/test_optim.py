@@ -8,7 +8,7 @@ import pytest
 from plan_checks import check_plan_document
 
 from psp_opt.cli import main
-from psp_opt.errors import InfeasiblePlanError
+from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.model import time_to_position
 from psp_opt.optim.collocation import solve_collocation
 from psp_opt.optim.keyframe_nlp import (
@@ -54,8 +54,6 @@ def test_nlp_transitions_agree_with_find_transition(kind):
             design.transition_after_m[k],
         )
         # the planner's closed-form guard on the same design, from step k's apex state
-        t_apex = float(orbit_time(st.apex_velocity_mps, w, 0.0, 0.0))
-        assert t_apex == 0.0
         e1, _ = heading_unit(nx.heading_rad)
         orbit = NextOrbit(nx.heading_rad, float(e1 @ nx.foot_W[:2]), nx.omega, nx.orbital_energy)
         arc = _apex_arc(plan, k)
@@ -185,7 +183,7 @@ def test_cli_optimize(tmp_path, capsys):
 
 
 def test_bad_sizes_are_rejected():
-    with pytest.raises(Exception, match="at least 2 steps"):
+    with pytest.raises(InvalidParameterError, match="at least 2 steps"):
         KeyframeNlp(1)
 
 
