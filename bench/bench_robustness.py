@@ -12,7 +12,8 @@ With ``--viability`` the table also prints the reduced model's viability limit
 (:mod:`psp_opt.control.viability`) and the ratio recovered / limit, twice: ``limit`` with
 instantaneous transfers and the whole flywheel (an idealised bound), ``loop`` under the loop's
 own rules (dual supports of 0.1 s around each switch, the shortest its recovery horizons use,
-the pivot shift off in them, and the horizons' 0.6 share of the flywheel torque). ``nan``: the
+the pivot shift off in them, the horizons' 0.6 share of the flywheel torque and 0.9 share of
+the friction coefficient). ``nan``: the
 NLP found no verified recovery.
 """
 
@@ -25,10 +26,15 @@ from concurrent.futures import ProcessPoolExecutor
 
 from psp_opt.control.robust_controller import DEFAULT_OPTIONS
 from psp_opt.control.robustness import PUSH_DIRECTIONS, largest_push
+from psp_opt.control.stepping import FRICTION_SHARE
 from psp_opt.planning import plan_walk
 from psp_opt.terrain.generators import make_terrain
 
-LOOP_MODEL = {"dual_support_s": 0.1, "flywheel_share": DEFAULT_OPTIONS.recovery_torque_share}
+LOOP_MODEL = {
+    "dual_support_s": 0.1,
+    "flywheel_share": DEFAULT_OPTIONS.recovery_torque_share,
+    "friction_share": FRICTION_SHARE,
+}
 """The viability options that give the closed loop's own rules (see the module docstring)."""
 
 

@@ -410,3 +410,16 @@ def test_pushes_in_every_direction_and_phase_pass_the_independent_checks(directi
         assert push["t"] == pytest.approx(ta + phase * (tb - ta), abs=2e-3)
         for piece in split_at_disturbances(r.to_dict()):
             check_plan_document(piece, nominal=False)
+
+
+def test_fast_forward_push_down_steps_keeps_every_contact_in_its_friction_cone():
+    """1.36 m/s forward at mid-stance on descending convex steps (0.26 m per step): the CoM
+    reaches the dual supports fast between steep CoM surfaces. The horizon bounds the
+    transfer's peak acceleration (contact_cones.transfer_cone), so the whole run passes the
+    independent checks, friction cones included (without that bound this push failed with
+    a contact force of [-58.9, -5.2, 58.2] N on foot 4)."""
+    plan = plan_walk(make_terrain("convex", 8, 0), 8)
+    r = simulate_plan_closed_loop(plan, [Disturbance(1.36, "sagittal", step=2, phase=0.5)])
+    assert any(e["kind"] == "recovery" for e in r.events)
+    for piece in split_at_disturbances(r.to_dict()):
+        check_plan_document(piece, nominal=False)

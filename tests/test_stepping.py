@@ -219,3 +219,43 @@ def test_one_step_optimum_against_brute_force():
     assert math.isfinite(best)
     assert sol.cost <= best + 1e-6
     assert sol.cost >= 0.5 * best  # the grid is fine enough to get close
+
+
+def test_contact_cones_against_the_angle_and_the_force_they_stand_for():
+    """leg_cone's sign is that of atan(mu) minus the leg's angle to the face normal;
+    transfer_cone's that of mu (g + a_z) - |a_xy| for a quintic's peak acceleration, which
+    is 1.5 times the mean for a velocity change with zero end accelerations (the cone assumes
+    the larger TRANSFER_PEAK)."""
+    from psp_opt.control.contact_cones import (
+        QUINTIC_PEAK,
+        TRANSFER_PEAK,
+        leg_cone,
+        transfer_cone,
+    )
+    from psp_opt.planning.multicontact import quintic_coefficients, quintic_eval
+
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        d = np.r_[rng.uniform(-0.9, 0.9, 2), rng.uniform(0.5, 1.2)]
+        face = (*rng.uniform(-0.4, 0.4, 2), 0.0)
+        mu = rng.uniform(0.3, 1.2)
+        nrm = np.array([-face[0], -face[1], 1.0]) / math.hypot(1.0, face[0], face[1])
+        angle = math.acos(d @ nrm / np.linalg.norm(d))
+        assert (leg_cone(d, face, mu) >= 0) == (angle <= math.atan(mu))
+    # the quintic's peak: a velocity change dv over T with zero end accelerations
+    c = quintic_coefficients(
+        np.zeros(1), np.zeros(1), np.zeros(1), np.array([0.5]), np.ones(1), np.zeros(1), 1.0
+    )
+    _, _, acc = quintic_eval(c, np.linspace(0.0, 1.0, 2001))
+    assert np.max(np.abs(acc)) == pytest.approx(QUINTIC_PEAK, rel=1e-3)
+    assert TRANSFER_PEAK >= QUINTIC_PEAK
+    g = 9.81
+    for _ in range(200):
+        va, vc = rng.uniform(-2.5, 2.5, 2), rng.uniform(-2.5, 2.5, 2)
+        sa, sc = (*rng.uniform(-0.6, 0.6, 2), 0.0), (*rng.uniform(-0.6, 0.6, 2), 0.0)
+        dur, mu = rng.uniform(0.05, 0.4), rng.uniform(0.3, 1.2)
+        a_xy = TRANSFER_PEAK * (vc - va) / dur
+        a_z = TRANSFER_PEAK * ((vc @ sc[:2]) - (va @ sa[:2])) / dur
+        inside = g + a_z >= 0 and np.linalg.norm(a_xy) <= mu * (g + a_z)
+        cone, support = transfer_cone(va, sa, vc, sc, dur, g, mu)
+        assert (cone >= 0 and support >= 0) == inside

@@ -82,17 +82,34 @@ def violations(plan, k, direction, phase, dv, T, U, R, opt):
         worst("swing_time", swing - np.min(np.diff(T, axis=-1), -1))
     worst("pivot_shift", np.max(np.abs(R), axis=(-1, -2)) - r_max)
     foot, z_foot, t_prev = np.broadcast_to(steps[k].foot_W[:2], c.shape), steps[k].foot_W[2], tp
+    face = plan.terrain.blocks[steps[k].block_index].plane
+    v_before = v
     side = 1.0 if steps[k].stance == "left" else -1.0
+
     def lip(c, v, p, w, dt):  # through the capture point and the convergent component
         xi, zeta = c + v / w, c - v / w
         xi, zeta = p + (xi - p) * np.exp(w * dt), p + (zeta - p) * np.exp(-w * dt)
         return (xi + zeta) / 2, w * (xi - zeta) / 2
 
-    def legs(c, s, z_st, fz, feet):  # CoM on stance surface s, moved with its foot's height
-        z_com = s.a * c[..., 0] + s.b * c[..., 1] + s.c + (z_st - fz)
-        for f, zf in feet:
-            leg = np.sqrt(np.sum((c - f) ** 2, axis=-1) + (z_com - zf) ** 2)
+    mu = opt.friction_share * rob.friction_coefficient
+
+    def legs(c, s, z_st, fz, feet, carrying=()):  # CoM on stance surface s, moved with its
+        z_com = s.a * c[..., 0] + s.b * c[..., 1] + s.c + (z_st - fz)  # foot's height
+        for i, (f, zf, face) in enumerate(feet):
+            d = np.concatenate([c - f, (z_com - zf)[..., None]], -1)
+            leg = np.linalg.norm(d, axis=-1)
             worst("leg_length", np.maximum(rob.leg_length_min_m - leg, leg - rob.leg_length_max_m))
+            if i in carrying:  # the whole force along this leg: its angle to the face normal
+                nrm = np.stack([-face[0], -face[1], np.ones_like(face[0])], -1)
+                nrm = nrm / np.linalg.norm(nrm, axis=-1, keepdims=True)
+                cos = np.sum(d * nrm, -1) / leg
+                worst("friction_cone", np.arccos(np.clip(cos, -1, 1)) - math.atan(mu))
+
+    def transfer(v0, s0, v1, s1):  # the assumed peak, 1.875 x the mean, over the dual support
+        acc = 1.875 * (v1 - v0) / (2 * h)
+        az = 1.875 * ((v1 @ [s1.a, s1.b]) - (v0 @ [s0.a, s0.b])) / (2 * h)
+        worst("friction_cone", np.linalg.norm(acc, axis=-1) - mu * (rob.gravity_mps2 + az))
+        worst("transfer_support", -(rob.gravity_mps2 + az))
 
     after = []  # (state at T_j + h, stance surface, foot height, feet) of the last switch
     for j in range(n):
@@ -102,10 +119,11 @@ def violations(plan, k, direction, phase, dv, T, U, R, opt):
         a = h if j > 0 else 0.0  # the previous dual support's second half: unforced
         c, v = lip(c, v, foot, w, a)
         if after:
-            legs(c, stp[j].surface, z_foot, stp[j].foot_W[2], after.pop())
+            legs(c, stp[j].surface, z_foot, stp[j].foot_W[2], after.pop(), (0,))
+            transfer(v_before, stp[j - 1].surface, v, stp[j].surface)
         dt = (T[..., j] - t_prev - a - h)[..., None]
         c, v = lip(c, v, p, w, dt)
-        c_before = c
+        c_before, v_before = c, v
         c, v = lip(c, v, foot, w, h)  # the first half of the next dual support
         u = U[..., j, :]
         side = -side
@@ -113,32 +131,36 @@ def violations(plan, k, direction, phase, dv, T, U, R, opt):
         worst("step_width", np.maximum(rob.step_width_min_m - width, width - rob.step_width_max_m))
         worst("step_length", np.linalg.norm(u - foot, axis=-1) - rob.step_length_max_m)
         blk = plan.terrain.blocks[stp[j + 1].block_index] if opt.blocks == "planned" else None
-        z_u = _height(plan, u, blk, opt.foot_margin_m, worst)
-        feet = ((u, z_u), (foot, z_foot))
-        legs(c, stp[j].surface, z_foot, stp[j].foot_W[2], feet)
+        z_u, face_u = _height(plan, u, blk, opt.foot_margin_m, worst)
+        feet = ((u, z_u, face_u), (foot, z_foot, face))
+        legs(c, stp[j].surface, z_foot, stp[j].foot_W[2], feet, () if h > 0.0 else (0, 1))
         if h > 0.0:
-            legs(c_before, stp[j].surface, z_foot, stp[j].foot_W[2], feet)
+            legs(c_before, stp[j].surface, z_foot, stp[j].foot_W[2], feet, (1,))
             after.append(feet)
-        foot, z_foot, t_prev = u, z_u, T[..., j]
+        foot, z_foot, face, t_prev = u, z_u, face_u, T[..., j]
     if after:
-        c_after, _ = lip(c, v, foot, stp[n].omega, h)
-        legs(c_after, stp[n].surface, z_foot, stp[n].foot_W[2], after.pop())
+        c_after, v_after = lip(c, v, foot, stp[n].omega, h)
+        legs(c_after, stp[n].surface, z_foot, stp[n].foot_W[2], after.pop(), (0,))
+        transfer(v_before, stp[n - 1].surface, v_after, stp[n].surface)
     _terminal(plan, k, n, c, v, foot, r_max, opt, worst)
     return bad
 
 
 def _height(plan, u, blk, margin, worst):
-    """Height of the feet on the block containing them (margin m inside), flagging the rest."""
+    """Height of the feet on the block containing them (margin m inside), flagging the rest,
+    and the slopes (a, b) of that block's face."""
     blocks = [blk] if blk is not None else plan.terrain.blocks
     z, inside = np.full(u.shape[:-1], np.nan), np.zeros(u.shape[:-1], bool)
+    sa, sb = np.zeros(u.shape[:-1]), np.zeros(u.shape[:-1])
     for b in blocks:
         inward, off = b.half_planes
         ok = np.all(u @ inward.T - off >= margin - 1e-9, axis=-1) & ~inside
         a, bb, cc = b.plane
         z = np.where(ok, a * u[..., 0] + bb * u[..., 1] + cc, z)
+        sa, sb = np.where(ok, a, sa), np.where(ok, bb, sb)
         inside |= ok
     worst("foothold_on_block", np.where(inside, -1.0, 1.0))
-    return np.nan_to_num(z)
+    return np.nan_to_num(z), (sa, sb)
 
 
 def _terminal(plan, k, n, c, v, foot, r_max, opt, worst):

@@ -246,6 +246,16 @@ class PlanClosedLoopResult:
         return self.plan.to_dict()
 
 
+def _cone_excess(forces: np.ndarray, normals, mu: float) -> float:
+    """Largest ``|f_t| - mu f_n`` (N, >= 0) of the (N, 2, 3) forces on their feet's faces."""
+    worst = 0.0
+    for j, n in enumerate(normals):
+        fn = forces[:, j] @ n
+        ft = np.linalg.norm(forces[:, j] - fn[:, None] * n, axis=1)
+        worst = max(worst, float(np.max(ft - mu * fn)), float(np.max(-fn)))
+    return worst
+
+
 class _Runner:
     def __init__(self, plan: Plan, disturbances, options: ClosedLoopOptions, world=None):
         self.nom, self.opt = plan, options
@@ -514,10 +524,11 @@ class _Runner:
             c = quintic_coefficients(*ends, dur)
             tau = np.linspace(0.0, dur, 12)
             pp, _, aa = quintic_eval(c, tau)
-            _, tq, _ = split_contact_forces(
-                pp, aa, cur.foot, nxt.foot, nrm[0], nrm[1], self.m, self.g
+            f2, tq, _ = split_contact_forces(
+                pp, aa, cur.foot, nxt.foot, nrm[0], nrm[1], self.m, self.g, self.mu
             )
-            return float(np.max(np.abs(tq)))
+            # a duration whose forces leave a friction cone costs more than any moment
+            return float(np.max(np.abs(tq))) + 1e4 * _cone_excess(f2, nrm, self.mu)
 
         def best(cands):
             cands = [c for c in cands if d0 + c * half >= _MIN_DS_S]

@@ -926,6 +926,10 @@ class RobustController:
             state.t_s + half + 2.0 * self.opt.control_period_s,
             r_max,
             1.5 * half,
+            tuple(self.terrain.blocks[cur.block].plane) if cur.block is not None else None,
+            float(np.dot(last.transition_com_W[:2] - last.foot_W[:2], self.steps[end].e))
+            if end < len(nom) - 1
+            else math.nan,
         )
 
     def _plan_recovery(self, state: ControllerState, k: int, p, v, kind: str) -> bool:

@@ -35,6 +35,13 @@ Constraints (those of the planner and of the closed loop):
 * each foot inside the top face of a terrain block (``margin_m`` from its edges): a foot may go
   to any block, chosen by solving once with free feet and snapping each foot to the block it
   landed on, and once on the planned blocks; the cheaper feasible one is kept;
+* the friction cone on each foot's block face (tilted faces too) at the ends of each dual
+  support, where the whole force is on one leg and along it (the pivot shift is off there):
+  ``(1 + mu^2) (d . n)^2 >= |d|^2 |n|^2`` for the leg ``d`` (foot to CoM) and the face normal
+  ``n``, with ``mu`` the robot's coefficient times :data:`FRICTION_SHARE`; and the dual
+  support's peak acceleration (1.875 times the mean, as the loop's quintic has it), from the
+  one stance's surface slope and speed to the next's, inside the cone (``mu (g + a_z) >=
+  |a_xy|``);
 * the CoM keeps moving forward along each heading at the switches (the reduced-order loop
   switches by position), and no stance lasts more than ``MAX_STANCE_S``;
 * terminal: ``(e_N . V)^2 - w_N^2 (e_N . (P - u_N))^2 = v_N^2`` at ``T_N`` (hard) with the CoM
@@ -57,6 +64,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from psp_opt.control.contact_cones import leg_cone, transfer_cone
 from psp_opt.errors import InvalidParameterError
 from psp_opt.robot import RobotDescription
 
@@ -78,9 +86,11 @@ CONSTRAINT_NAMES = {
     "forward": "forward_motion",
     "flywheel": "flywheel_torque",
     "continuity": "com_height_continuity",
+    "friction": "friction_cone",
     "terminal": "terminal_lateral",
     "energy": "terminal_orbit",
     "behind": "terminal_orbit",
+    "next_swing": "min_swing_time",
     "order": "switch_order",
     "stance": "max_stance_time",
 }
@@ -95,6 +105,9 @@ _STOP_SHORT_M = 0.03
 """A terminal stop's orbit comes to rest this far before the last foot (m)."""
 _ENERGY_TOL_M2PS2 = 2e-3
 """Accepted terminal orbital-energy error ((m/s)^2; 2e-3 is ~2 mm/s of apex speed at 0.6 m/s)."""
+FRICTION_SHARE = 0.9
+"""The horizon keeps each leg's force within this share of the friction coefficient: the
+closed loop's dual-support motion between the pendulum states is smoother than a switch."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -147,6 +160,11 @@ class RecoveryProblem:
         pivot_shift_max_m: largest flywheel pivot shift per axis (m), ``tau / (m g)``.
         ds_after_s: latest end of a dual-support phase after its switch (s) (default
             ``half_ds_s``): the next swing starts then.
+        stance_face: ``(a, b, c)`` of the stance foot's block top ``z = a x + b y + c``
+            (default: horizontal through the foot), for its friction cone.
+        terminal_transition_m: where the terminal step's planned transition is, along its
+            heading from its foot (m); the plan's next swing must fit between ``T_N`` and
+            the terminal orbit's arrival there. NaN (default): no next step.
     """
 
     t0_s: float
@@ -163,8 +181,12 @@ class RecoveryProblem:
     earliest_switch_s: float
     pivot_shift_max_m: float = 0.0
     ds_after_s: float | None = None
+    stance_face: tuple[float, float, float] | None = None
+    terminal_transition_m: float = math.nan
 
     def __post_init__(self) -> None:
+        if self.stance_face is None:
+            object.__setattr__(self, "stance_face", (0.0, 0.0, float(self.stance_foot_W[2])))
         if not self.steps:
             raise InvalidParameterError("a recovery problem needs at least one step")
         if self.ds_after_s is None:
@@ -227,6 +249,13 @@ def _leg_sq(P, surf, u, zu):
     return (P[0] - u[0]) ** 2 + (P[1] - u[1]) ** 2 + (z - zu) ** 2
 
 
+def _friction(P, surf, u, zu, plane, mu):
+    """``>= 0`` (m^2) when a force along the leg from foot ``u`` (height ``zu``, on the block
+    face ``plane``) to the CoM at ``P`` on ``surf`` is inside the friction cone ``mu``."""
+    leg = (P[0] - u[0], P[1] - u[1], surf[0] * P[0] + surf[1] * P[1] + surf[2] - zu)
+    return leg_cone(leg, plane, mu)
+
+
 def _chain(lib, T, U, R, prm):
     """Constraint expressions of the chain: ``{name: list of (expr >= 0)}``, terminal, cost.
 
@@ -244,8 +273,20 @@ def _chain(lib, T, U, R, prm):
     t_prev = prm["t0"]
     lmin2, lmax2 = prm["lmin"] ** 2, prm["lmax"] ** 2
     c: dict[str, list] = {
-        k: [] for k in ("swing", "width", "length", "leg", "apex", "block", "forward", "flywheel")
+        k: []
+        for k in (
+            "swing",
+            "width",
+            "length",
+            "leg",
+            "apex",
+            "block",
+            "forward",
+            "flywheel",
+            "friction",
+        )
     }
+    plane_prev = prm["plane0"]
     cost = 0.0
     out = {}
     for j in range(N):
@@ -289,7 +330,7 @@ def _chain(lib, T, U, R, prm):
         h = (surf[0] * u[0] + surf[1] * u[1] + surf[2]) - zu
         c["apex"] += [h - prm["lmin"], prm["lmax"] - h]
         w = lib.sqrt(g / lib.fmax(h, 0.1))
-        Pc, _ = _pendulum(lib, Pb, Vb, u, w, prm["ds_after"])
+        Pc, Vc = _pendulum(lib, Pb, Vb, u, w, prm["ds_after"])
         for leg in (
             _leg_sq(Pa, surf_prev, u, zu),
             _leg_sq(Pb, surf_prev, u, zu),
@@ -297,6 +338,15 @@ def _chain(lib, T, U, R, prm):
             _leg_sq(Pc, surf, u_prev, z_prev),
         ):
             c["leg"] += [lmax2 - leg, leg - lmin2]
+        # the whole force on one leg, along it: the rear one as the dual support starts, the
+        # landing one as it ends
+        c["friction"].append(_friction(Pa, surf_prev, u_prev, z_prev, plane_prev, prm["mu"]))
+        c["friction"].append(_friction(Pc, surf, u, zu, st["plane"], prm["mu"]))
+        # ... and the dual-support transfer, which turns the CoM from one surface's
+        # slope to the next (a fast CoM between steep surfaces can lose its contact)
+        c["friction"] += list(
+            transfer_cone(Va, surf_prev, Vc, surf, half + prm["ds_after"], g, prm["mu"])
+        )
         cost = cost + st["wfoot"] * ((u[0] - st["u_plan"][0]) ** 2 + (u[1] - st["u_plan"][1]) ** 2)
         if j > 0:
             d_prev = prm["steps"][j - 1]["dur"]
@@ -307,6 +357,11 @@ def _chain(lib, T, U, R, prm):
             qd = e[0] * Vb[0] + e[1] * Vb[1]
             out["energy"] = qd * qd - w * w * (q * q - prm["d_stop"] ** 2) - prm["v_term"] ** 2
             out["behind"] = -q
+            # the plan's next swing (lift-off half a dual support after T_N, landing half one
+            # before the terminal orbit reaches the plan's transition) gets its minimum time
+            vt = prm["v_term"] + (1.0 - prm["next"])
+            reach = (lib.asinh(w * prm["q_trans"] / vt) - lib.asinh(w * q / vt)) / w
+            out["next_swing"] = prm["next"] * (reach - 2.0 * half - prm["t_swing"])
             lat = n[0] * (Pb[0] - u[0]) + n[1] * (Pb[1] - u[1])
             latd = n[0] * Vb[0] + n[1] * Vb[1]
             # walking: the lateral offset from the foot at the sagittal apex (q = 0) of the
@@ -322,6 +377,7 @@ def _chain(lib, T, U, R, prm):
             c["terminal"].append(_LATERAL_TOL_M + (zeta - prm["zeta_term"]))
             c["terminal"] += [_LATERAL_TOL_M * w - vel_apex, _LATERAL_TOL_M * w + vel_apex]
         P, V, u_prev, z_prev, surf_prev, w_prev, t_prev = Pb, Vb, u, zu, surf, w, T[j]
+        plane_prev = st["plane"]
     return c, out, cost
 
 
@@ -359,6 +415,8 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
             }
         )
     th0 = problem.stance_heading_rad
+    walk = problem.terminal_apex_velocity_mps > 0.0
+    nxt = walk and math.isfinite(problem.terminal_transition_m)
     return {
         "g": robot.gravity_mps2,
         "half": problem.half_ds_s,
@@ -378,6 +436,8 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
         "wmin": robot.step_width_min_m,
         "wmax": robot.step_width_max_m,
         "lstep": robot.step_length_max_m,
+        "mu": FRICTION_SHARE * robot.friction_coefficient,
+        "plane0": tuple(problem.stance_face),
         "wdur": 1.0,
         "wfly": 20.0,
         "rmax": problem.pivot_shift_max_m,
@@ -386,7 +446,9 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
         "v_term": problem.terminal_apex_velocity_mps,
         "d_stop": _STOP_SHORT_M if problem.terminal_apex_velocity_mps <= 0.0 else 0.0,
         "zeta_term": problem.terminal_lateral_m,
-        "walk": 1.0 if problem.terminal_apex_velocity_mps > 0.0 else 0.0,
+        "q_trans": problem.terminal_transition_m if nxt else 0.0,
+        "next": 1.0 if nxt else 0.0,
+        "walk": 1.0 if walk else 0.0,
         "steps": steps,
     }
 
@@ -396,6 +458,7 @@ def _violations(T, U, R, prm) -> dict[str, float]:
     viol = {k: max(0.0, -min(float(x) for x in v)) for k, v in c.items() if v}
     viol["energy"] = max(0.0, abs(float(out["energy"])) - _ENERGY_TOL_M2PS2)
     viol["behind"] = max(0.0, -float(out["behind"]))
+    viol["next_swing"] = max(0.0, -float(out["next_swing"]))
     dT = np.diff(np.concatenate([[prm["t0"]], T]))
     viol["order"] = max(0.0, -float(dT.min()))
     viol["stance"] = max(0.0, float(dT.max()) - MAX_STANCE_S)
@@ -444,6 +507,7 @@ class _Solver:
                 opti.subject_to(x >= 0)
         opti.subject_to(out["energy"] == 0)
         opti.subject_to(out["behind"] >= 0)
+        opti.subject_to(out["next_swing"] >= 0)
         t0 = self.prm["t0"]
         opti.subject_to(opti.bounded(t0, self.T[0], t0 + MAX_STANCE_S))
         for j in range(1, n):

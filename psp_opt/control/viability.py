@@ -7,8 +7,10 @@ frame (sagittal e, lateral n = z x e): a decision per stance and axis held all s
 <= r_max = flywheel_torque_max_nm / (m g)`` (0.10 m by default; 0 with ``flywheel=False``); the
 wheel's momentum limit is ignored (flywheel limits are upper bounds). The closed form ``c(t) = p
 + (c0 - p) cosh(w t) + c0'/w sinh(w t)`` (capture point ``p + (xi0 - p) e^{w t}``) is exact in
-any frame. Transfers are instantaneous, the swing foot's speed is free, the friction cone is
-ignored (the LIP's force is along the leg).
+any frame. Transfers are instantaneous, the swing foot's speed is free. The LIP's force is along
+the leg (foot to CoM) where the pivot shift is off; it stays in the friction cone of the foot's
+block face at the ends of each dual support (at the switch for instantaneous transfers): the rear
+leg as it starts, the landing leg as it ends.
 
 Push: a velocity impulse ``dv`` (m/s) on the nominal state at ``t_p = t_s + phi (t_e - t_s)`` of
 step k's planned single support (``plan.modes``), along (step k's heading frame) forward ``+e``,
@@ -57,13 +59,13 @@ from types import SimpleNamespace
 
 import numpy as np
 
+from psp_opt.control.contact_cones import leg_cone, transfer_cone
 from psp_opt.control.viability_blocks import combinations, project
+from psp_opt.control.viability_push import DIRECTIONS, check_push, lip_propagate, push_state
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.plan import Plan
 from psp_opt.validation import finite, non_negative, positive
 
-DIRECTIONS = ("forward", "backward", "outward", "inward")
-"""Push directions in the push step's heading frame (see the module docstring)."""
 FEASIBILITY_TOL = 1e-6
 """Largest constraint violation (native units) of an accepted solution."""
 BINDING_TOL = 1e-5
@@ -95,6 +97,8 @@ class ViabilityOptions:
             instantaneous transfers. The reduced closed loop's recovery horizons have 0.1-0.2 s.
         flywheel_share: share of ``flywheel_torque_max_nm`` the pivot shift may use (the loop's
             horizons use ``recovery_torque_share``).
+        friction_share: share of the robot's friction coefficient the legs may use (the
+            loop's horizons use :data:`psp_opt.control.stepping.FRICTION_SHARE`).
     """
 
     n_steps: int = 3
@@ -109,6 +113,7 @@ class ViabilityOptions:
     block_radius_m: float = 0.5
     dual_support_s: float = 0.0
     flywheel_share: float = 1.0
+    friction_share: float = 1.0
 
     def __post_init__(self) -> None:
         if isinstance(self.n_steps, bool) or not isinstance(self.n_steps, int) or self.n_steps < 1:
@@ -118,6 +123,10 @@ class ViabilityOptions:
         if not 0.0 < finite("flywheel_share", self.flywheel_share) <= 1.0:
             raise InvalidParameterError(
                 f"flywheel_share must be in (0, 1], got {self.flywheel_share}"
+            )
+        if not 0.0 < finite("friction_share", self.friction_share) <= 1.0:
+            raise InvalidParameterError(
+                f"friction_share must be in (0, 1], got {self.friction_share}"
             )
         for name in ("reaction_time_s", "foot_margin_m", "dual_support_s"):
             non_negative(name, getattr(self, name))
@@ -162,13 +171,6 @@ class ViabilityResult:
     solve_time_s: float = 0.0
 
 
-def lip_propagate(c0, v0, pivot, omega: float, t):
-    """Closed-form LIP ``c'' = w^2 (c - pivot)``: ``(c, c')`` (m, m/s) ``t`` (s) later."""
-    lib = np if isinstance(t, float | int | np.ndarray | np.floating) else __import__("casadi")
-    ch, sh = lib.cosh(omega * t), lib.sinh(omega * t)
-    return pivot + (c0 - pivot) * ch + v0 / omega * sh, (c0 - pivot) * omega * sh + v0 * ch
-
-
 def _setup(plan: Plan, k: int, opt: ViabilityOptions) -> SimpleNamespace:
     """Everything about (plan, push step, options) but the push itself."""
     steps, rob, n = plan.steps, plan.robot, opt.n_steps
@@ -196,6 +198,8 @@ def _setup(plan: Plan, k: int, opt: ViabilityOptions) -> SimpleNamespace:
         nl=np.array([[-math.sin(s.heading_rad), math.cos(s.heading_rad)] for s in st]),
         surf=np.array([[s.surface.a, s.surface.b, s.surface.c, s.foot_W[2]] for s in st]),
         foot0=steps[k].foot_W.copy(),
+        face0=plan.terrain.blocks[steps[k].block_index].plane,
+        mu=opt.friction_share * rob.friction_coefficient,
         side=(1.0 if steps[k].stance == "left" else -1.0) * (-1.0) ** np.arange(n + 1),
         t_ss=(float(ss[0][0]), float(ss[0][1])),
         liftoff_s=float(steps[k - 1].liftoff_time_s) if k > 0 else float(ss[0][0]),
@@ -262,6 +266,10 @@ def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1]
 
 
+def _dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
 def _rows(lib, x, p, st, rob) -> list[tuple]:
     """Every constraint as ``(name, g, lb, ub)``: the NLP's and the NumPy re-evaluation's."""
     opt, inf, dec, prm = st.opt, math.inf, _unpack(x, st), _params(p, st)
@@ -270,8 +278,8 @@ def _rows(lib, x, p, st, rob) -> list[tuple]:
     rows = [("dv", dec["dv"], 0.0, opt.dv_max_mps)]
     rows.append(("first_touchdown", T[0] - h - prm["t1"], 0, inf))
     rows.append(("max_stance[1]", T[0] - prm["tp"], -inf, stance))
-    legs = rob.leg_length_min_m**2, rob.leg_length_max_m**2
-    z_prev, u_prev = st.foot0[2], st.foot0
+    legs, g0 = (rob.leg_length_min_m**2, rob.leg_length_max_m**2), rob.gravity_mps2
+    z_prev, u_prev, face_prev = st.foot0[2], st.foot0, st.face0
     for j in range(1, st.n + 1):
         u, (inward, off, plane), c = U[j - 1], prm["faces"][j - 1], states[j - 1][0]
         if j > 1:
@@ -289,13 +297,25 @@ def _rows(lib, x, p, st, rob) -> list[tuple]:
         points = [(c, j - 1, z_prev)]  # (CoM, stance whose surface it is on, its foot height)
         if h > 0.0:
             points += [(ends[j - 1][0][0], j - 1, z_prev), (ends[j - 1][1][0], j, z)]
-        for cc, i_s, z_st in points:
+        # the leg carrying the whole force: at the switch both (instantaneous), else the rear
+        # one as the dual support starts and the landing one as it ends
+        carry = [("landing", "trailing")] if h == 0.0 else [(), ("trailing",), ("landing",)]
+        for (cc, i_s, z_st), carried in zip(points, carry, strict=True):
             a, b, c0, fz = st.surf[i_s]
             z_com = a * cc[0] + b * cc[1] + c0 + z_st - fz
-            for name, f, zf in (("landing", u, z), ("trailing", u_prev, z_prev)):
-                leg2 = (cc[0] - f[0]) ** 2 + (cc[1] - f[1]) ** 2 + (z_com - zf) ** 2
-                rows.append((f"leg_length_{name}[{j}]", leg2, *legs))
-        z_prev, u_prev, shift = z, u, dec["R"][j - 1] if st.r_eff else ()
+            feet = {"landing": (u, z, plane), "trailing": (u_prev, z_prev, face_prev)}
+            for name, (f, zf, face) in feet.items():
+                d = (cc[0] - f[0], cc[1] - f[1], z_com - zf)
+                rows.append((f"leg_length_{name}[{j}]", _dot3(d, d), *legs))
+                if name in carried:
+                    rows.append((f"friction_cone_{name}[{j}]", leg_cone(d, face, st.mu), 0.0, inf))
+        if h > 0.0:  # the transfer from the one stance's surface to the next
+            (_, va), (_, vc) = ends[j - 1]
+            cone, support = transfer_cone(va, st.surf[j - 1], vc, st.surf[j], 2 * h, g0, st.mu)
+            rows.append((f"friction_cone_transfer[{j}]", cone, 0.0, inf))
+            rows.append((f"transfer_support[{j}]", support, 0.0, inf))
+        z_prev, u_prev, face_prev = z, u, plane
+        shift = dec["R"][j - 1] if st.r_eff else ()
         for ax, r in zip(("sagittal", "lateral"), shift, strict=False):
             rows.append((f"pivot_shift_{ax}[{j - 1}]", r, -st.r_eff, st.r_eff))
     return rows + _terminal_rows(lib, dec, states[-1], st)
@@ -319,28 +339,6 @@ def _terminal_rows(lib, dec: dict, state, st) -> list[tuple]:
     ]
 
 
-def _check_push(direction: str, phase: float) -> float:
-    if direction not in DIRECTIONS:
-        raise InvalidParameterError(f"direction must be one of {DIRECTIONS}, got {direction!r}")
-    if not 0.0 <= finite("phase", phase) <= 1.0:
-        raise InvalidParameterError(f"phase must be in [0, 1], got {phase!r}")
-    return float(phase)
-
-
-def _push(plan: Plan, st, direction: str, phase: float) -> tuple[np.ndarray, str]:
-    """The push's parameter vector without the blocks, and what bounds ``T_1``."""
-    s, t_p = plan.samples, st.t_ss[0] + phase * (st.t_ss[1] - st.t_ss[0])
-    single = np.flatnonzero([tuple(c) == (st.k,) for c in s.contacts])
-    i = int(single[np.argmin(np.abs(s.t_s[single] - t_p))])  # nearest single-support sample
-    c, v, dt = s.com_W[i, :2], s.com_velocity_W[i, :2], float(t_p - s.t_s[i])
-    c0, v0 = lip_propagate(c, v, st.foot0[:2], st.w[0], dt)
-    out = st.side[0] * st.nl[0]  # towards the stance foot's side
-    d = {"forward": st.e[0], "backward": -st.e[0], "outward": out, "inward": -out}[direction]
-    react, swing = t_p + st.opt.reaction_time_s, st.liftoff_s + plan.robot.min_swing_time_s
-    p = np.concatenate([c0, v0, d, [t_p, max(react, swing)]])
-    return p, "reaction_time" if react >= swing else "swing_time[1]"
-
-
 class _Nlp:
     """The Opti problem of one (plan, step, options); the push and the blocks are parameters."""
 
@@ -350,6 +348,8 @@ class _Nlp:
         self.opti = o = ca.Opti()
         self.x, self.p = o.variable(st.nx), o.parameter(8 + 15 * st.n)
         for _name, g, lb, ub in _rows(ca, self.x, self.p, st, plan.robot):
+            if not isinstance(g, ca.MX) or g.is_constant():
+                continue  # e.g. the transfer's support between level surfaces: checked below
             o.subject_to(g == lb if lb == ub else o.bounded(lb, g, ub))
         o.minimize(-self.x[0])
         opts = {"expand": True, "print_time": False, "error_on_fail": False}
@@ -413,8 +413,8 @@ def _guesses(plan: Plan, st, p: np.ndarray, combo, warm=None) -> list[np.ndarray
 
 def _limit(plan: Plan, st, nlp: _Nlp, direction: str, phase: float) -> ViabilityResult:
     """Maximise dv over the block combinations and starts; keep verified points; polish the best."""
-    phase = _check_push(direction, phase)
-    p0, t1_reason = _push(plan, st, direction, phase)
+    phase = check_push(direction, phase)
+    p0, t1_reason = push_state(plan, st, direction, phase)
     best, t_solve, nominal = None, 0.0, None
 
     def run(p, combo, x0):
@@ -483,7 +483,7 @@ def viability_limit(plan: Plan, step: int, direction: str, phase=0.5, options=No
         InvalidParameterError: a bad step, direction, phase or options (naming the value).
         InfeasiblePlanError: no recovery even for ``dv = 0`` (naming the constraint).
     """
-    _check_push(direction, phase)
+    check_push(direction, phase)
     st, nlp = _prepare(plan, step, options)
     return _limit(plan, st, nlp, direction, phase)
 
@@ -495,6 +495,6 @@ def viability_table(
     if isinstance(directions, str) or not np.iterable(phases) or not np.iterable(directions):
         raise InvalidParameterError("phases and directions must be sequences")
     for d, ph in itertools.product(directions, phases):
-        _check_push(d, ph)
+        check_push(d, ph)
     st, nlp = _prepare(plan, step, options)
     return [_limit(plan, st, nlp, d, ph) for d in directions for ph in phases]

@@ -1,5 +1,5 @@
 """Block geometry of the viability search (:mod:`psp_opt.control.viability`): which terrain
-blocks a recovery's footholds may use, and moving a foothold inside a block."""
+blocks a recovery's footholds may use and moving a foothold inside a block."""
 
 from __future__ import annotations
 
