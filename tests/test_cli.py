@@ -4,6 +4,7 @@ import json
 
 import pytest
 from plan_checks import check_plan_document
+from png_checks import check_png
 
 from psp_opt.cli import main
 
@@ -30,7 +31,10 @@ def test_plan_writes_a_valid_plan_and_plot(tmp_path, capsys):
     doc = json.loads(out.read_text())
     assert doc["terrain"]["kind"] == "concave" and doc["terrain"]["seed"] == 5
     check_plan_document(doc)
-    assert png.stat().st_size > 10_000
+    # the summary page (18 x 21 in at 150 dpi) with both legs' footholds (blue, red), the
+    # transitions (purple) and the sagittal and lateral force components (orange, green)
+    colors = ("tab:blue", "tab:red", "tab:purple", "tab:orange", "tab:green")
+    check_png(png, (2700, 3150), colors=colors)
     assert "planned 10 steps" in capsys.readouterr().out
 
 
