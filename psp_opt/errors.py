@@ -35,5 +35,19 @@ class InfeasiblePlanError(PspError):
         self.step = step
 
 
+class KeyframeError(InfeasiblePlanError):
+    """An explicit keyframe (paper Def. 4) cannot be met.
+
+    Attributes:
+        constraint: the violated constraint (e.g. ``"apex_height"``, ``"leg_length"``).
+        step: index of the step whose keyframe cannot be met.
+        limit: the robot limit or planner rule in the way (e.g. ``"leg_length_max_m"``).
+    """
+
+    def __init__(self, message: str, *, step: int, limit: str, constraint: str | None = None):
+        super().__init__(message, constraint=constraint or limit, step=step)
+        self.limit = limit
+
+
 class FileFormatError(PspError):
     """A file (terrain, keyframes, plan, policy) is missing or malformed."""

@@ -49,6 +49,10 @@ class PlanStep:
         block_index: terrain block under the foot.
         turnaround: True for a turnaround step.
         binding: limits that were binding when designing this step (e.g. ``"step_width_max"``).
+        keyed_apex_height_m, keyed_apex_velocity_mps: the step's keyframe (m, m/s).
+        achieved_apex_time_s, achieved_apex_height_m, achieved_apex_velocity_mps: when the
+            CoM passes over the foot along the heading (s), its height above the foot (m) and
+            its sagittal velocity (m/s) then; ``nan`` when it never does (stop, turnaround).
     """
 
     index: int
@@ -69,6 +73,11 @@ class PlanStep:
     block_index: int
     turnaround: bool = False
     binding: tuple[str, ...] = ()
+    keyed_apex_height_m: float = math.nan
+    keyed_apex_velocity_mps: float = math.nan
+    achieved_apex_time_s: float = math.nan
+    achieved_apex_height_m: float = math.nan
+    achieved_apex_velocity_mps: float = math.nan
 
     def to_dict(self) -> dict:
         def _f(x):
@@ -97,6 +106,19 @@ class PlanStep:
             "block": self.block_index,
             "turnaround": self.turnaround,
             "binding": list(self.binding),
+            "apex": {
+                "keyed": {
+                    "height": _f(self.keyed_apex_height_m),
+                    "velocity": _f(self.keyed_apex_velocity_mps),
+                },
+                "achieved": None
+                if math.isnan(self.achieved_apex_time_s)
+                else {
+                    "time": self.achieved_apex_time_s,
+                    "height": self.achieved_apex_height_m,
+                    "velocity": self.achieved_apex_velocity_mps,
+                },
+            },
         }
 
     @staticmethod
@@ -105,6 +127,13 @@ class PlanStep:
         tc = d.get("transition_com")
         tv = d.get("transition_com_velocity")
         tt = d.get("transition_time")
+        apex = d.get("apex") or {}
+        keyed = apex.get("keyed") or {}
+        got = apex.get("achieved") or {}
+
+        def _num(x) -> float:
+            return math.nan if x is None else float(x)
+
         return PlanStep(
             index=int(d["index"]),
             stance=str(d["stance"]),
@@ -124,6 +153,11 @@ class PlanStep:
             block_index=int(d.get("block", -1)),
             turnaround=bool(d.get("turnaround", False)),
             binding=tuple(d.get("binding", ())),
+            keyed_apex_height_m=_num(keyed.get("height")),
+            keyed_apex_velocity_mps=_num(keyed.get("velocity")),
+            achieved_apex_time_s=_num(got.get("time")),
+            achieved_apex_height_m=_num(got.get("height")),
+            achieved_apex_velocity_mps=_num(got.get("velocity")),
         )
 
 

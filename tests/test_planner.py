@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from plan_checks import check_plan_document
 
-from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.errors import InfeasiblePlanError, InvalidParameterError, KeyframeError
 from psp_opt.model import orbital_energy
 from psp_opt.plan import Plan
 from psp_opt.planning import (
@@ -252,5 +252,6 @@ def test_heuristic_apex_is_lowered_when_a_leg_would_overstretch():
     from psp_opt.planning import footholds_from_terrain, heuristic_keyframes
 
     kfs = heuristic_keyframes(t, footholds_from_terrain(t, 25))
-    with pytest.raises(InfeasiblePlanError, match="leg_length at step 24"):
+    with pytest.raises(KeyframeError, match="leg_length at step 24.*keyframe 24 cannot") as err:
         plan_walk(t, keyframes=kfs)
+    assert err.value.step == 24 and err.value.limit == "leg_length_min_m..leg_length_max_m"

@@ -16,7 +16,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from psp_opt.errors import InfeasiblePlanError
+from psp_opt.errors import InfeasiblePlanError, KeyframeError
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.plan import Plan, PlanSamples, PlanStep
 from psp_opt.planning.arc import SingleSupportArc
@@ -197,13 +197,71 @@ def _last_duration(d: StepDesign, opt: PlannerOptions) -> float:
     return max(T, opt.dual_support_half_s * 2)
 
 
+APEX_TOLERANCE = 1e-3
+"""How closely explicit keyframes are met: apex height (m) and apex velocity (m/s)."""
+
+
+def _achieved_apex(
+    d: StepDesign, bounds: list[float], quintics: dict, designs: list[StepDesign]
+) -> tuple[float, float, float]:
+    """``(time, height above the foot, sagittal velocity)`` when the CoM passes over the foot.
+
+    The instant is the arc's closed-form one; the state is the sampled trajectory's (the arc
+    in single support, the quintic if a dual-support phase covers that instant). All ``nan``
+    when the CoM never passes over the foot (a stop or a turnaround).
+    """
+    nan = (math.nan, math.nan, math.nan)
+    if d.keyframe.turnaround_offset_m is not None or d.keyframe.is_stop:
+        return nan
+    e, _ = heading_unit(d.keyframe.heading_rad)
+    s0 = float(e @ (d.arc.p0_W[:2] - d.foot_W[:2]))
+    sd0 = float(e @ d.arc.v0_W[:2])
+    T = (
+        0.0
+        if abs(s0) < 1e-12
+        else time_to_apex(s0, sd0, d.omega, d.keyframe.orbital_energy(d.omega))
+    )
+    if not math.isfinite(T):
+        return nan
+    t = d.arc.t0_s + T
+    i = min(max(int(np.searchsorted(bounds, t, side="right")) - 1, 0), len(bounds) - 2)
+    if i % 2 == 1 and i in quintics:
+        ta, coeffs = quintics[i]
+        p, v, _ = (x[0] for x in quintic_eval(coeffs, [t - ta]))
+    else:
+        src = designs[i // 2].arc
+        p, v, _ = src.state_at(t - src.t0_s)
+    return t, float(p[2] - d.foot_W[2]), float(e @ v[:2])
+
+
+def _check_keyed_apex(d: StepDesign, apex: tuple[float, float, float], k: int) -> None:
+    if math.isnan(apex[0]):
+        return
+    dh = apex[1] - d.keyframe.apex_height_m
+    dv = apex[2] - d.keyframe.apex_velocity_mps
+    if abs(dh) > APEX_TOLERANCE or abs(dv) > APEX_TOLERANCE:
+        raise KeyframeError(
+            f"keyframe {k} is missed by {dh * 1e3:.1f} mm and {dv * 1e3:.1f} mm/s: its apex "
+            f"(t = {apex[0]:.3f} s) falls inside a dual-support phase",
+            step=k,
+            limit="dual_support_half_s",
+            constraint="apex_in_dual_support",
+        )
+
+
 def assemble_plan(
     terrain: Terrain,
     designs: list[StepDesign],
     robot: RobotDescription,
     opt: PlannerOptions,
     first_stance: str,
+    keyed: bool = False,
 ) -> Plan:
+    """Schedule, sample and check the run of ``designs`` (module docstring).
+
+    With ``keyed`` (explicit keyframes), every apex but the last must be met within
+    :data:`APEX_TOLERANCE` (m and m/s), else :class:`~psp_opt.errors.KeyframeError`.
+    """
     g, m = robot.gravity_mps2, robot.mass_kg
     n = len(designs)
     half = _dual_support_halves(designs, opt.dual_support_half_s, robot.min_swing_time_s)
@@ -252,6 +310,7 @@ def assemble_plan(
         bounds += [ts - half[k], designs[k + 1].arc.t0_s + half[k]]
     bounds.append(t_end)
     seg = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, len(bounds) - 2)
+    quintics: dict[int, tuple[float, np.ndarray]] = {}
     for i in range(len(bounds) - 1):
         idx = np.nonzero(seg == i)[0]
         k = i // 2
@@ -274,6 +333,7 @@ def assemble_plan(
             pa, va, aa = d0.arc.state_at(ta - d0.arc.t0_s)
             pb, vb, ab = d1.arc.state_at(tb - d1.arc.t0_s)
             coeffs = quintic_coefficients(pa, va, aa, pb, vb, ab, tb - ta)
+            quintics[i] = (ta, coeffs)
             if idx.size == 0:
                 continue
             p, v, a = quintic_eval(coeffs, t[idx] - ta)
@@ -309,6 +369,9 @@ def assemble_plan(
             d.omega,
             T if k > 0 else 0.0,
         )
+        apex = _achieved_apex(d, bounds, quintics, designs)
+        if keyed and k < n - 1:
+            _check_keyed_apex(d, apex, k)
         for b in d.binding:
             warnings.append(f"step {k}: limit {b} was binding for the lateral foot placement")
         steps.append(
@@ -331,6 +394,11 @@ def assemble_plan(
                 block_index=d.hint.block_index,
                 turnaround=d.keyframe.turnaround_offset_m is not None,
                 binding=d.binding,
+                keyed_apex_height_m=d.keyframe.apex_height_m,
+                keyed_apex_velocity_mps=d.keyframe.apex_velocity_mps,
+                achieved_apex_time_s=apex[0],
+                achieved_apex_height_m=apex[1],
+                achieved_apex_velocity_mps=apex[2],
             )
         )
     plan = Plan(robot, terrain, tuple(steps), samples, tuple(modes), tuple(warnings))

@@ -5,9 +5,25 @@ A keyframe fixes, per step, the sagittal apex velocity (signed: > 0 forward,
 heading. A *turnaround* step (Remark 3) has no apex: the CoM stops short of the
 foot by ``turnaround_offset_m`` and comes back.
 
-A :class:`FootholdHint` gives where a step's foot should land along the path:
-its sagittal position is fixed by the hint, its lateral position is designed by
-the lateral foot-placement rule (:mod:`psp_opt.planning.lateral`).
+A keyframe's apex is the instant the CoM passes over the stance foot along the step's
+heading; its apex height is the CoM height above the foot then, its apex velocity the
+CoM's sagittal velocity then. Explicit keyframes are met exactly (within 1 mm and 1 mm/s
+at every step but the last, :mod:`psp_opt.planning.surfaces`); the heuristic keyframes
+are targets that the terrain-following surfaces approach, and every plan reports the
+keyed and the achieved apex of each step.
+
+A :class:`FootholdHint` gives where a step's foot should land along the path (one hint
+per step, in step order):
+
+* ``x_m, y_m``: only the coordinate along the step's heading counts (the keyframe's
+  heading): the foot's sagittal position is the hint's. Its lateral position is designed
+  by the lateral foot-placement rule (:mod:`psp_opt.planning.lateral`), except at step 0,
+  where the hint is the CoM's starting point (its apex) and the foot sits half the
+  nominal step width to the side.
+* ``heading_rad``: used only to make heuristic keyframes (:func:`heuristic_keyframes`
+  copies it); with explicit keyframes the keyframe's heading counts.
+* ``block_index``: the block the foot must land on, at least ``foot_margin_m`` inside its
+  edges; the foot's height is that block's top face at the designed foot.
 """
 
 from __future__ import annotations
@@ -33,7 +49,8 @@ class Keyframe:
     Attributes:
         apex_velocity_mps: sagittal CoM velocity at apex along the heading (m/s);
             negative walks backward, 0 brings the robot to a stop over the foot.
-        apex_height_m: target CoM height above the stance foot at apex (m).
+        apex_height_m: CoM height above the stance foot at apex (m): when the CoM passes
+            over the foot along the heading. It sets ``omega = sqrt(g / h)``.
         heading_rad: walking direction (rad, about +z from +x).
         turnaround_offset_m: if set (> 0), the step turns the motion around: the CoM
             stops this far (m) before reaching the foot and reverses.
@@ -71,7 +88,9 @@ class Keyframe:
 
 @dataclass(frozen=True)
 class FootholdHint:
-    """Nominal foothold of a step: a point on the path (m) and the block it must land on."""
+    """Nominal foothold of a step: a point on the path (m) and the block it must land on.
+
+    Only the point's coordinate along the step's heading counts (module docstring)."""
 
     x_m: float
     y_m: float

@@ -1,6 +1,8 @@
 """Phase-space planning over rough terrain: keyframes + footholds -> :class:`~psp_opt.plan.Plan`.
 
-The planner runs the hybrid automaton forward, step by step:
+With explicit keyframes the CoM surfaces are designed through the keyframes' apex points
+(:mod:`psp_opt.planning.surfaces`). With the heuristic keyframes the planner runs the hybrid
+automaton forward, step by step:
 
 1. Step 0 starts at its apex: CoM above the foot sagittally, offset laterally for
    the quasi-limit cycle, moving at the keyed apex velocity.
@@ -27,7 +29,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.errors import InfeasiblePlanError, InvalidParameterError, KeyframeError
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.plan import Plan
 from psp_opt.planning.arc import SingleSupportArc
@@ -41,9 +43,16 @@ from psp_opt.planning.keyframes import (
     heading_unit,
     heuristic_keyframes,
 )
-from psp_opt.planning.lateral import clamp_step_width, lateral_foot
 from psp_opt.planning.options import DEFAULT_PLANNER_OPTIONS, PlannerOptions
-from psp_opt.planning.transition import NextOrbit, find_transition, time_to_apex
+from psp_opt.planning.surfaces import (
+    design_keyed_steps,
+    first_step,
+    foot_height,
+    place_lateral,
+    surface_through,
+    target_apex_points,
+)
+from psp_opt.planning.transition import NextOrbit, find_transition
 from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
 from psp_opt.terrain.blocks import Terrain
 
@@ -55,26 +64,6 @@ __all__ = [
     "plan_to_specs",
     "plan_walk",
 ]
-
-
-def _surface_through(point_W: np.ndarray, heading: float, slope: float) -> CoMSurface:
-    e, _ = heading_unit(heading)
-    a, b = slope * e[0], slope * e[1]
-    return CoMSurface(a, b, float(point_W[2] - a * point_W[0] - b * point_W[1]))
-
-
-def _foot_height(
-    terrain: Terrain, hint: FootholdHint, xy: np.ndarray, margin: float, step: int
-) -> float:
-    block = terrain.blocks[hint.block_index]
-    if not block.contains(xy[0], xy[1], margin):
-        raise InfeasiblePlanError(
-            f"foothold ({xy[0]:.3f}, {xy[1]:.3f}) m is not on block {hint.block_index} "
-            f"with a {margin} m margin (edge distance {block.signed_margin(*xy):.3f} m)",
-            constraint="foothold_on_block",
-            step=step,
-        )
-    return block.height_at(xy[0], xy[1])
 
 
 def plan_walk(
@@ -95,8 +84,14 @@ def plan_walk(
     Args:
         terrain: the terrain; its path gives one foothold hint per block.
         n_steps: number of steps (default: one per hint / keyframe).
-        keyframes: explicit keyframes (default: :func:`heuristic_keyframes`).
-        hints: explicit foothold hints (default: :func:`footholds_from_terrain`).
+        keyframes: explicit keyframes, met exactly: every step's CoM surface passes through
+            its apex point (:mod:`psp_opt.planning.surfaces`); one that cannot be met raises
+            :class:`~psp_opt.errors.KeyframeError` naming the step and the limit. Default:
+            :func:`heuristic_keyframes`, whose apex heights are targets of the
+            terrain-following surfaces (the plan reports keyed and achieved apexes).
+        hints: explicit foothold hints, one per step (default:
+            :func:`footholds_from_terrain`); only their coordinate along the heading, and
+            their block, count (:mod:`psp_opt.planning.keyframes`).
         speed_mps: average apex speed of the heuristic keyframes (m/s).
         robot: robot description.
         options: planner options.
@@ -107,7 +102,8 @@ def plan_walk(
 
     Raises:
         InvalidParameterError: bad arguments.
-        InfeasiblePlanError: a constraint cannot be met (names it and the step).
+        InfeasiblePlanError: a constraint cannot be met (names it and the step);
+            :class:`~psp_opt.errors.KeyframeError` for explicit keyframes.
         TerrainError: a foothold is on no block.
     """
     if first_stance not in ("left", "right"):
@@ -140,13 +136,18 @@ def plan_walk(
     lowered: list[str] = []
     for attempt in range(HEURISTIC_APEX_RETRIES + 1):
         try:
-            designs = _design_steps(terrain, hints, keyframes, robot, options, first_stance)
-            plan = assemble_plan(terrain, designs, robot, options, first_stance)
+            design = _design_steps if heuristic else design_keyed_steps
+            designs = design(terrain, hints, keyframes, robot, options, first_stance)
+            plan = assemble_plan(
+                terrain, designs, robot, options, first_stance, keyed=not heuristic
+            )
             break
         except InfeasiblePlanError as exc:
             # heuristic keyframes only: a leg too long at a step (after a big step down)
             # is repaired by a lower apex there; explicit keyframes are never changed
-            if not heuristic or exc.constraint != "leg_length" or exc.step is None:
+            if not heuristic:
+                raise _keyframe_error(exc) from exc
+            if exc.constraint != "leg_length" or exc.step is None:
                 raise
             if attempt == HEURISTIC_APEX_RETRIES:
                 raise
@@ -163,6 +164,30 @@ def plan_walk(
     if lowered:
         plan = replace(plan, warnings=plan.warnings + tuple(lowered))
     return plan
+
+
+def _keyframe_error(exc: InfeasiblePlanError) -> InfeasiblePlanError:
+    """An explicit keyframe's plan broke a limit: say so, naming the step and the limit."""
+    if isinstance(exc, KeyframeError) or exc.step is None:
+        return exc
+    detail = str(exc).split(": ", 1)[-1]
+    return KeyframeError(
+        f"keyframe {exc.step} cannot be met: {detail}",
+        step=exc.step,
+        limit=_LIMIT_OF.get(exc.constraint, exc.constraint),
+        constraint=exc.constraint,
+    )
+
+
+_LIMIT_OF = {
+    "leg_length": "leg_length_min_m..leg_length_max_m",
+    "friction_cone": "friction_coefficient",
+    "flywheel_torque": "flywheel_torque_max_nm",
+    "step_length_max": "step_length_max_m",
+    "min_swing_time": "min_swing_time_s",
+    "foothold_on_block": "foot_margin_m",
+}
+"""The robot limit (or planner option) behind each constraint a check reports."""
 
 
 HEURISTIC_APEX_RETRIES = 4
@@ -255,7 +280,7 @@ def plan_from_steps(
             P, V, _ = prev.arc.state_at(t_star)
             if not lateral_rule:
                 break
-            xy, binding = _place_lateral(
+            xy, binding = place_lateral(
                 prev.foot_W, foot[:2], kf.heading_rad, P, V, w, nxt.energy, stance, robot
             )
             z = block.height_at(xy[0], xy[1])
@@ -308,45 +333,11 @@ def _check_keyframe_sequence(kfs: list[Keyframe]) -> None:
             raise InvalidParameterError(f"keyframe {k} stops (apex velocity 0) but is not the last")
 
 
-def _target_apex_points(terrain: Terrain, hints, kfs) -> np.ndarray:
-    pts = []
-    for h, kf in zip(hints, kfs, strict=True):
-        z = terrain.blocks[h.block_index].height_at(h.x_m, h.y_m)
-        pts.append((h.x_m, h.y_m, z + kf.apex_height_m))
-    return np.array(pts)
-
-
 def _surface_target(targets: np.ndarray, j: int) -> np.ndarray:
     """The point the CoM surface of step j aims at: midway to the next target apex."""
     if j + 1 < len(targets):
         return 0.5 * (targets[j] + targets[j + 1])
     return targets[j]
-
-
-def _place_lateral(
-    prev_foot_W: np.ndarray,
-    foot_xy: np.ndarray,
-    heading: float,
-    P: np.ndarray,
-    V: np.ndarray,
-    omega: float,
-    energy: float,
-    stance: str,
-    robot: RobotDescription,
-) -> tuple[np.ndarray, tuple[str, ...]]:
-    """Lateral foot placement at the transition state (P, V) within the step-width limits.
-
-    ``foot_xy`` (2,) gives the foot's sagittal coordinate; returns the foot (2,) with its
-    lateral coordinate from :func:`lateral_foot`, and the limits that were binding.
-    """
-    e, nrm = heading_unit(heading)
-    s0 = float(e @ (P[:2] - foot_xy))
-    T = time_to_apex(s0, float(e @ V[:2]), omega, energy)
-    l_f = lateral_foot(float(nrm @ P[:2]), float(nrm @ V[:2]), omega, T)
-    l_f, binding = clamp_step_width(
-        l_f, float(nrm @ prev_foot_W[:2]), stance, robot.step_width_min_m, robot.step_width_max_m
-    )
-    return foot_xy + (l_f - float(nrm @ foot_xy)) * nrm, binding
 
 
 def _solve_step(
@@ -374,10 +365,10 @@ def _solve_step(
         t_star = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k, guess_s=t_guess)
         t_guess = t_star if use_guess else None
         P, V, _ = prev.arc.state_at(t_star)
-        foot_xy, binding = _place_lateral(
+        foot_xy, binding = place_lateral(
             prev.foot_W, hint_xy, kf.heading_rad, P, V, w, energy, stance, robot
         )
-        z_f = _foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)
+        z_f = foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)
         foot = np.array([foot_xy[0], foot_xy[1], z_f])
         tgt = _surface_target(targets, k)
         ds = float(e @ (tgt[:2] - P[:2]))
@@ -387,7 +378,7 @@ def _solve_step(
         else:
             ds_f = float(e @ (foot_xy - P[:2]))
             slope = (apex_z_target - P[2]) / ds_f if abs(ds_f) > 1e-6 else 0.0
-        surf = _surface_through(P, kf.heading_rad, slope)
+        surf = surface_through(P, kf.heading_rad, slope)
         h = surf.apex_height(foot)
         if not robot.leg_length_min_m < h < robot.leg_length_max_m:
             raise InfeasiblePlanError(
@@ -412,33 +403,9 @@ def _solve_step(
 
 def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[StepDesign]:
     g = robot.gravity_mps2
-    targets = _target_apex_points(terrain, hints, kfs)
+    targets = target_apex_points(terrain, hints, kfs)
     n = len(hints)
-    designs: list[StepDesign] = []
-    # ---- step 0: start at its apex -------------------------------------------------------
-    h0, kf0 = hints[0], kfs[0]
-    e0, n0 = heading_unit(kf0.heading_rad)
-    w0 = math.sqrt(g / kf0.apex_height_m)
-    if n > 1:
-        L0 = float(np.linalg.norm(targets[1, :2] - targets[0, :2]))
-        tau = math.asinh(0.5 * L0 * w0 / abs(kf0.apex_velocity_mps)) / w0
-        d0 = 0.5 * opt.step_width_m / math.cosh(w0 * tau)
-    else:
-        d0 = 0.5 * opt.step_width_m
-    side = 1.0 if first_stance == "right" else -1.0  # CoM left of a right foot
-    hint_xy = np.array([h0.x_m, h0.y_m])
-    foot_xy = hint_xy - side * d0 * n0
-    z_f = _foot_height(terrain, h0, foot_xy, opt.foot_margin_m, 0)
-    apex = np.array([hint_xy[0], hint_xy[1], z_f + kf0.apex_height_m])
-    tgt = _surface_target(targets, 0)
-    ds = float(e0 @ (tgt[:2] - apex[:2]))
-    slope = (tgt[2] - apex[2]) / ds if abs(ds) > 1e-6 else 0.0
-    surf = _surface_through(apex, kf0.heading_rad, slope)
-    foot = np.array([foot_xy[0], foot_xy[1], z_f])
-    v0 = np.array([kf0.apex_velocity_mps * e0[0], kf0.apex_velocity_mps * e0[1], 0.0])
-    v0[2] = surf.a * v0[0] + surf.b * v0[1]
-    arc = SingleSupportArc(0.0, apex, v0, foot, surf, surf.omega(foot, g))
-    designs.append(StepDesign(h0, kf0, foot, surf, arc.omega, arc, ()))
+    designs = [first_step(terrain, hints, kfs, targets, robot, opt, first_stance)]
     # ---- following steps ---------------------------------------------------------------
     for k in range(1, n):
         prev = designs[-1]

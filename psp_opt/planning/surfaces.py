@@ -1,0 +1,376 @@
+"""CoM surfaces through the keyframe apex points (paper Def. 4 and Remark 1).
+
+A keyframe's apex is the instant the CoM passes over the stance foot along the step's
+heading; its apex height ``h`` is the CoM height above the foot then. Every step's CoM
+surface here is a plane ``z = z_f + h + sigma e . (p - p_f)`` with no lateral slope, so the
+height on the line over the foot is exactly ``z_f + h`` wherever the CoM crosses it, and
+``omega = sqrt(g / h)`` is fixed by the keyframe. The horizontal motion of the pendulum
+depends on the surfaces only through ``omega``, so with explicit keyframes the transitions
+(closed form, :mod:`psp_opt.planning.transition`) and the lateral feet are found in one
+pass, without the heuristic planner's fixed-point iteration.
+
+What is left to design is the slope ``sigma`` of each plane. The CoM path is a continuous
+piecewise-linear surface: each step's plane meets the previous one along a *break* line.
+When the break lies at the transition point, one plane per step passes through both the
+transition point and the apex (the paper's design). Its slope is forced by the previous
+plane and, over uneven ground, zig-zags from step to step. So the slope aims at the
+terrain instead (the secant towards the next apex point, as the heuristic planner does),
+and the break moves along the CoM path to where the two planes meet; it may move anywhere
+inside the dual-support window around the switch (:data:`BREAK_WINDOW`, in units of the
+dual-support half duration), where the CoM follows the multi-contact quintic anyway.
+Where the terrain slope would put the break outside that window, the slope is the nearest
+one that keeps it inside. Single-support arcs stay exact pendulums on their planes
+(Newton-Euler exact, no flywheel moment); the dual-support quintic joins the two planes.
+
+A keyframe that cannot be met raises :class:`~psp_opt.errors.KeyframeError` naming the
+step and the limit (apex height outside the leg range, the leg at the apex longer than
+the robot's leg, the apex falling inside a dual-support phase).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from psp_opt.errors import InfeasiblePlanError, KeyframeError
+from psp_opt.model.pendulum import CoMSurface
+from psp_opt.planning.arc import SingleSupportArc
+from psp_opt.planning.assembly import StepDesign
+from psp_opt.planning.automaton import other_foot
+from psp_opt.planning.keyframes import FootholdHint, Keyframe, heading_unit
+from psp_opt.planning.lateral import clamp_step_width, lateral_foot
+from psp_opt.planning.multicontact import quintic_coefficients
+from psp_opt.planning.options import PlannerOptions
+from psp_opt.planning.transition import NextOrbit, find_transition, time_to_apex
+from psp_opt.robot import RobotDescription
+from psp_opt.terrain.blocks import Terrain
+
+BREAK_WINDOW = 1.0
+"""How far from the switch (along the CoM path, in units of the dual-support half duration)
+the break between two steps' planes may lie."""
+
+
+def surface_through(point_W: np.ndarray, heading: float, slope: float) -> CoMSurface:
+    """The plane through ``point_W`` (3,) rising by ``slope`` along ``heading``, level across."""
+    e, _ = heading_unit(heading)
+    a, b = slope * e[0], slope * e[1]
+    return CoMSurface(a, b, float(point_W[2] - a * point_W[0] - b * point_W[1]))
+
+
+def foot_height(
+    terrain: Terrain, hint: FootholdHint, xy: np.ndarray, margin: float, step: int
+) -> float:
+    """Height (m) of the foothold ``xy`` (2,) on the hint's block, kept ``margin`` inside it."""
+    block = terrain.blocks[hint.block_index]
+    if not block.contains(xy[0], xy[1], margin):
+        raise InfeasiblePlanError(
+            f"foothold ({xy[0]:.3f}, {xy[1]:.3f}) m is not on block {hint.block_index} "
+            f"with a {margin} m margin (edge distance {block.signed_margin(*xy):.3f} m)",
+            constraint="foothold_on_block",
+            step=step,
+        )
+    return block.height_at(xy[0], xy[1])
+
+
+def target_apex_points(terrain: Terrain, hints, kfs) -> np.ndarray:
+    """(N, 3) keyed apex points over the hints: hint (x, y), block height + apex height."""
+    pts = []
+    for h, kf in zip(hints, kfs, strict=True):
+        z = terrain.blocks[h.block_index].height_at(h.x_m, h.y_m)
+        pts.append((h.x_m, h.y_m, z + kf.apex_height_m))
+    return np.array(pts)
+
+
+def place_lateral(
+    prev_foot_W: np.ndarray,
+    foot_xy: np.ndarray,
+    heading: float,
+    P: np.ndarray,
+    V: np.ndarray,
+    omega: float,
+    energy: float,
+    stance: str,
+    robot: RobotDescription,
+) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Lateral foot placement at the transition state (P, V) within the step-width limits.
+
+    ``foot_xy`` (2,) gives the foot's sagittal coordinate; returns the foot (2,) with its
+    lateral coordinate from :func:`lateral_foot`, and the limits that were binding.
+    """
+    e, nrm = heading_unit(heading)
+    s0 = float(e @ (P[:2] - foot_xy))
+    T = time_to_apex(s0, float(e @ V[:2]), omega, energy)
+    l_f = lateral_foot(float(nrm @ P[:2]), float(nrm @ V[:2]), omega, T)
+    l_f, binding = clamp_step_width(
+        l_f, float(nrm @ prev_foot_W[:2]), stance, robot.step_width_min_m, robot.step_width_max_m
+    )
+    return foot_xy + (l_f - float(nrm @ foot_xy)) * nrm, binding
+
+
+def first_step(
+    terrain: Terrain,
+    hints: list[FootholdHint],
+    kfs: list[Keyframe],
+    targets: np.ndarray,
+    robot: RobotDescription,
+    opt: PlannerOptions,
+    first_stance: str,
+) -> StepDesign:
+    """Step 0, started at its apex: the CoM over the hint at the keyed height, the foot
+    offset laterally for the quasi-limit cycle, the plane aimed midway to the next apex."""
+    g = robot.gravity_mps2
+    h0, kf0 = hints[0], kfs[0]
+    e0, n0 = heading_unit(kf0.heading_rad)
+    w0 = math.sqrt(g / kf0.apex_height_m)
+    if len(hints) > 1:
+        L0 = float(np.linalg.norm(targets[1, :2] - targets[0, :2]))
+        tau = math.asinh(0.5 * L0 * w0 / abs(kf0.apex_velocity_mps)) / w0
+        d0 = 0.5 * opt.step_width_m / math.cosh(w0 * tau)
+        tgt = 0.5 * (targets[0] + targets[1])
+    else:
+        d0 = 0.5 * opt.step_width_m
+        tgt = targets[0]
+    side = 1.0 if first_stance == "right" else -1.0  # CoM left of a right foot
+    hint_xy = np.array([h0.x_m, h0.y_m])
+    foot_xy = hint_xy - side * d0 * n0
+    z_f = foot_height(terrain, h0, foot_xy, opt.foot_margin_m, 0)
+    apex = np.array([hint_xy[0], hint_xy[1], z_f + kf0.apex_height_m])
+    ds = float(e0 @ (tgt[:2] - apex[:2]))
+    slope = (tgt[2] - apex[2]) / ds if abs(ds) > 1e-6 else 0.0
+    surf = surface_through(apex, kf0.heading_rad, slope)
+    foot = np.array([foot_xy[0], foot_xy[1], z_f])
+    v0 = np.array([kf0.apex_velocity_mps * e0[0], kf0.apex_velocity_mps * e0[1], 0.0])
+    v0[2] = surf.a * v0[0] + surf.b * v0[1]
+    arc = SingleSupportArc(0.0, apex, v0, foot, surf, surf.omega(foot, g))
+    return StepDesign(h0, kf0, foot, surf, arc.omega, arc, ())
+
+
+def _check_apex(kf: Keyframe, foot: np.ndarray, P, V, omega: float, robot, k: int) -> None:
+    """The keyed apex height must lie inside the leg range, with the leg at the apex too."""
+    h = kf.apex_height_m
+    lo, hi = robot.leg_length_min_m, robot.leg_length_max_m
+    if not lo < h < hi:
+        raise KeyframeError(
+            f"keyframe {k}: apex height {h:.3f} m is outside the leg range ({lo}, {hi}) m",
+            step=k,
+            limit="leg_length_min_m" if h <= lo else "leg_length_max_m",
+            constraint="apex_height",
+        )
+    e, nrm = heading_unit(kf.heading_rad)
+    T = time_to_apex(
+        float(e @ (P[:2] - foot[:2])), float(e @ V[:2]), omega, kf.orbital_energy(omega)
+    )
+    if not math.isfinite(T):
+        return
+    arc = SingleSupportArc(0.0, P, V, foot, CoMSurface(0.0, 0.0, 0.0), omega)
+    lateral = float(nrm @ (arc.state_at(T)[0][:2] - foot[:2]))
+    leg = math.hypot(h, lateral)
+    if leg > hi:
+        raise KeyframeError(
+            f"keyframe {k}: at the apex the leg is {leg:.3f} m long (apex height {h:.3f} m, "
+            f"lateral offset {lateral:.3f} m), more than leg_length_max_m = {hi} m",
+            step=k,
+            limit="leg_length_max_m",
+            constraint="apex_height",
+        )
+
+
+def _quintic_rows(duration_s: float, n_pts: int) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and accelerations, each (n_pts, 6), at ``n_pts`` times over
+    ``[0, duration_s]`` of the quintic whose boundary values are
+    ``b = [x0, v0, a0, x1, v1, a1]``, as rows applied to ``b``."""
+    C = quintic_coefficients(*np.eye(6), duration_s)  # (6 coefficients, 6 boundary values)
+    tau = np.linspace(0.0, duration_s, n_pts)[:, None]
+    pos = np.hstack([tau**0, tau, tau**2, tau**3, tau**4, tau**5])
+    acc = np.hstack([0 * tau, 0 * tau, 2 + 0 * tau, 6 * tau, 12 * tau**2, 20 * tau**3])
+    return pos @ C, acc @ C
+
+
+def _sagittal(arc: SingleSupportArc, e: np.ndarray, t_local: float) -> np.ndarray:
+    """``[s, s', s'']`` of ``arc`` along ``e`` (2,) relative to its foot at ``t_local`` (s)."""
+    p, v, a = arc.state_at(t_local)
+    return np.array([float(e @ (p[:2] - arc.foot_W[:2])), float(e @ v[:2]), float(e @ a[:2])])
+
+
+class _HeightRows:
+    """CoM heights at chosen instants as affine functions of the slopes, ``z = R sigma + r``,
+    each with its horizontal position and the feet in contact (for leg-length limits)."""
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.R: list[np.ndarray] = []
+        self.r: list[float] = []
+        self.xy: list[np.ndarray] = []
+        self.feet: list[tuple[int, ...]] = []
+
+    def add(self, coeffs: dict[int, float], const: float, xy, feet: tuple[int, ...]) -> None:
+        row = np.zeros(self.n)
+        for k, c in coeffs.items():
+            row[k] = c
+        self.R.append(row)
+        self.r.append(const)
+        self.xy.append(np.asarray(xy, dtype=float)[:2])
+        self.feet.append(feet)
+
+
+def _height_rows(designs: list[StepDesign], apex_z, half_s: float):
+    """Vertical accelerations of the dual-support quintics (``M sigma + m``) and CoM heights
+    (:class:`_HeightRows`) in single and dual support, all affine in the slopes."""
+    n = len(designs)
+    acc_rows, acc_consts = [], []
+    heights = _HeightRows(n)
+    for k, d in enumerate(designs):
+        e = heading_unit(d.keyframe.heading_rad)[0]
+        t_lo = 0.0 if k == 0 else half_s
+        t_hi = d.switch_local_s - half_s if k + 1 < n else t_lo + 2 * half_s
+        for t in np.linspace(t_lo, max(t_hi, t_lo), SS_SAMPLES):
+            s_k = _sagittal(d.arc, e, float(t))[0]
+            heights.add({k: s_k}, apex_z[k], d.arc.state_at(float(t))[0], (k,))
+        if k + 1 == n:
+            break
+        d1 = designs[k + 1]
+        ta = max(d.switch_local_s - half_s, 0.0)
+        T = d.switch_local_s - ta + half_s
+        Pq, Aq = _quintic_rows(T, DS_SAMPLES)
+        B = np.zeros((6, 2))
+        B[:3, 0] = _sagittal(d.arc, e, ta)
+        B[3:, 1] = _sagittal(d1.arc, heading_unit(d1.keyframe.heading_rad)[0], half_s)
+        c = np.array([apex_z[k], 0.0, 0.0, apex_z[k + 1], 0.0, 0.0])
+        row = np.zeros((DS_SAMPLES, n))
+        row[:, k : k + 2] = Aq @ B
+        acc_rows.append(row)
+        acc_consts.append(Aq @ c)
+        # the horizontal quintic does not depend on the slopes
+        pa, va, aa = d.arc.state_at(ta)
+        pb, vb, ab = d1.arc.state_at(half_s)
+        xy = Pq @ np.vstack([pa[:2], va[:2], aa[:2], pb[:2], vb[:2], ab[:2]])
+        zr = Pq @ B
+        zc = Pq @ c
+        for i in range(DS_SAMPLES):
+            heights.add({k: zr[i, 0], k + 1: zr[i, 1]}, zc[i], xy[i], (k, k + 1))
+    M = np.vstack(acc_rows) if acc_rows else np.zeros((0, n))
+    m = np.concatenate(acc_consts) if acc_consts else np.zeros(0)
+    return M, m, heights
+
+
+def _slopes(
+    designs: list[StepDesign], apex_z, aims, half_s: float, weight: float, robot
+) -> np.ndarray:
+    """Slopes (N,) of the planes through the apex points (module docstring).
+
+    Each dual-support phase k joins arc k at ``switch - half`` to arc k+1 at ``half``; its
+    CoM height is a quintic whose boundary values are linear in the two slopes, and so are
+    its vertical accelerations at :data:`DS_SAMPLES` times. The slopes minimise the sum of
+    their squares ((m/s^2)^2) plus ``weight`` times the squared deviations from the terrain
+    aims: a linear least-squares problem. CoM heights that would stretch a leg beyond the
+    robot's range (less :data:`LEG_MARGIN_M`) are then pulled back into it by penalty rows,
+    for at most :data:`LEG_ROUNDS` rounds.
+    """
+    n = len(designs)
+    aims = np.asarray(aims, dtype=float)
+    M, m, H = _height_rows(designs, apex_z, half_s)
+    feet = np.array([d.foot_W for d in designs])
+    R, r = np.array(H.R), np.array(H.r)
+    lo, hi = robot.leg_length_min_m + LEG_MARGIN_M, robot.leg_length_max_m - LEG_MARGIN_M
+    z_lo, z_hi = np.full(len(H.r), -np.inf), np.full(len(H.r), np.inf)
+    for i, (xy, ks) in enumerate(zip(H.xy, H.feet, strict=True)):
+        for k in ks:
+            d2 = float(np.sum((xy - feet[k, :2]) ** 2))
+            z_hi[i] = min(z_hi[i], feet[k, 2] + math.sqrt(max(hi * hi - d2, 0.0)))
+            if d2 < lo * lo:
+                z_lo[i] = max(z_lo[i], feet[k, 2] + math.sqrt(lo * lo - d2))
+    sq = math.sqrt(weight)
+    lhs = np.vstack([M, sq * np.eye(n)])
+    rhs = np.concatenate([-m, sq * aims])
+    active: dict[int, float] = {}
+    slopes = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
+    for _ in range(LEG_ROUNDS):
+        z = R @ slopes + r
+        bad = np.nonzero((z > z_hi + 1e-9) | (z < z_lo - 1e-9))[0]
+        if bad.size == 0:
+            break
+        for i in bad:
+            active[int(i)] = float(z_hi[i] if z[i] > z_hi[i] else z_lo[i])
+        idx = np.array(sorted(active))
+        target = np.array([active[i] for i in idx])
+        L = np.vstack([lhs, LEG_PENALTY * R[idx]])
+        b = np.concatenate([rhs, LEG_PENALTY * (target - r[idx])])
+        slopes = np.linalg.lstsq(L, b, rcond=None)[0]
+    return slopes
+
+
+SS_SAMPLES = 5
+"""CoM heights checked against the leg range per single-support phase by :func:`_slopes`."""
+LEG_MARGIN_M = 0.002
+"""Distance from the leg-length limits :func:`_slopes` keeps (m)."""
+LEG_PENALTY = 1e4
+"""Weight (per m of height) of the rows that hold a leg within its range."""
+LEG_ROUNDS = 6
+DS_SAMPLES = 9
+"""Vertical accelerations sampled per dual-support phase by :func:`_slopes`."""
+SLOPE_WEIGHT = 1.0
+"""Weight of the terrain aim against the dual-support accelerations in :func:`_slopes`."""
+
+
+def design_keyed_steps(
+    terrain: Terrain,
+    hints: list[FootholdHint],
+    kfs: list[Keyframe],
+    robot: RobotDescription,
+    opt: PlannerOptions,
+    first_stance: str,
+    slope_weight: float = SLOPE_WEIGHT,
+) -> list[StepDesign]:
+    """Steps whose CoM surfaces pass through the keyframes' apex points (module docstring)."""
+    g = robot.gravity_mps2
+    targets = target_apex_points(terrain, hints, kfs)
+    n = len(hints)
+    first = first_step(terrain, hints, kfs, targets, robot, opt, first_stance)
+    # 1. the horizontal motion: transitions and lateral feet (planes level through the apexes)
+    designs = [first]
+    apex_z = [float(first.foot_W[2] + kfs[0].apex_height_m)]
+    for k in range(1, n):
+        prev, hint, kf = designs[-1], hints[k], kfs[k]
+        e, _ = heading_unit(kf.heading_rad)
+        hint_xy = np.array([hint.x_m, hint.y_m])
+        stance = first_stance if k % 2 == 0 else other_foot(first_stance)
+        w = math.sqrt(g / kf.apex_height_m)
+        energy = kf.orbital_energy(w)
+        nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, energy)
+        t_star = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
+        P, V, _ = prev.arc.state_at(t_star)
+        foot_xy, binding = place_lateral(
+            prev.foot_W, hint_xy, kf.heading_rad, P, V, w, energy, stance, robot
+        )
+        foot = np.array([*foot_xy, foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)])
+        _check_apex(kf, foot, P, V, w, robot, k)
+        apex_z.append(float(foot[2] + kf.apex_height_m))
+        level = CoMSurface(0.0, 0.0, apex_z[-1])
+        designs[-1] = replace(prev, switch_local_s=t_star)
+        arc = SingleSupportArc(prev.arc.t0_s + t_star, P.copy(), V.copy(), foot, level, w)
+        designs.append(StepDesign(hint, kf, foot, level, w, arc, binding))
+    # 2. the slopes, then the arcs on their planes
+    aims = [_aim(designs, apex_z, k) for k in range(n)]
+    slopes = _slopes(designs, apex_z, aims, opt.dual_support_half_s, slope_weight, robot)
+    out = []
+    for d, z, sl in zip(designs, apex_z, slopes, strict=True):
+        surf = surface_through(np.array([*d.foot_W[:2], z]), d.keyframe.heading_rad, float(sl))
+        p0, v0 = d.arc.p0_W.copy(), d.arc.v0_W.copy()
+        p0[2] = float(surf.height(p0[0], p0[1]))
+        v0[2] = surf.a * v0[0] + surf.b * v0[1]
+        arc = replace(d.arc, p0_W=p0, v0_W=v0, surface=surf)
+        out.append(replace(d, surface=surf, arc=arc))
+    return out
+
+
+def _aim(designs: list[StepDesign], apex_z: list[float], k: int) -> float:
+    """Terrain slope of step k: the secant to the next apex point (the last: from the one
+    before) along the step's heading."""
+    j0, j1 = (k, k + 1) if k + 1 < len(designs) else (k - 1, k)
+    if j0 < 0:
+        return 0.0
+    e, _ = heading_unit(designs[k].keyframe.heading_rad)
+    ds = float(e @ (designs[j1].foot_W[:2] - designs[j0].foot_W[:2]))
+    return (apex_z[j1] - apex_z[j0]) / ds if abs(ds) > 1e-6 else 0.0
