@@ -9,18 +9,19 @@ depends on the surfaces only through ``omega``, so with explicit keyframes the t
 (closed form, :mod:`psp_opt.planning.transition`) and the lateral feet are found in one
 pass, without the heuristic planner's fixed-point iteration.
 
-What is left to design is the slope ``sigma`` of each plane. The CoM path is a continuous
-piecewise-linear surface: each step's plane meets the previous one along a *break* line.
-When the break lies at the transition point, one plane per step passes through both the
-transition point and the apex (the paper's design). Its slope is forced by the previous
-plane and, over uneven ground, zig-zags from step to step. So the slope aims at the
-terrain instead (the secant towards the next apex point, as the heuristic planner does),
-and the break moves along the CoM path to where the two planes meet; it may move anywhere
-inside the dual-support window around the switch (:data:`BREAK_WINDOW`, in units of the
-dual-support half duration), where the CoM follows the multi-contact quintic anyway.
-Where the terrain slope would put the break outside that window, the slope is the nearest
-one that keeps it inside. Single-support arcs stay exact pendulums on their planes
-(Newton-Euler exact, no flywheel moment); the dual-support quintic joins the two planes.
+What is left to design is the slope ``sigma`` of each plane. One plane per step through
+the transition point *and* the apex (the paper's continuous piecewise-linear surface) has
+its slope forced by the previous plane; over uneven ground, or with apex heights that
+alternate, that chain zig-zags and diverges from step to step (``sigma_k d+ +
+sigma_k+1 d- = dz`` at every switch). So consecutive planes are not required to meet at the
+switch: the surface *breaks* there, and the dual-support quintic (paper Remark 2), which
+the CoM follows around every switch anyway, joins the two planes. The slopes of all steps
+are chosen together by linear least squares: the vertical accelerations of those quintics
+(their boundary values, hence the accelerations, are affine in the slopes), plus
+:data:`SLOPE_WEIGHT` times the deviations from the terrain aims (the secant to the next
+apex point, as the heuristic planner aims), with penalty rows that keep every leg in its
+range where the plain solution would stretch one. Single-support arcs stay exact pendulums
+on their planes (Newton-Euler exact, no flywheel moment); transitions stay closed form.
 
 A keyframe that cannot be met raises :class:`~psp_opt.errors.KeyframeError` naming the
 step and the limit (apex height outside the leg range, the leg at the apex longer than
@@ -46,10 +47,6 @@ from psp_opt.planning.options import PlannerOptions
 from psp_opt.planning.transition import NextOrbit, find_transition, time_to_apex
 from psp_opt.robot import RobotDescription
 from psp_opt.terrain.blocks import Terrain
-
-BREAK_WINDOW = 1.0
-"""How far from the switch (along the CoM path, in units of the dual-support half duration)
-the break between two steps' planes may lie."""
 
 
 def surface_through(point_W: np.ndarray, heading: float, slope: float) -> CoMSurface:
@@ -311,7 +308,10 @@ LEG_ROUNDS = 6
 DS_SAMPLES = 9
 """Vertical accelerations sampled per dual-support phase by :func:`_slopes`."""
 SLOPE_WEIGHT = 1.0
-"""Weight of the terrain aim against the dual-support accelerations in :func:`_slopes`."""
+"""Weight ((m/s^2)^2 per unit slope^2) of the terrain aims against the dual-support
+accelerations in :func:`_slopes`. Measured over 120 explicit-keyframe walks (the six
+terrain kinds, seeds 0-9, heuristic and randomised keyframes): 0.01-10 give the same
+feasible share; 30 and more leave more dual-support phases that unload a foot."""
 
 
 def design_keyed_steps(
