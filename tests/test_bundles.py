@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from png_checks import check_png
 
 from psp_opt.control import DPParameters, build_policy, compute_bundles, sigma0_max
 from psp_opt.control.closed_loop_1d import simulate_closed_loop
@@ -80,6 +81,17 @@ def test_bundle_contains_plan_neighbourhood(bundles, policy):
 def test_plot_bundles_writes_png(bundles, policy, tmp_path):
     path = tmp_path / "b.png"
     fig = plot_bundles(bundles, policy.parameters.nominal_speed, path=path)
-    assert path.stat().st_size > 10_000
     ax = fig.axes[0]
     assert len(ax.collections) == 3 and ax.get_xlabel().startswith("CoM position")
+    # the scatters are exactly the estimate, R and B(eps) grid states
+    qq, vv = np.meshgrid(bundles.stages_m, bundles.states_mps, indexing="ij")
+    for coll, mask in zip(
+        ax.collections, (bundles.estimate, bundles.recoverable, bundles.invariant), strict=True
+    ):
+        np.testing.assert_array_equal(coll.get_offsets(), np.column_stack([qq[mask], vv[mask]]))
+    # the planned orbit is the nominal speed of Table I
+    (orbit,) = ax.get_lines()
+    v_nom = np.sqrt(0.36 + 3.13**2 * (orbit.get_xdata() - 1.2) ** 2)
+    np.testing.assert_allclose(orbit.get_ydata(), v_nom, rtol=1e-12)
+    # the file is the 6.4 x 4.4 in figure at 120 dpi, with R (blue) and B(eps) (red) drawn
+    check_png(path, (768, 528), colors=("tab:blue", "tab:red"))

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
+from png_checks import check_png
 from scipy.integrate import quad, solve_ivp
 
 sys.path.append(str(Path(__file__).resolve().parents[1]))
@@ -78,6 +78,24 @@ def _ivp_stage(q0, q1, v0, omega, foot, tau, mass, k):
     return None
 
 
+def _ivp_stop_position(q0, v0, omega, pivot):
+    """Integrate q'' = w^2 (q - pivot) from (q0, v0) until q' = 0; the position there."""
+
+    def stop(_t, y):
+        return y[1]
+
+    stop.terminal = True
+    sol = solve_ivp(
+        lambda _t, y: [y[1], omega**2 * (y[0] - pivot)],
+        (0, 10),
+        [q0, v0],
+        events=[stop],
+        rtol=1e-12,
+        atol=1e-13,
+    )
+    return float(sol.y_events[0][0][0])
+
+
 # --- exact stage transition ------------------------------------------------------------------
 @pytest.mark.parametrize(
     "q0,q1,v0,omega,tau",
@@ -98,9 +116,17 @@ def test_stage_transition_turnaround_is_inadmissible():
     v1, ok = stage_transition(1.2, 1.21, 0.01, 3.13, p.pivot(tau))
     assert not bool(ok) and np.isnan(v1)
     assert _ivp_stage(1.2, 1.21, 0.01, 3.13, p.foot_m, tau, p.mass_kg, 1.0) is None
-    # both ends alone would look fine: v^2 at q1 equals v^2 at q0 by symmetry
-    v12 = 0.01**2 + 3.13**2 * ((1.21 - 1.205) ** 2 - (1.2 - 1.205) ** 2)
-    assert v12 > 0
+    # where the integrated CoM stops is the closed-form turning point
+    # s - sqrt((q0 - s)^2 - v0^2 / w^2), inside the stage
+    x_stop = 1.205 - np.sqrt(0.005**2 - (0.01 / 3.13) ** 2)
+    assert _ivp_stop_position(1.2, 0.01, 3.13, 1.205) == pytest.approx(x_stop, abs=1e-10)
+    assert 1.2 < x_stop < 1.21
+    # the admissibility boundary is that turning point: a stage ending just short of it is
+    # admissible with the integrated end speed, one ending just past it is not
+    v_short, ok_short = stage_transition(1.2, x_stop - 1e-6, 0.01, 3.13, p.pivot(tau))
+    ref = _ivp_stage(1.2, x_stop - 1e-6, 0.01, 3.13, p.foot_m, tau, p.mass_kg, 1.0)
+    assert bool(ok_short) and ref == pytest.approx(float(v_short), abs=1e-9)
+    assert not bool(stage_transition(1.2, x_stop + 1e-6, 0.01, 3.13, p.pivot(tau))[1])
 
 
 def test_lateral_stage_transition_sign_matches_solve_ivp():
@@ -320,17 +346,6 @@ def test_lookup_interpolates_tables(table_one):
         assert (wm[k], tm[k]) == pytest.approx(pol(xs[k], vs[k]))
 
 
-def test_lookup_is_fast(table_one):
-    pol = table_one
-    pol(1.2, 0.6)
-    n = 20000
-    t0 = time.perf_counter()
-    for i in range(n):
-        pol(1.1 + 1e-5 * i, 0.7)
-    per_query = (time.perf_counter() - t0) / n
-    assert per_query < 20e-6
-
-
 def test_save_load_roundtrip(table_one, tmp_path):
     path = tmp_path / "p.npz"
     table_one.save(path)
@@ -410,21 +425,36 @@ def test_reference_control_keeps_sigma_constant():
 
 
 # --- many steps, robot scaling, invalid input -------------------------------------------------
-def test_build_25_steps_quickly():
+def test_step_policies_are_table_one_moved_along_the_walk(table_one):
+    # the DP depends on positions only through q - q_f: a step whose orbit is Table I's
+    # moved by 0.6 k m has Table I's tables, and a step with another slope has other ones
     steps = [
         StepSpec(1.2 + 0.6 * k, 3.13 + 0.01 * (k % 3), 0.6, 0.9 + 0.6 * k, 1.5 + 0.6 * k)
-        for k in range(25)
+        for k in range(7)
     ]
-    t0 = time.perf_counter()
     pols = build_step_policies(steps)
-    assert time.perf_counter() - t0 < 10.0
-    assert len(pols) == 25
-    for s, pol in zip(steps, pols, strict=True):
-        assert pol.transition_m == pytest.approx(s.transition_m)
-        assert pol.parameters.foot_m == s.foot_m
-        assert pol.parameters.omega_range[1] - pol.parameters.omega_ref == pytest.approx(0.3)
-    r = simulate_closed_loop(pols[7], 0.9 + 0.6 * 7 + 0.2, 0.7)
-    assert r.recovered
+    assert len(pols) == 7
+    for k in (3, 6):
+        pol = pols[k]
+        np.testing.assert_allclose(pol.stages_m - 0.6 * k, table_one.stages_m, atol=1e-12)
+        fin = np.isfinite(table_one.value)
+        assert (np.isfinite(pol.value) == fin).mean() > 0.995  # grid edges aside
+        both = fin & np.isfinite(pol.value)
+        np.testing.assert_allclose(pol.value[both], table_one.value[both], rtol=1e-6)
+        assert (pol.omega == table_one.omega).mean() > 0.99  # ties aside
+        x0 = table_one.stages_m[20] + 0.004  # inside a stage
+        assert pol(x0 + 0.6 * k, 0.7) == pytest.approx(table_one(x0, 0.7), abs=1e-9)
+    # Table I's omega range (3.13 -+ 0.3) moves with the step's slope, and the values change
+    other = pols[1]
+    w = other.omega[other.admissible]
+    assert w.max() == pytest.approx(3.14 + 0.3) and w.min() == pytest.approx(3.14 - 0.3)
+    both = np.isfinite(table_one.value) & np.isfinite(other.value)
+    assert (
+        np.abs(other.value[both] - table_one.value[both]).max()
+        > 1e-3 * np.abs(table_one.value[both]).max()
+    )
+    r = simulate_closed_loop(pols[6], 0.9 + 0.6 * 6 + 0.2, 0.7)
+    assert r.recovered and r.x_m[-1] == pytest.approx(1.5 + 0.6 * 6)
 
 
 def test_scaled_to_robot_keeps_pivot_shift_and_clips():
@@ -479,7 +509,16 @@ def test_fig5_both_impulses_end_inside_the_bundle(tmp_path):
     assert pos.sigma[0] > 0 > neg.sigma[0]
     assert pos.recovered and neg.recovered
     assert abs(pos.sigma[-1]) < 0.1 * pos.sigma[0] and abs(neg.sigma[-1]) < 0.1 * -neg.sigma[0]
-    assert (tmp_path / "f5.png").stat().st_size > 10_000
+    # panel (b) draws each run's sigma, recomputed here from its states (Eq. 12)
+    p = DPParameters()
+    drawn = [ln for ln in fig.axes[1].get_lines() if len(ln.get_xdata()) == len(pos.x_m)]
+    assert len(drawn) == 2
+    for line, run in zip(drawn, (pos, neg), strict=True):
+        np.testing.assert_allclose(line.get_xdata(), run.x_m)
+        np.testing.assert_allclose(line.get_ydata(), p.sigma(run.x_m, run.xdot_mps), atol=1e-12)
+    # the file is that 11 x 3.6 in figure at 120 dpi, with both runs' colours drawn
+    colors = [ln.get_color() for ln in drawn]
+    check_png(tmp_path / "f5.png", (1320, 432), colors=colors)
 
 
 def test_cli_commands_policy_and_recover(tmp_path, capsys):

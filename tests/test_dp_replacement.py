@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
+from scipy.integrate import solve_ivp
 
 from psp_opt.control.replacement import (
     capturability_limit_infinite,
@@ -51,9 +52,32 @@ def test_n_step_replacement_uses_more_steps_only_when_needed():
         n_step_replacement(1.5, 1.8, 0.0, 3.13, max_steps=2, **kw)
 
 
+def _captured(v0, w, step_m, swing_s, n_steps, r_m):
+    """Integrate the LIPM from speed v0 over its foot, taking n_steps steps of step_m every
+    swing_s with the pivot r_m ahead of each foot; is the capture point then within r_m?"""
+    x, xd = 0.0, v0
+    for _ in range(n_steps):
+        sol = solve_ivp(
+            lambda _t, y: [y[1], w * w * (y[0] - r_m)],
+            (0.0, swing_s),
+            [x, xd],
+            rtol=1e-12,
+            atol=1e-14,
+        )
+        x, xd = sol.y[0, -1] - step_m, sol.y[1, -1]
+    return x + xd / w <= r_m
+
+
+@pytest.mark.parametrize("n,r_m", [(1, 0.0), (3, 0.0), (2, 0.05)])
+def test_capturability_limits_match_integrated_stepping(n, r_m):
+    w = math.sqrt(9.81 / 1.1)
+    v_n = capturability_limits(w, 0.6, 0.4, n, r_max_m=r_m)[n]
+    assert _captured(v_n * (1 - 1e-6), w, 0.6, 0.4, n, r_m)
+    assert not _captured(v_n * (1 + 1e-6), w, 0.6, 0.4, n, r_m)
+
+
 def test_capturability_limit_reproduces_design_numbers():
     w = math.sqrt(9.81 / 1.1)
-    assert w == pytest.approx(2.99, abs=5e-3)
     v = capturability_limits(w, 0.6, 0.4, 30)
     assert v[0] == 0.0
     assert v[1] == pytest.approx(0.54, abs=5e-3)

@@ -112,6 +112,28 @@ def test_optimised_plan_passes_the_checker_and_beats_the_warm_start(kind, seed):
     np.testing.assert_allclose(back.foot_shift_m, d.foot_shift_m, atol=1e-7)
 
 
+def test_nlp_cache_keeps_the_most_recently_used_problems():
+    from dataclasses import replace
+
+    from psp_opt.optim import keyframe_nlp
+    from psp_opt.optim.keyframe_nlp import KeyframeNlpOptions
+
+    size = keyframe_nlp.NLP_CACHE_SIZE
+    keys = [replace(KeyframeNlpOptions(), max_iterations=1000 + i) for i in range(size + 3)]
+    built = [get_nlp(2, options=o) for o in keys[:size]]
+    assert get_nlp(2, options=keys[0]) is built[0]  # keys[0] is now the most recent
+    for o in keys[size:]:
+        get_nlp(2, options=o)
+    cached = keyframe_nlp._NLP_CACHE
+    assert len(cached) == size
+    # the three least recently used went: keys[1..3], not keys[0]
+    assert get_nlp(2, options=keys[0]) is built[0]
+    assert get_nlp(2, options=keys[4]) is built[4]
+    fresh = get_nlp(2, options=keys[1])
+    assert fresh is not built[1] and fresh.options == keys[1]
+    assert len(cached) == size
+
+
 def test_nlp_is_built_once_and_reused():
     a = get_nlp(8)
     t1, t2 = make_terrain("concave", 8, 1), make_terrain("inclined", 8, 2)

@@ -133,17 +133,33 @@ def test_time_to_position_matches_integration(x0, xd0, x1):
     w, foot = 3.0, 1.2
     t = time_to_position(x0, xd0, x1, foot, w)
     assert math.isfinite(t)
-    st = propagate_1d(x0, xd0, foot, w, [t])
-    assert abs(st.position[0] - x1) < 1e-10
-    # earlier times have not reached it yet
-    ts = np.linspace(0, t, 50)[:-1]
-    pos = propagate_1d(x0, xd0, foot, w, ts).position
-    assert np.all(np.sign(pos - x1) == np.sign(x0 - x1))
+    # the first time the integrated x'' = w^2 (x - x_f) reaches x1
+    t_ivp = _ivp_first_time(x0, xd0, x1, foot, w)
+    assert t_ivp is not None and t == pytest.approx(t_ivp, abs=1e-9)
 
 
 def test_time_to_unreachable_position_is_inf():
-    # turns back before reaching the foot
+    # turns back before reaching the foot: the integration never gets there either
     assert math.isinf(time_to_position(0.9, 0.3, 1.2, 1.2, 3.0))
+    assert _ivp_first_time(0.9, 0.3, 1.2, 1.2, 3.0) is None
+
+
+def _ivp_first_time(x0, xd0, x1, foot, w, t_max=5.0):
+    """First time (s) at which the integrated 1-D pendulum reaches x1, None if never."""
+
+    def reach(_t, y):
+        return y[0] - x1
+
+    reach.terminal = True
+    sol = solve_ivp(
+        lambda _t, y: [y[1], w * w * (y[0] - foot)],
+        (0.0, t_max),
+        [x0, xd0],
+        events=[reach],
+        rtol=1e-12,
+        atol=1e-14,
+    )
+    return float(sol.t_events[0][0]) if sol.t_events[0].size else None
 
 
 def test_surface_below_foot_is_rejected():

@@ -3,6 +3,7 @@
 import base64
 import re
 
+import msgpack  # a test dependency (pyproject [test])
 import pytest
 
 pytest.importorskip("pydrake")
@@ -29,10 +30,6 @@ def test_static_html_holds_torso_animation(tmp_path):
     # The animation moves the robot's links, and the reference drawing is in the scene.
     assert b"psp_biped/torso" in anim and b"left_shin" in anim
     assert any(b"/reference/com" in b for b in blobs)
-    try:
-        import msgpack
-    except ImportError:
-        return
     msg = msgpack.unpackb(anim)
     assert msg["type"] == "set_animation"
     assert len(msg["animations"]) > 5
