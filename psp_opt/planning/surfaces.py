@@ -309,9 +309,11 @@ DS_SAMPLES = 9
 """Vertical accelerations sampled per dual-support phase by :func:`_slopes`."""
 SLOPE_WEIGHT = 1.0
 """Weight ((m/s^2)^2 per unit slope^2) of the terrain aims against the dual-support
-accelerations in :func:`_slopes`. Measured over 120 explicit-keyframe walks (the six
-terrain kinds, seeds 0-9, heuristic and randomised keyframes): 0.01-10 give the same
-feasible share; 30 and more leave more dual-support phases that unload a foot."""
+accelerations in :func:`_slopes`. Over 120 explicit-keyframe walks (25 steps, six terrain
+kinds, seeds 0-9, the heuristic keyframes given explicitly and randomised ones: apex
+heights 0.95-1.08 m, speeds x0.8-1.2), 0.1, 1, 10 and 100 each gave 77 feasible plans
+with the default robot (the rest: legs or friction cones the exact apexes cannot keep),
+with median largest flywheel moments of 8.5-8.8 N m."""
 
 
 def design_keyed_steps(
