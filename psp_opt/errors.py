@@ -51,3 +51,42 @@ class KeyframeError(InfeasiblePlanError):
 
 class FileFormatError(PspError):
     """A file (terrain, keyframes, plan, policy) is missing or malformed."""
+
+
+class OutputError(PspError):
+    """An output path cannot be written (a folder, a read-only place, a full disk, ...)."""
+
+
+class SizeLimitError(InvalidParameterError):
+    """A job would exceed a size limit (samples, DP table entries, NLP variables, ...).
+
+    Attributes:
+        quantity: what was estimated (e.g. ``"plan samples"``).
+        estimate: the estimate for the job asked for.
+        limit: the limit it exceeds; an explicit override (``--allow-large``) lifts it.
+    """
+
+    def __init__(self, quantity: str, estimate: float, limit: float, hint: str = "--allow-large"):
+        super().__init__(
+            f"{quantity}: the estimate {estimate:.3g} exceeds the limit {limit:.3g} "
+            f"(pass {hint} to run it anyway)"
+        )
+        self.quantity = quantity
+        self.estimate = estimate
+        self.limit = limit
+
+
+class SolverError(PspError):
+    """A numerical solver stopped without success (e.g. IPOPT ``Invalid_Number_Detected``).
+
+    Attributes:
+        status: the solver's return status.
+    """
+
+    def __init__(self, message: str, *, status: str):
+        super().__init__(message)
+        self.status = status
+
+
+class MissingDependencyError(PspError):
+    """An optional dependency (e.g. Drake, the ``sim`` extra) is not installed."""

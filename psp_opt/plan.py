@@ -10,7 +10,6 @@ sample ``sum f = m (p'' + g e_z)`` and ``sum (p_f - p) x f + flywheel_torque = 0
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -18,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from psp_opt.errors import FileFormatError
+from psp_opt.files import loads_json, read_text, write_json
 from psp_opt.limits import plan_margins
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.robot import RobotDescription
@@ -307,8 +307,8 @@ class Plan:
         return d
 
     def to_json(self, path: str | Path) -> None:
-        """Write the plan as psp-plan/1 JSON."""
-        Path(path).write_text(json.dumps(self.to_dict()))
+        """Write the plan as psp-plan/1 JSON, atomically (:func:`psp_opt.files.write_json`)."""
+        write_json(path, self.to_dict())
 
     @staticmethod
     def from_dict(d: dict) -> Plan:
@@ -369,13 +369,16 @@ class Plan:
         return Plan(robot, terrain, steps, samples, modes, tuple(d.get("warnings", ())), extra)
 
     @staticmethod
-    def from_json(path: str | Path) -> Plan:
-        """Read a psp-plan/1 JSON file."""
-        p = Path(path)
-        if not p.is_file():
-            raise FileFormatError(f"plan file not found: {p}")
-        try:
-            d = json.loads(p.read_text())
-        except json.JSONDecodeError as exc:
-            raise FileFormatError(f"plan file {p} is not JSON: {exc}") from exc
-        return Plan.from_dict(d)
+    def from_json(path: str | Path, validate: bool = True) -> Plan:
+        """Read a psp-plan/1 JSON file (strictly: :func:`psp_opt.files.read_text`).
+
+        With ``validate`` (the default) the plan must also pass
+        :func:`psp_opt.plan_validation.validate_plan`: finite, consistent, feet on blocks,
+        legs within the robot's limits.
+        """
+        from psp_opt.plan_validation import validate_plan
+
+        plan = Plan.from_dict(loads_json(read_text(path, "plan file"), "plan file", path))
+        if validate:
+            validate_plan(plan)
+        return plan

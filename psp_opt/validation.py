@@ -44,6 +44,11 @@ def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.n
         raise InvalidParameterError(f"{name} must be numeric, got {value!r}") from exc
     if shape is not None and arr.shape != shape:
         raise InvalidParameterError(f"{name} must have shape {shape}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidParameterError(f"{name} must be finite, got {value!r}")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        where = tuple(int(i) for i in np.argwhere(bad)[0])
+        raise InvalidParameterError(
+            f"{name} must be finite, got {float(arr[where])!r} at index {where} "
+            f"({int(bad.sum())} of {arr.size} values non-finite)"
+        )
     return arr

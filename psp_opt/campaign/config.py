@@ -37,12 +37,11 @@ error. ``simulator = "drake"`` accepts only ``terrain_height_noise_m`` of the mo
 from __future__ import annotations
 
 import math
-import tomllib
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from psp_opt.control.robustness import PUSH_DIRECTIONS
-from psp_opt.errors import FileFormatError, InvalidParameterError
+from psp_opt.errors import InvalidParameterError
 
 SIMULATORS = ("reduced", "drake")
 PLANNERS = ("heuristic", "optimized")
@@ -316,13 +315,9 @@ def load_config(path: str | Path) -> CampaignConfig:
         FileFormatError: the file is missing or not valid TOML.
         InvalidParameterError: see :func:`config_from_dict` (the message names the file).
     """
-    try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError as exc:
-        raise FileFormatError(f"campaign config {str(path)!r} does not exist") from exc
-    except tomllib.TOMLDecodeError as exc:
-        raise FileFormatError(f"campaign config {str(path)!r} is not valid TOML: {exc}") from exc
+    from psp_opt.files import read_toml
+
+    data = read_toml(path, "campaign config")
     try:
         return config_from_dict(data)
     except InvalidParameterError as exc:

@@ -30,6 +30,7 @@ import numpy as np
 
 from psp_opt.campaign.config import MODEL_ERRORS
 from psp_opt.campaign.results import read_trials
+from psp_opt.files import atomic_path, write_text
 
 Z95 = 1.959963984540054
 """Two-sided 95 % standard normal quantile."""
@@ -233,7 +234,8 @@ def plot_fragility(curves: list[Curve], path: Path) -> Path:
     flat[0].legend(fontsize=8, loc="lower left")
     fig.suptitle("Fragility: success against push magnitude (dashed: logistic 50 % point)")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return path
 
@@ -273,7 +275,8 @@ def plot_heatmap(curves: list[Curve], path: Path) -> Path:
     axes[0][0].set_ylabel("phase of single support")
     if im is not None:
         fig.colorbar(im, ax=axes[0].tolist(), label="P(walked)")
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return path
 
@@ -295,7 +298,8 @@ def plot_model_errors(rates: dict[str, tuple[Rate, ...]], path: Path) -> Path | 
         ax.grid(alpha=0.3)
     axes[0][0].set_ylabel("P(walked), 95 % Wilson")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=110)
     plt.close(fig)
     return path
 
@@ -366,5 +370,5 @@ def write_report(out: str | Path, report_dir: str | Path | None = None, **bins) 
     if me is not None:
         figures.append(me)
     md = dest / "summary.md"
-    md.write_text(summary_markdown(rows, meta, curves, rates, figures), encoding="utf-8")
+    write_text(md, summary_markdown(rows, meta, curves, rates, figures))
     return [*figures, md]

@@ -16,7 +16,6 @@ apart from the number of trials) is refused.
 from __future__ import annotations
 
 import json
-import os
 import platform
 from dataclasses import fields
 from importlib import metadata
@@ -26,6 +25,7 @@ from psp_opt.campaign.config import CampaignConfig
 from psp_opt.campaign.runner import TrialResult
 from psp_opt.campaign.trials import TrialSpec
 from psp_opt.errors import FileFormatError, InvalidParameterError
+from psp_opt.files import atomic_path
 
 FORMAT = "psp-sweep/1"
 META_KEY = b"psp_sweep"
@@ -75,9 +75,8 @@ def _table(rows: list[dict], meta: dict):
 def _write(table, path: Path) -> None:
     import pyarrow.parquet as pq
 
-    tmp = path.with_name(path.name + ".tmp")
-    pq.write_table(table, tmp)
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp)
 
 
 def read_metadata(path: str | Path) -> dict:

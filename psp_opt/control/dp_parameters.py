@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import asdict, dataclass, fields, replace
 from typing import Literal
 
 import numpy as np
 
-from psp_opt.errors import FileFormatError, InvalidParameterError
+from psp_opt.errors import InvalidParameterError
+from psp_opt.files import read_toml
 from psp_opt.robot import DEFAULT_ROBOT, GRAVITY_MPS2, RobotDescription
 from psp_opt.validation import finite, non_negative, positive
 
@@ -36,6 +36,23 @@ def _grid(name: str, start: float, stop: float, step: float) -> np.ndarray:
     else:
         pts[-1] = stop
     return pts
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, int | float | np.integer | np.floating) and not isinstance(v, bool)
+
+
+def _check_field_type(name: str, value) -> None:
+    """A field read from a file: a number, a pair of numbers or (``axis``) a string."""
+    if name == "axis":
+        ok, need = isinstance(value, str), "a string"
+    elif name in ("omega_range", "tau_range", "control_resolution"):
+        ok = isinstance(value, list | tuple) and len(value) == 2 and all(map(_is_number, value))
+        need = "a pair of numbers"
+    else:
+        ok, need = _is_number(value), "a number"
+    if not ok:
+        raise InvalidParameterError(f"DP parameter {name} must be {need}, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -265,6 +282,8 @@ class DPParameters:
         if unknown:
             raise InvalidParameterError(f"unknown DP parameter(s): {', '.join(unknown)}")
         kw = dict(data)
+        for k, v in kw.items():
+            _check_field_type(k, v)
         for k in ("omega_range", "tau_range", "control_resolution"):
             if k in kw:
                 kw[k] = tuple(kw[k])
@@ -279,13 +298,7 @@ class DPParameters:
             FileFormatError: the file is missing or not valid TOML.
             InvalidParameterError: unknown or invalid fields.
         """
-        try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
-        except FileNotFoundError as exc:
-            raise FileFormatError(f"config file {str(path)!r} does not exist") from exc
-        except tomllib.TOMLDecodeError as exc:
-            raise FileFormatError(f"config file {str(path)!r} is not valid TOML: {exc}") from exc
+        data = read_toml(path, "config file")
         if "dp" in data and isinstance(data["dp"], dict):
             data = data["dp"]
         try:

@@ -30,6 +30,8 @@ import bisect
 import json
 import math
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -37,6 +39,8 @@ import numpy as np
 
 from psp_opt.control.dp import DPParameters, DPTables, solve_dp_tables
 from psp_opt.errors import FileFormatError, InvalidParameterError
+from psp_opt.files import atomic_path
+from psp_opt.sizes import MAX_DP_TABLE_ENTRIES, check_dp_size, dp_estimates
 
 POLICY_FORMAT = "psp-policy/1"
 
@@ -201,8 +205,9 @@ class Policy:
 
     # --- files ----------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
-        """Write the ``psp-policy/1`` .npz file (see module docstring)."""
-        with open(path, "wb") as fh:
+        """Write the ``psp-policy/1`` .npz file (see module docstring), atomically
+        (:func:`psp_opt.files.atomic_path`)."""
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
             np.savez(
                 fh,
                 format=np.array(POLICY_FORMAT),
@@ -256,47 +261,83 @@ def _check_consistent(p: Policy, err: type[Exception]) -> None:
         raise err("policy field 'build_seconds' is not finite")
 
 
-def load_policy(path: str | os.PathLike) -> Policy:
-    """Read a ``psp-policy/1`` .npz file, validating every field against the parameters."""
+_POLICY_FIELDS = (
+    "format",
+    "parameters",
+    "stages_m",
+    "states_mps",
+    "value",
+    "omega",
+    "tau",
+    "admissible",
+    "build_seconds",
+)
+
+
+def _read_policy_fields(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """The arrays of a ``psp-policy/1`` file; any unreadable file is a FileFormatError."""
+    name = os.fspath(path)
+    if os.path.isdir(name):
+        raise FileFormatError(f"policy file {name!r} is a folder, not a file")
+    if not os.path.isfile(name):
+        raise FileFormatError(f"policy file {name!r} does not exist")
     try:
-        data = np.load(path, allow_pickle=False)
-    except FileNotFoundError as exc:
-        raise FileFormatError(f"policy file {os.fspath(path)!r} does not exist") from exc
-    except (OSError, ValueError) as exc:
-        raise FileFormatError(f"policy file {os.fspath(path)!r} is not a .npz file: {exc}") from exc
-    with data:
-        keys = set(data.files)
-        required = {
-            "format",
-            "parameters",
-            "stages_m",
-            "states_mps",
-            "value",
-            "omega",
-            "tau",
-            "admissible",
-            "build_seconds",
-        }
-        missing = sorted(required - keys)
-        if missing:
-            raise FileFormatError(f"policy file {os.fspath(path)!r} lacks field(s) {missing}")
-        fmt = str(data["format"])
-        if fmt != POLICY_FORMAT:
-            raise FileFormatError(f"policy file format is {fmt!r}, expected {POLICY_FORMAT!r}")
-        try:
-            params = DPParameters.from_dict(json.loads(str(data["parameters"])))
-        except (json.JSONDecodeError, TypeError, InvalidParameterError) as exc:
-            raise FileFormatError(f"policy field 'parameters' is invalid: {exc}") from exc
-        arrays = {k: np.array(data[k]) for k in required - {"format", "parameters"}}
+        with np.load(name, allow_pickle=False) as data:
+            if not hasattr(data, "files"):
+                raise FileFormatError(f"policy file {name!r} is a .npy array, not a .npz file")
+            missing = sorted(set(_POLICY_FIELDS) - set(data.files))
+            if missing:
+                raise FileFormatError(f"policy file {name!r} lacks field(s) {missing}")
+            return {k: np.array(data[k]) for k in _POLICY_FIELDS}
+    except FileFormatError:
+        raise
+    except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, zlib.error) as exc:
+        detail = " ".join(str(exc).split())[:200]
+        raise FileFormatError(f"policy file {name!r} is not a valid .npz file: {detail}") from exc
+
+
+def load_policy(path: str | os.PathLike) -> Policy:
+    """Read a ``psp-policy/1`` .npz file, validating every field against the parameters.
+
+    Raises:
+        FileFormatError: the file is missing, a folder, not a readable ``.npz`` (truncated,
+            object arrays), or its fields disagree with its parameters.
+    """
+    arrays = _read_policy_fields(path)
+    fmt = str(arrays.pop("format"))
+    if fmt != POLICY_FORMAT:
+        raise FileFormatError(f"policy file format is {fmt!r}, expected {POLICY_FORMAT!r}")
+    try:
+        params = DPParameters.from_dict(json.loads(str(arrays.pop("parameters"))))
+    except (json.JSONDecodeError, TypeError, ValueError, InvalidParameterError) as exc:
+        raise FileFormatError(f"policy field 'parameters' is invalid: {exc}") from exc
+    entries = dp_estimates(params)["table entries"]
+    if not entries <= max(MAX_DP_TABLE_ENTRIES, 2 * arrays["value"].size):
+        raise FileFormatError(
+            f"policy parameters imply {entries:.3g} table entries, but the file holds "
+            f"{arrays['value'].size}"
+        )
+    try:
+        build_seconds = float(arrays["build_seconds"])
+    except (TypeError, ValueError) as exc:
+        raise FileFormatError("policy field 'build_seconds' is not a number") from exc
     policy = Policy.__new__(Policy)
     for k, val in (("parameters", params), *arrays.items()):
         object.__setattr__(policy, k, val)
-    object.__setattr__(policy, "build_seconds", float(arrays["build_seconds"]))
+    object.__setattr__(policy, "build_seconds", build_seconds)
     _check_consistent(policy, FileFormatError)
     return policy
 
 
-def build_policy(params: DPParameters | None = None) -> Policy:
-    """Solve the DP of Eq. (13) for ``params`` (Table I defaults) and wrap it as a Policy."""
+def build_policy(
+    params: DPParameters | None = None, *, allow_large: bool = False, announce=None
+) -> Policy:
+    """Solve the DP of Eq. (13) for ``params`` (Table I defaults) and wrap it as a Policy.
+
+    The table size and the work are estimated first (:func:`psp_opt.sizes.check_dp_size`):
+    above the limits it raises :class:`~psp_opt.errors.SizeLimitError` unless
+    ``allow_large`` (then ``announce``, if given, is called with one line).
+    """
     params = params if params is not None else DPParameters()
+    check_dp_size(params, allow_large, announce)
     return Policy.from_tables(params, solve_dp_tables(params))

@@ -99,7 +99,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.errors import InfeasiblePlanError, InvalidParameterError, SolverError
 from psp_opt.optim.keyframe.closed_forms import (
     apex_orbit_state,
     orbit_time,
@@ -321,6 +321,7 @@ def optimize_plan_details(
     nlp_options: KeyframeNlpOptions = DEFAULT_NLP_OPTIONS,
     first_stance: str = "right",
     hints: list[FootholdHint] | None = None,
+    allow_fallback: bool = True,
 ) -> OptimizationResult:
     """Plan a forward walk over ``terrain`` with optimised keyframes, surfaces and feet.
 
@@ -334,6 +335,9 @@ def optimize_plan_details(
         nlp_options: weights, margins and solver settings.
         first_stance: stance foot of step 0.
         hints: explicit foothold hints (default: the terrain's path).
+        allow_fallback: when IPOPT stops without success but its last point violates no
+            constraint, use that point (the plan check still applies); False raises
+            :class:`~psp_opt.errors.SolverError` naming IPOPT's status instead.
 
     Returns:
         The :class:`OptimizationResult`; its plan comes from :func:`plan_from_steps`, with
@@ -344,6 +348,7 @@ def optimize_plan_details(
         InfeasiblePlanError: the NLP has no feasible point (names the violated constraints
             and steps), or the plan check still fails after the tightenings.
         InvalidParameterError: bad arguments.
+        SolverError: IPOPT did not succeed and ``allow_fallback`` is False.
     """
     hints = _foothold_hints(terrain, n_steps, hints)
     N = len(hints)
@@ -373,6 +378,12 @@ def optimize_plan_details(
         total_iters += sol.iterations
         if not sol.success and sol.violations:
             _raise_infeasible(sol)
+        if not sol.success and not allow_fallback:
+            raise SolverError(
+                f"IPOPT stopped with status {sol.status} after {sol.iterations} iterations "
+                "(allow a fallback to its last point with --allow-fallback)",
+                status=sol.status,
+            )
         try:
             specs, plan = _plan_of_design(terrain, hints, sol.design, robot, options, first_stance)
         except InfeasiblePlanError as exc:

@@ -178,6 +178,13 @@ PUSH_SPEC = "step=K,force=F[,direction=sagittal|lateral][,duration=D][,phase=P]"
 PUSH_KEYS = ("step", "force", "direction", "duration", "phase")
 
 
+MAX_PUSH_FORCE_N = 1.0e4
+"""Largest push force accepted (N): 34 times the default robot's weight."""
+
+MAX_PUSH_DURATION_S = 10.0
+"""Longest push accepted (s)."""
+
+
 def single_support_window(plan, k: int) -> tuple[float, float]:
     """``(t_start, t_end)`` (s) of step ``k``'s single support.
 
@@ -223,7 +230,8 @@ def parse_push(spec: str, plan) -> Push:
 
     Raises:
         InvalidParameterError: a malformed spec, an unknown key, a step outside the plan,
-            a non-finite number, ``phase`` outside [0, 1] or ``duration`` <= 0.
+            a non-finite number, ``phase`` outside [0, 1], ``duration`` <= 0, or a force
+            or duration above :data:`MAX_PUSH_FORCE_N` / :data:`MAX_PUSH_DURATION_S`.
     """
     fields = _push_fields(spec)
     try:
@@ -241,6 +249,11 @@ def parse_push(spec: str, plan) -> Push:
         raise InvalidParameterError(f"push direction must be sagittal or lateral, got {direction}")
     if duration <= 0:
         raise InvalidParameterError(f"push duration must be > 0, got {duration}")
+    if abs(force) > MAX_PUSH_FORCE_N or duration > MAX_PUSH_DURATION_S:
+        raise InvalidParameterError(
+            f"push force must be within +-{MAX_PUSH_FORCE_N:g} N and its duration at most "
+            f"{MAX_PUSH_DURATION_S:g} s, got {force:g} N for {duration:g} s"
+        )
     if not 0.0 <= phase <= 1.0:
         raise InvalidParameterError(f"push phase must be in [0, 1], got {phase}")
     t_start, t_end = single_support_window(plan, k)

@@ -61,6 +61,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
 from psp_opt.errors import InvalidParameterError
+from psp_opt.files import write_json, write_text
 from psp_opt.robot import RobotDescription
 from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES, TORSO_COM_Z_M, biped_urdf
 from psp_opt.sim.controller import (
@@ -269,9 +270,8 @@ class SimulationResult:
         }
 
     def write_json(self, path) -> Path:
-        p = Path(path)
-        p.write_text(json.dumps(self.to_dict()))
-        return p
+        """Write psp-sim/1 atomically, standard JSON (:func:`psp_opt.files.write_json`)."""
+        return write_json(path, self.to_dict())
 
     @property
     def real_time_factor(self) -> float:
@@ -529,7 +529,7 @@ def simulate(
         built.visualizer.StopRecording()
         built.visualizer.PublishRecording()
         if record_html is not None:
-            Path(record_html).write_text(meshcat.StaticHtml())
+            write_text(record_html, meshcat.StaticHtml())
     mem = controller.memory(controller.GetMyContextFromRoot(root))
     stats = controller.stats
     return SimulationResult(

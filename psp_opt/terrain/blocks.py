@@ -8,17 +8,20 @@ A :class:`Terrain` is a list of blocks with height and normal queries.
 
 from __future__ import annotations
 
-import json
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from psp_opt.errors import FileFormatError, TerrainError
+from psp_opt.files import read_document
 from psp_opt.validation import finite_array
 
 PLANARITY_TOL_M = 1e-6
+
+MAX_COORDINATE_M = 1.0e5
+"""Largest absolute block coordinate read from a file (m): 100 km keeps every geometric
+test of the planner far from floating-point overflow."""
 
 
 def _cross2(u: np.ndarray, v: np.ndarray) -> float:
@@ -115,21 +118,50 @@ class Block:
         """Inverse of :meth:`to_dict` (``bottom_z`` optional)."""
         if not isinstance(d, dict) or "corners" not in d:
             raise FileFormatError(f"a block needs a 'corners' list, got {d!r}")
-        corners = np.asarray(d["corners"], dtype=float) if _is_numeric(d["corners"]) else None
+        corners = _coordinates(d["corners"])
         if corners is None or corners.shape != (4, 3):
             raise FileFormatError(
-                f"block 'corners' must be 4 [x, y, z] triples, got {d['corners']!r}"
+                f"block 'corners' must be 4 [x, y, z] triples of numbers, got "
+                f"{_short(d['corners'])}"
+            )
+        bad = ~np.isfinite(corners) | (np.abs(corners) > MAX_COORDINATE_M)
+        if bad.any():
+            i, j = (int(v) for v in np.argwhere(bad)[0])
+            raise FileFormatError(
+                f"block corner {i} coordinate {j} is {corners[i, j]!r}: corners must be finite "
+                f"and within +-{MAX_COORDINATE_M:g} m"
             )
         bottom = d.get("bottom_z", float(np.min(corners[:, 2])) - 1.0)
+        if not _is_number(bottom) or not abs(float(bottom)) <= MAX_COORDINATE_M:
+            raise FileFormatError(
+                f"block 'bottom_z' must be a finite number within +-{MAX_COORDINATE_M:g} m, "
+                f"got {_short(bottom)}"
+            )
         return Block(corners, float(bottom))
 
 
-def _is_numeric(value) -> bool:
+def _is_number(value) -> bool:
+    """A real number as JSON or TOML gives one (not a string, not a boolean)."""
+    return isinstance(value, int | float | np.integer | np.floating) and not isinstance(value, bool)
+
+
+def _coordinates(value) -> np.ndarray | None:
+    """``value`` as a float array if it is a (nested) list of numbers, else ``None``."""
+    if isinstance(value, np.ndarray):
+        return value.astype(float) if value.dtype.kind in "iuf" else None
+    if not isinstance(value, list | tuple):
+        return None
+    if not all(isinstance(r, list | tuple) and all(_is_number(x) for x in r) for r in value):
+        return None
     try:
-        np.asarray(value, dtype=float)
+        return np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        return False
-    return True
+        return None
+
+
+def _short(value, limit: int = 120) -> str:
+    text = " ".join(repr(value).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def box_block(
@@ -231,11 +263,16 @@ class Terrain:
         blocks = tuple(Block.from_dict(b) for b in d["blocks"])
         path = d.get("path")
         if path is not None:
-            path = np.asarray(path, dtype=float)
-            if path.ndim != 2 or path.shape[1] != 3:
+            rows = _coordinates(path)
+            if rows is None or rows.ndim != 2 or rows.shape[1] != 3:
                 raise FileFormatError(
-                    f"terrain 'path' must be rows of [x, y, heading], got shape {path.shape}"
+                    f"terrain 'path' must be rows of [x, y, heading] numbers, got {_short(path)}"
                 )
+            if not np.all(np.isfinite(rows)) or np.abs(rows).max() > MAX_COORDINATE_M:
+                raise FileFormatError(
+                    f"terrain 'path' values must be finite and within +-{MAX_COORDINATE_M:g}"
+                )
+            path = rows
         seed = d.get("seed")
         return Terrain(
             blocks,
@@ -256,14 +293,7 @@ def load_terrain(path: str | Path) -> Terrain:
     JSON: ``{"blocks": [{"corners": [...]}, ...]}``. An optional ``path`` gives
     ``[x, y, heading]`` per block for the foothold rules (default: block centres).
     """
-    p = Path(path)
-    if not p.is_file():
-        raise FileFormatError(f"terrain file not found: {p}")
-    text = p.read_text()
-    try:
-        data = tomllib.loads(text) if p.suffix.lower() == ".toml" else json.loads(text)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise FileFormatError(f"terrain file {p} is malformed: {exc}") from exc
+    data = read_document(path, "terrain file")
     if isinstance(data, dict) and isinstance(data.get("terrain"), dict):
         data = data["terrain"]
     return Terrain.from_dict(data, kind="file")

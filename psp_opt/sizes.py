@@ -1,0 +1,99 @@
+"""Size estimates made before allocating, and the limits the command line enforces.
+
+Each estimate is computed from the arguments alone, before any array is allocated, and
+:func:`check_size` refuses a job above its limit with a one-line
+:class:`~psp_opt.errors.SizeLimitError` naming the quantity, the estimate and the limit.
+``--allow-large`` lifts the limits of a command (a large job then announces its size).
+
+| quantity | estimate | limit |
+|---|---|---|
+| plan samples | ``n_steps * 2 s / dt`` (2 s: the longest step, at 0.05 m/s) | 1 000 000 |
+| DP table entries | ``(stages + 1) * states`` | 10 000 000 |
+| DP work | ``stages * states * controls`` (about 9 ns each) | 2 000 000 000 |
+| NLP variables | ``8 n_steps - 3`` (the keyframe NLP) | 1 600 |
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from psp_opt.errors import SizeLimitError
+
+MAX_PLAN_SAMPLES = 1_000_000
+"""Largest estimated number of plan samples (a 25-step plan at 5 ms has about 3000)."""
+
+SECONDS_PER_STEP_BOUND = 2.0
+"""Upper bound of a planned step's duration (s): 1.97 s at the slowest speed, 0.05 m/s."""
+
+MAX_DP_TABLE_ENTRIES = 10_000_000
+"""Largest DP table, (stages + 1) x states entries (33 bytes each: 330 MB); Table I: 8940."""
+
+MAX_DP_WORK = 2_000_000_000
+"""Largest DP work, stages x states x controls (about 18 s here); Table I: 3.9e6."""
+
+MAX_NLP_VARIABLES = 1600
+"""Largest keyframe NLP (200 steps); 25 steps have 197 variables."""
+
+
+def check_size(
+    quantity: str,
+    estimate: float,
+    limit: float,
+    allow_large: bool = False,
+    announce: Callable[[str], None] | None = None,
+) -> float:
+    """Refuse ``estimate`` above ``limit`` unless ``allow_large``; return the estimate.
+
+    A large job that is allowed is announced through ``announce`` (one line), if given.
+
+    Raises:
+        SizeLimitError: ``estimate > limit`` (or not finite) and not ``allow_large``.
+    """
+    est = float(estimate)
+    if not (math.isfinite(est) and est <= limit):
+        if not allow_large:
+            raise SizeLimitError(quantity, est, limit)
+        if announce is not None:
+            announce(f"large job: {quantity} {est:.3g} (limit {limit:.3g} lifted by --allow-large)")
+    return est
+
+
+def plan_samples_estimate(n_steps: int, dt_s: float) -> float:
+    """Upper estimate of the samples of an ``n_steps`` plan sampled every ``dt_s`` s."""
+    if not dt_s > 0.0:
+        return math.inf
+    return n_steps * SECONDS_PER_STEP_BOUND / dt_s
+
+
+def nlp_variables_estimate(n_steps: int) -> int:
+    """Variables of the keyframe NLP of ``n_steps`` steps (``KeyframeNlp.n_variables``)."""
+    return 8 * int(n_steps) - 3
+
+
+def grid_points(start: float, stop: float, step: float) -> float:
+    """Points of the DP grid from ``start`` to ``stop`` every ``step`` (as
+    :func:`psp_opt.control.dp_parameters` builds it; ``inf`` when astronomically many)."""
+    with_step = abs(float(stop) - float(start)) / float(step) if step > 0 else math.inf
+    return math.floor(with_step + 1e-9) + 2.0 if math.isfinite(with_step) else math.inf
+
+
+def dp_estimates(params) -> dict[str, float]:
+    """``{"table entries", "work"}`` of a DP of
+    :class:`~psp_opt.control.dp_parameters.DPParameters` ``params``, without building grids."""
+    stages = grid_points(params.stage_start_m, params.stage_stop_m, params.stage_step_m) - 1
+    states = grid_points(params.state_min_mps, params.state_max_mps, params.state_step_mps)
+    controls = float(params.control_resolution[0]) * float(params.control_resolution[1])
+    return {"table entries": (stages + 1) * states, "work": stages * states * controls}
+
+
+def check_dp_size(params, allow_large: bool = False, announce=None) -> dict[str, float]:
+    """:func:`check_size` of both DP estimates (:func:`dp_estimates`)."""
+    est = dp_estimates(params)
+    check_size(
+        "DP table entries", est["table entries"], MAX_DP_TABLE_ENTRIES, allow_large, announce
+    )
+    check_size(
+        "DP work (stages x states x controls)", est["work"], MAX_DP_WORK, allow_large, announce
+    )
+    return est
