@@ -20,10 +20,12 @@ def color_pixels(img: np.ndarray, color, tol: float = 0.03) -> int:
     return int((np.abs(img - rgb) <= tol).all(axis=2).sum())
 
 
-def check_png(path, size_px: tuple[int, int], colors=()) -> np.ndarray:
-    """The PNG has ``size_px = (width, height)`` and pixels of every colour in ``colors``."""
+def check_png(path, size_px: tuple[int, int] | None, colors=()) -> np.ndarray:
+    """The PNG has ``size_px = (width, height)`` (unless None) and pixels of every colour in
+    ``colors``."""
     img = read_png(path)
-    assert (img.shape[1], img.shape[0]) == tuple(size_px), (img.shape, size_px)
+    if size_px is not None:
+        assert (img.shape[1], img.shape[0]) == tuple(size_px), (img.shape, size_px)
     for c in colors:
         assert color_pixels(img, c) > 20, f"{path}: nothing drawn in {c}"
     return img

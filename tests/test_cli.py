@@ -1,6 +1,8 @@
 """The psp command line: outputs, and bad input as one line with exit code 2."""
 
+import base64
 import json
+import re
 
 import pytest
 from plan_checks import check_plan_document
@@ -160,16 +162,28 @@ def test_demo_runs_the_whole_pipeline(tmp_path, capsys):
     assert main(["demo", "--out-dir", str(out)]) == 0
     text = capsys.readouterr().out
     assert "4/4 Drake biped walked all 25 steps" in text
-    for name in (
-        "plan.json",
-        "plan_optimized.json",
-        "summary.png",
-        "example4_sagittal_push.png",
-        "sim.json",
-        "sim.html",
-    ):
-        assert (out / name).stat().st_size > 1000, name
-    check_plan_document(json.loads((out / "plan.json").read_text()))
-    check_plan_document(json.loads((out / "plan_optimized.json").read_text()))
+    plan = json.loads((out / "plan.json").read_text())
+    opt = json.loads((out / "plan_optimized.json").read_text())
+    check_plan_document(plan)
+    check_plan_document(opt)
+    assert len(plan["steps"]) == len(opt["steps"]) == 25
+    assert plan["terrain"] == opt["terrain"]  # the optimiser planned the same ground
+    colors = ("tab:blue", "tab:red", "tab:purple", "tab:orange", "tab:green")
+    check_png(out / "summary.png", (2700, 3150), colors=colors)
+    check_png(out / "example4_sagittal_push.png", None, colors=("tab:blue",))
     sim = json.loads((out / "sim.json").read_text())
     assert sim["format"] == "psp-sim/1" and not sim["fell"] and len(sim["pushes"]) == 1
+    # the Drake walk executed the optimised plan: its planned footholds are that plan's
+    planned = {
+        td["step"]: td["plan_foothold"]
+        for td in sim["touchdowns"]
+        if td["step"] < 25 and not td["replaced"]  # not the settling step after the plan
+    }
+    assert len(planned) >= 20
+    for k, foot in planned.items():
+        assert foot == pytest.approx(opt["steps"][k]["foot"], abs=1e-9), k
+    # and the replay page holds the recorded animation of the biped
+    html = (out / "sim.html").read_text()
+    blobs = re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)
+    anims = [b for b in map(base64.b64decode, blobs) if b"set_animation" in b]
+    assert len(anims) == 1 and b"psp_biped/torso" in anims[0]
