@@ -62,6 +62,11 @@ class DPParameters:
     Defaults are Table I of the paper (sagittal axis), plus the documented choices of
     the module docstring (mass, discount, epsilon).
 
+    The cost J of Eq. (13) is a pure number: ``alpha (v_N - v_des)^2`` plus, for each stage of
+    length ``h`` (m), ``h`` times the stage mean of ``beta sigma^2 + gamma1 tau^2 +
+    gamma2 (omega - omega_ref)^2`` (:func:`psp_opt.control.dp.stage_cost`). The weights carry
+    the units that make each term a pure number.
+
     Attributes:
         axis: ``"sagittal"`` (controls ``(omega, tau_y)``, Eq. 12 manifold) or
             ``"lateral"`` (controls ``(omega, tau_x)``, lateral manifold).
@@ -82,14 +87,14 @@ class DPParameters:
         state_min_mps, state_max_mps, state_step_mps: grid of speeds along the
             direction of travel (m/s), ``0 < min < max``.
         control_resolution: ``(n_omega, n_tau)`` grid points over the control ranges
-            (each >= 1; 1 means the midpoint of the range).
-        alpha: terminal weight ((m/s)^-2 cost units).
-        beta: weight of sigma^2.
-        gamma1: weight of tau^2.
-        gamma2: weight of (omega - omega_ref)^2.
-        discount: eta in (0, 1].
-        epsilon: half-width of the invariant bundle / boundary layer (m^4/s^2).
-        quadrature_points: Gauss-Legendre points per stage (3 is exact).
+            (counts, each >= 1; 1 means the midpoint of the range).
+        alpha: terminal weight (s^2/m^2, per (m/s)^2 of terminal speed error).
+        beta: weight of sigma^2 (s^4/m^9: per (m^4/s^2)^2 of sigma and per m of stage).
+        gamma1: weight of tau^2 (1/(N^2 m^3): per (N m)^2 of flywheel moment and per m).
+        gamma2: weight of (omega - omega_ref)^2 (s^2/m: per (1/s)^2 and per m).
+        discount: eta in (0, 1] (dimensionless, per stage).
+        epsilon: half-width of the invariant bundle / boundary layer (m^4/s^2, as sigma).
+        quadrature_points: Gauss-Legendre points per stage (a count; 3 is exact).
     """
 
     axis: Axis = "sagittal"

@@ -36,6 +36,7 @@ from psp_opt.control.closed_loop import (
 from psp_opt.control.replacement import capturability_limits
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.plan import Plan
+from psp_opt.planning.automaton import Stance
 
 
 def push_recovered(
@@ -121,7 +122,7 @@ def signed_push(plan: Plan, step: int, direction: str) -> tuple[str, float]:
         )
     if direction in ("forward", "backward"):
         return "sagittal", 1.0 if direction == "forward" else -1.0
-    stance_left = plan.steps[step].stance == "left"
+    stance_left = plan.steps[step].stance == Stance.LEFT
     towards_stance = 1.0 if stance_left else -1.0
     return "lateral", towards_stance if direction == "outward" else -towards_stance
 

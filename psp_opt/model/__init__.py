@@ -1,5 +1,6 @@
 """The prismatic inverted pendulum with a flywheel (paper Section II) and its manifolds."""
 
+from psp_opt.model.frames import heading_frame, heading_frames, rotation_2d, rotation_z
 from psp_opt.model.manifold import (
     lateral_sigma,
     orbital_energy,
@@ -19,12 +20,16 @@ from psp_opt.model.pendulum import (
 __all__ = [
     "CoMSurface",
     "PendulumState1D",
+    "heading_frame",
+    "heading_frames",
     "lateral_sigma",
     "moment_balance_residual",
     "orbital_energy",
     "pendulum_acceleration",
     "point_foot_yaw_torque",
     "propagate_1d",
+    "rotation_2d",
+    "rotation_z",
     "sigma_apex",
     "sigma_general",
     "time_to_position",

@@ -31,6 +31,7 @@ import casadi as ca
 import numpy as np
 
 from psp_opt.errors import InvalidParameterError
+from psp_opt.model.frames import heading_frames
 from psp_opt.optim.ipopt import solve_opti
 from psp_opt.optim.keyframe.closed_forms import orbit_time, recoverable_push
 from psp_opt.optim.keyframe.options import (
@@ -247,7 +248,7 @@ class CollocationNlp:
             raise InvalidParameterError(f"{len(hints)} hints for a {N}-step collocation problem")
         opti, P, X = self.opti, self.P, self.X
         hint = np.array([[hh.x_m, hh.y_m] for hh in hints])
-        e = np.array([[np.cos(hh.heading_rad), np.sin(hh.heading_rad)] for hh in hints])
+        e, _ = heading_frames([hh.heading_rad for hh in hints])
         s_hint = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(hint, axis=0), axis=1))])
         blocks = [terrain.blocks[hh.block_index] for hh in hints]
         z_hint = np.array([b.height_at(*hint[k]) for k, b in enumerate(blocks)])

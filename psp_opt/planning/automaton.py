@@ -32,6 +32,27 @@ class Mode(StrEnum):
     DUAL = "dual"
 
 
+class Stance(StrEnum):
+    """The stance foot of a single-contact step.
+
+    A ``StrEnum``: ``Stance.LEFT == "left"``, so plans, JSON documents and code that hold the
+    plain strings compare equal to it, and ``Stance("left")`` parses one.
+    """
+
+    LEFT = "left"
+    RIGHT = "right"
+
+    @property
+    def other(self) -> Stance:
+        """The swing foot's side."""
+        return Stance.RIGHT if self is Stance.LEFT else Stance.LEFT
+
+    @property
+    def mode(self) -> Mode:
+        """The single-contact :class:`Mode` of this stance."""
+        return Mode(self.value)
+
+
 def other_foot(stance: str) -> str:
     """``"left"`` <-> ``"right"``."""
     return "left" if stance == "right" else "right"

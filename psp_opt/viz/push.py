@@ -25,6 +25,7 @@ from matplotlib.figure import Figure
 
 from psp_opt.control.closed_loop import PlanClosedLoopResult
 from psp_opt.control.robustness import RobustnessRow
+from psp_opt.model.frames import heading_frame, heading_frames
 from psp_opt.plan import Plan
 
 
@@ -34,8 +35,7 @@ def _frame(plan: Plan):
     s = plan.samples
     k = np.array([c[0] for c in s.contacts])
     th = np.array([plan.steps[i].heading_rad for i in k])
-    e = np.stack([np.cos(th), np.sin(th)], axis=1)
-    n = np.stack([-np.sin(th), np.cos(th)], axis=1)
+    e, n = heading_frames(th)
     p, v = s.com_W[:, :2], s.com_velocity_W[:, :2]
     return (
         np.einsum("ij,ij->i", p, e),
@@ -80,7 +80,7 @@ def plot_sagittal_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
     run = result.plan.steps
     nom = np.array(result.plan.extra["nominal_footholds"])
     for i, st in enumerate(run):
-        e = np.array([np.cos(st.heading_rad), np.sin(st.heading_rad)])
+        e, _ = heading_frame(st.heading_rad)
         ax_a.plot(float(e @ nom[i, :2]), 0.0, "^", mfc="none", mec="0.3")
         if np.abs(st.foot_W - nom[i]).max() > 1e-9:
             ax_a.plot(float(e @ st.foot_W[:2]), 0.0, "^", color="tab:red")
@@ -118,8 +118,7 @@ def _lateral_apex_offsets(result_plan: Plan) -> np.ndarray:
     s = result_plan.samples
     out = []
     for st in result_plan.steps[:-1]:
-        e = np.array([np.cos(st.heading_rad), np.sin(st.heading_rad)])
-        n = np.array([-e[1], e[0]])
+        e, n = heading_frame(st.heading_rad)
         m = np.array([c == (st.index,) for c in s.contacts])
         ds = (s.com_W[m, :2] - st.foot_W[:2]) @ e
         dl = (s.com_W[m, :2] - st.foot_W[:2]) @ n

@@ -10,14 +10,15 @@ footholds and their heights). :func:`problem_data` fills the parameters for a te
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
 from psp_opt.errors import InvalidParameterError
+from psp_opt.model.frames import heading_frame
 from psp_opt.optim.keyframe.options import KeyframeNlpOptions, ProblemData
+from psp_opt.planning.automaton import Stance
 from psp_opt.planning.keyframes import FootholdHint
 from psp_opt.terrain.blocks import Terrain
 from psp_opt.validation import finite, non_negative
@@ -176,7 +177,7 @@ def _terrain_parameters(terrain: Terrain, hints: list[FootholdHint]) -> dict:
     N = len(hints)
     blocks = [terrain.blocks[hh.block_index] for hh in hints]
     hint = np.array([[hh.x_m, hh.y_m] for hh in hints])
-    head = np.array([[math.cos(hh.heading_rad), math.sin(hh.heading_rad)] for hh in hints])
+    head = np.array([heading_frame(hh.heading_rad)[0] for hh in hints])
     edges = [inward_edges(b.corners_W[:, :2]) for b in blocks]
     zh = np.array([b.height_at(*hint[k]) for k, b in enumerate(blocks)])
     slope_ref = np.zeros(N)
@@ -216,9 +217,9 @@ def problem_data(
             f"speed_mps must be in 0.05..2 m/s (forward walking), got {speed_mps}"
         )
     w_rob = non_negative("robustness_weight", robustness_weight)
-    if first_stance not in ("left", "right"):
+    if first_stance not in tuple(Stance):
         raise InvalidParameterError(f"first_stance must be 'left' or 'right', got {first_stance!r}")
-    left0 = 1.0 if first_stance == "left" else -1.0
+    left0 = 1.0 if first_stance == Stance.LEFT else -1.0
     left = np.array([left0 * (1.0 if k % 2 == 0 else -1.0) for k in range(N)])
     params = _terrain_parameters(terrain, hints)
     params.update(

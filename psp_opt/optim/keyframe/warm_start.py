@@ -11,12 +11,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.optim.keyframe.options import KeyframeDesign, ProblemData
 from psp_opt.optim.keyframe.problem import KeyframeNlp
 from psp_opt.plan import Plan
 from psp_opt.planning.arc import SingleSupportArc
-from psp_opt.planning.keyframes import FootholdHint, Keyframe, heading_unit
+from psp_opt.planning.automaton import Stance
+from psp_opt.planning.keyframes import FootholdHint, Keyframe
 from psp_opt.planning.lateral import clamp_step_width, lateral_foot
 from psp_opt.planning.planner import StepSpec
 from psp_opt.planning.transition import NextOrbit, find_transition, time_to_apex
@@ -38,14 +40,14 @@ def design_from_plan(
     sp = np.empty(N - 1)
     sm = np.empty(N - 1)
     for k, s in enumerate(st):
-        e, n = heading_unit(s.heading_rad)
+        e, n = heading_frame(s.heading_rad)
         slope[k] = s.surface.a * e[0] + s.surface.b * e[1]
         d = s.foot_W[:2] - np.array([hints[k].x_m, hints[k].y_m])
         shift[k] = (float(e @ d), float(n @ d))
     for k in range(N - 1):
         P = st[k].transition_com_W[:2]
-        e0, _ = heading_unit(st[k].heading_rad)
-        e1, n1 = heading_unit(st[k + 1].heading_rad)
+        e0, _ = heading_frame(st[k].heading_rad)
+        e1, n1 = heading_frame(st[k + 1].heading_rad)
         sp[k] = float(e0 @ (P - st[k].foot_W[:2]))
         sm[k] = float(e1 @ (P - st[k + 1].foot_W[:2]))
         if stop_at_end and k == N - 2:
@@ -96,7 +98,7 @@ def specs_from_design(
     """StepSpecs (feet on their blocks, surfaces, keyframes) and the start CoM (3,) of a design."""
     specs = []
     for k, hh in enumerate(hints):
-        e, n = heading_unit(hh.heading_rad)
+        e, n = heading_frame(hh.heading_rad)
         xy = (
             np.array([hh.x_m, hh.y_m])
             + design.foot_shift_m[k, 0] * e
@@ -111,7 +113,7 @@ def specs_from_design(
             float(design.apex_velocity_mps[k]), float(design.apex_height_m[k]), hh.heading_rad
         )
         specs.append(StepSpec(foot, hh.block_index, surf, kf))
-    e0, n0 = heading_unit(hints[0].heading_rad)
+    e0, n0 = heading_frame(hints[0].heading_rad)
     f0 = specs[0].foot_W
     com0 = np.array([*(f0[:2] + design.lateral_offset_m[0] * n0), 0.0])
     com0[2] = specs[0].surface.height(com0[0], com0[1])
@@ -136,7 +138,7 @@ def make_exact(
     g = robot.gravity_mps2
     out = [specs[0]]
     sp0 = specs[0]
-    e0, _ = heading_unit(sp0.keyframe.heading_rad)
+    e0, _ = heading_frame(sp0.keyframe.heading_rad)
     w0 = sp0.surface.omega(sp0.foot_W, g)
     v0 = np.array(
         [sp0.keyframe.apex_velocity_mps * e0[0], sp0.keyframe.apex_velocity_mps * e0[1], 0.0]
@@ -148,10 +150,10 @@ def make_exact(
     for k in range(1, len(specs)):
         sp = specs[k]
         kf = sp.keyframe
-        e, n = heading_unit(kf.heading_rad)
+        e, n = heading_frame(kf.heading_rad)
         slope = sp.surface.a * e[0] + sp.surface.b * e[1]
         surf, foot = sp.surface, np.asarray(sp.foot_W, float).copy()
-        stance = first_stance if k % 2 == 0 else ("left" if first_stance == "right" else "right")
+        stance = first_stance if k % 2 == 0 else Stance(first_stance).other
         for _ in range(max_iterations):
             w = surf.omega(foot, g)
             nxt = NextOrbit(kf.heading_rad, float(e @ foot[:2]), w, kf.orbital_energy(w))
