@@ -92,6 +92,30 @@ def check_output(path, what: str = "output", *, figure: bool = False) -> Path:
     return p
 
 
+def check_output_dir(path, what: str = "output folder", names=()) -> Path:
+    """Check an output folder before any work: an existing folder we may write into, or a
+    path whose missing folders can be created (the rule of the module docstring); each of
+    ``names`` (files to be written into it) must pass :func:`check_output`.
+
+    Raises:
+        OutputError: the folder cannot be used.
+    """
+    text = os.fspath(path) if path is not None else ""
+    if not isinstance(text, str) or not text.strip():
+        raise OutputError(f"{what}: empty path")
+    p = Path(text)
+    if p.exists() and not p.is_dir():
+        raise OutputError(f"{what} {text!r} exists and is not a folder")
+    if p.is_dir():
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise OutputError(f"{what} {text!r} is not writable")
+    else:
+        check_output(p, what)
+    for name in names:
+        check_output(p / name, f"{what} file")
+    return p
+
+
 def check_outputs(*named) -> list[Path]:
     """:func:`check_output` for ``(what, path, figure)`` triples (``path`` None: skipped),
     and that no two name the same file."""

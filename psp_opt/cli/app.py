@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 
 from psp_opt.cli import campaign, control, demo, optimize, plan, sim
@@ -22,21 +23,63 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+EXIT_OK = 0
+"""Exit code: the command did what it was asked."""
+
+EXIT_RESULT = 1
+"""Exit code: a result, not an error: a simulated fall (``simulate``), an unrecovered
+push (``push``) or state (``recover``)."""
+
+EXIT_BAD_INPUT = 2
+"""Exit code: bad input (arguments, files, output paths, size limits, solver failure); the
+message is one line on stderr and no output file is touched."""
+
+EXIT_INTERNAL = 3
+"""Exit code: an unexpected exception (a bug); one line on stderr, the traceback with
+``PSP_TRACEBACK=1``."""
+
+MAX_MESSAGE_CHARS = 500
+"""Longest error line printed."""
+
+
+def one_line(text: str, limit: int = MAX_MESSAGE_CHARS) -> str:
+    """``text`` on one line (whitespace runs collapsed), at most ``limit`` characters."""
+    s = " ".join(str(text).split())
+    return s if len(s) <= limit else s[: limit - 3] + "..."
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``psp`` console script: the command's exit code.
 
-    Usage errors and any :class:`~psp_opt.errors.PspError` print one line on stderr and
-    return 2; an interrupt returns 130.
+    0 ok; 1 a simulated fall or an unrecovered push (a result); 2 bad input: usage errors,
+    any :class:`~psp_opt.errors.PspError` and running out of memory print one line on
+    stderr; 3 an unexpected exception (a bug; one line, the traceback with
+    ``PSP_TRACEBACK=1``); 130 an interrupt.
     """
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)
     except (UsageError, PspError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
+        print(f"error: {one_line(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except MemoryError:
+        print(
+            "error: out of memory (lower the job's size; the limits are in the README)",
+            file=sys.stderr,
+        )
+        return EXIT_BAD_INPUT
     except BrokenPipeError:  # the output was piped into a command that stopped reading
         return 0
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: one line, unless the user asks for the traceback
+        if os.environ.get("PSP_TRACEBACK"):
+            raise
+        print(
+            f"internal error: {type(exc).__name__}: {one_line(exc, 300)} "
+            "(a bug; PSP_TRACEBACK=1 shows the traceback)",
+            file=sys.stderr,
+        )
+        return EXIT_INTERNAL

@@ -27,12 +27,13 @@ def _bound_text(kind: type, lo: float | None, hi: float | None) -> str:
     what = "an integer" if kind is int else "a finite number"
     if kind is int and lo == 1 and hi is None:
         return "a positive integer"
+    fmt = "d" if kind is int else "g"
     if lo is not None and hi is not None:
-        return f"{what} in [{lo:g}, {hi:g}]"
+        return f"{what} in [{lo:{fmt}}, {hi:{fmt}}]"
     if lo is not None:
-        return f"{what} >= {lo:g}"
+        return f"{what} >= {lo:{fmt}}"
     if hi is not None:
-        return f"{what} <= {hi:g}"
+        return f"{what} <= {hi:{fmt}}"
     return "finite" if kind is float else what
 
 
@@ -79,8 +80,51 @@ def add_terrain_kind(parser: argparse.ArgumentParser, **kwargs) -> None:
     parser.add_argument("--terrain", choices=TERRAIN_KINDS, **kwargs)
 
 
+SEED_MAX = 2**32 - 1
+"""Largest seed (numpy's legacy seeds are 32-bit)."""
+
+seed_int = number(int, lo=0, hi=SEED_MAX)
+"""argparse type: a seed, an integer in [0, 2^32 - 1]."""
+
+
 def add_seed(parser: argparse.ArgumentParser) -> None:
-    """Add ``--seed`` (an integer, default 0)."""
+    """Add ``--seed`` (an integer in [0, 2^32 - 1], default 0)."""
     parser.add_argument(
-        "--seed", type=number(int), default=0, metavar="S", help="terrain seed (default 0)"
+        "--seed", type=seed_int, default=0, metavar="S", help="terrain seed (default 0)"
     )
+
+
+def add_allow_large(parser: argparse.ArgumentParser) -> None:
+    """Add ``--allow-large``: lift the size limits of :mod:`psp_opt.sizes`."""
+    parser.add_argument(
+        "--allow-large",
+        action="store_true",
+        help="run jobs above the size limits (samples, DP table, NLP variables)",
+    )
+
+
+def announce(line: str) -> None:
+    """Print one progress line of an accepted large job (stdout, flushed)."""
+    print(line, flush=True)
+
+
+def check_outputs(args: argparse.Namespace, *named: tuple[str, str, bool]) -> None:
+    """Check the output paths ``(flag, attribute, is_figure)`` of ``args`` before any work
+    (the rule of :mod:`psp_opt.files`); raises :class:`~psp_opt.errors.OutputError`."""
+    from psp_opt.files import check_outputs as check
+
+    check(*((flag, getattr(args, attr), fig) for flag, attr, fig in named))
+
+
+def require_drake(command: str) -> None:
+    """Raise :class:`~psp_opt.errors.MissingDependencyError` (one line naming the extra to
+    install) unless Drake can be imported."""
+    from psp_opt.errors import MissingDependencyError
+
+    try:
+        import pydrake  # noqa: F401  (the package only: cheap)
+    except ImportError as exc:
+        raise MissingDependencyError(
+            f"psp {command} needs Drake, which is not installed: "
+            "pip install 'psp-opt[sim]' (or pip install drake)"
+        ) from exc

@@ -17,18 +17,41 @@
     closed loop (:func:`psp_opt.control.closed_loop.simulate_plan_closed_loop`); writes the
     run as psp-plan/1 with ``disturbances`` (and ``recovery``, ``controls``,
     ``nominal_footholds``; a force pulse adds ``samples.external_force``). A push that no
-    recovery within the limits absorbs is an :class:`~psp_opt.errors.InfeasiblePlanError`
-    naming the limit (exit 2).
+    recovery within the limits absorbs is a result, not an error: one line naming the
+    violated limit and exit code 1 (``--out`` is not written).
+
+``psp recover`` exits with 1 when the state is not recovered; bad input exits with 2.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
-from psp_opt.cli.args import add_seed, add_terrain_kind, finite_float, number
-from psp_opt.errors import InvalidParameterError
+from psp_opt.cli.args import (
+    add_allow_large,
+    add_seed,
+    add_terrain_kind,
+    announce,
+    check_outputs,
+    number,
+)
+from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+
+MAX_DELTA_V_MPS = 10.0
+"""Largest ``--delta-v`` magnitude (m/s), far beyond any recoverable push."""
+
+MAX_FORCE_N = 1.0e4
+"""Largest ``--force`` magnitude (N): 34 times the default robot's weight."""
+
+MAX_DURATION_S = 10.0
+"""Longest ``--duration`` (s)."""
+
+MAX_RECOVER_POSITION_M = 100.0
+"""Largest ``--initial X`` magnitude (m)."""
+
+MAX_RECOVER_SPEED_MPS = 50.0
+"""Largest ``--initial XDOT`` magnitude (m/s)."""
 
 
 def cmd_policy(args: argparse.Namespace) -> int:
@@ -36,9 +59,10 @@ def cmd_policy(args: argparse.Namespace) -> int:
     from psp_opt.control.dp import DPParameters
     from psp_opt.control.policy import build_policy
 
+    check_outputs(args, ("--out", "out", False))
     params = DPParameters.from_toml(args.config) if args.config else DPParameters()
     t0 = time.perf_counter()
-    policy = build_policy(params)
+    policy = build_policy(params, allow_large=args.allow_large, announce=announce)
     dt = time.perf_counter() - t0
     policy.save(args.out)
     print(
@@ -54,8 +78,15 @@ def cmd_recover(args: argparse.Namespace) -> int:
     from psp_opt.control.closed_loop_1d import recovery_document, simulate_closed_loop
     from psp_opt.control.dp import DPParameters
     from psp_opt.control.policy import build_policy, load_policy
+    from psp_opt.files import atomic_path, write_json
 
+    check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
     x0, xd0 = args.initial
+    if not (abs(x0) <= MAX_RECOVER_POSITION_M and abs(xd0) <= MAX_RECOVER_SPEED_MPS):
+        raise InvalidParameterError(
+            f"--initial must lie within +-{MAX_RECOVER_POSITION_M:g} m and "
+            f"+-{MAX_RECOVER_SPEED_MPS:g} m/s, got {x0:g} {xd0:g}"
+        )
     if args.policy:
         policy = load_policy(args.policy)
         build_s = float(policy.build_seconds)
@@ -65,18 +96,18 @@ def cmd_recover(args: argparse.Namespace) -> int:
         build_s = time.perf_counter() - t0
     result = simulate_closed_loop(policy, x0, xd0)
     doc = recovery_document(policy, result, (x0, xd0), build_s)
-    with open(args.out, "w", encoding="utf-8") as fh:
-        json.dump(doc, fh, indent=1)
+    write_json(args.out, doc, indent=1)
     if args.plot:
         from psp_opt.viz.recovery import plot_recoveries
 
-        plot_recoveries(policy, [result], path=args.plot)
+        with atomic_path(args.plot) as tmp:
+            plot_recoveries(policy, [result], path=tmp)
     state = "recovered" if result.recovered else "NOT recovered"
     print(
         f"{state}: sigma {result.sigma[0]:.3g} -> {result.sigma[-1]:.3g} "
         f"(epsilon {result.epsilon:.3g}), J = {result.cost:.4g}; wrote {args.out}"
     )
-    return 0
+    return 0 if result.recovered else 1
 
 
 def _disturbance(args: argparse.Namespace):
@@ -99,6 +130,10 @@ def _disturbance(args: argparse.Namespace):
         raise InvalidParameterError("--force needs --duration D (s)")
     if args.duration <= 0.0:
         raise InvalidParameterError(f"--duration must be > 0, got {args.duration!r}")
+    if args.duration > MAX_DURATION_S:
+        raise InvalidParameterError(
+            f"--duration must be at most {MAX_DURATION_S:g} s, got {args.duration!r}"
+        )
     dist = Disturbance.force_pulse(
         args.force, args.duration, args.direction, step=k, phase=args.phase
     )
@@ -107,21 +142,30 @@ def _disturbance(args: argparse.Namespace):
 
 def cmd_push(args: argparse.Namespace) -> int:
     """``psp push``: a pushed walk in the reduced-order closed loop, as psp-plan/1."""
+    from psp_opt.cli.plan import check_plan_size
     from psp_opt.control.closed_loop import simulate_plan_closed_loop
+    from psp_opt.files import atomic_path
     from psp_opt.planning import plan_walk
     from psp_opt.terrain.generators import make_terrain
 
+    check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
     dist, what = _disturbance(args)
     n = args.steps
+    check_plan_size(n, 0.005, args.allow_large)
     plan = plan_walk(make_terrain(args.terrain, n, args.seed), n)
     t0 = time.perf_counter()
-    result = simulate_plan_closed_loop(plan, [dist])
+    try:
+        result = simulate_plan_closed_loop(plan, [dist])
+    except InfeasiblePlanError as exc:  # the push was not recovered: a result, exit 1
+        print(f"NOT recovered from a {what} {args.direction} push at step {args.push_step}: {exc}")
+        return 1
     dt = time.perf_counter() - t0
     result.plan.to_json(args.out)
     if args.plot:
         from psp_opt.viz.push import plot_push
 
-        plot_push(result, path=args.plot)
+        with atomic_path(args.plot) as tmp:
+            plot_push(result, path=tmp)
     moved = ", ".join(str(i) for i in result.replaced_steps) or "none"
     print(
         f"recovered from a {what} {args.direction} push at step {args.push_step} in {dt:.2f} s; "
@@ -136,13 +180,14 @@ def add_commands(subparsers) -> None:
     p = subparsers.add_parser("policy", help="build a DP recovery policy (Eq. 13) to .npz")
     p.add_argument("--config", metavar="F", help="TOML file with DPParameters fields")
     p.add_argument("--out", required=True, metavar="policy.npz", help="output file")
+    add_allow_large(p)
     p.set_defaults(func=cmd_policy)
 
     r = subparsers.add_parser("recover", help="closed-loop recovery of one step (psp-recovery/1)")
     r.add_argument(
         "--initial",
         nargs=2,
-        type=finite_float,
+        type=number(float),
         required=True,
         metavar=("X", "XDOT"),
         help="initial CoM position (m) and velocity (m/s)",
@@ -172,20 +217,24 @@ def add_commands(subparsers) -> None:
     )
     u.add_argument(
         "--delta-v",
-        type=finite_float,
+        type=number(float, lo=-MAX_DELTA_V_MPS, hi=MAX_DELTA_V_MPS),
         metavar="DV",
         help="velocity impulse, m/s (< 0: backward or to -y)",
     )
     u.add_argument(
         "--force",
-        type=finite_float,
+        type=number(float, lo=-MAX_FORCE_N, hi=MAX_FORCE_N),
         metavar="F",
         help="force pulse on the CoM, N (with --duration; signed)",
     )
     u.add_argument(
-        "--duration", type=finite_float, metavar="D", help="duration of the force pulse, s"
+        "--duration",
+        type=number(float),
+        metavar="D",
+        help=f"duration of the force pulse, s (0..{MAX_DURATION_S:g})",
     )
     u.add_argument("--direction", choices=("sagittal", "lateral"), default="sagittal")
     u.add_argument("--out", required=True, metavar="push.json", help="output JSON")
     u.add_argument("--plot", metavar="push.png", help="optional figure")
+    add_allow_large(u)
     u.set_defaults(func=cmd_push)

@@ -4,13 +4,27 @@ from __future__ import annotations
 
 import argparse
 
-from psp_opt.cli.args import finite_float, number
+from psp_opt.cli.args import number, seed_int
+from psp_opt.cli.optimize import MAX_ROBUSTNESS_WEIGHT
+
+DEMO_OUTPUTS = (
+    "plan.json",
+    "plan_optimized.json",
+    "summary.png",
+    "summary_optimized.png",
+    "sim.json",
+    "sim.html",
+    "sim.png",
+)
+"""Files of the demo whose paths are checked before it starts (the figures among them)."""
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
     """``psp demo``: plan, optimise, push and simulate 25 steps, one line per stage."""
     from psp_opt.demo import run_demo
+    from psp_opt.files import check_output_dir
 
+    check_output_dir(args.out_dir, "--out-dir", DEMO_OUTPUTS)
     run_demo(args.out_dir, args.seed, args.robustness_weight, report=print)
     return 0
 
@@ -21,10 +35,10 @@ def add_commands(subparsers) -> None:
         "demo", help="plan, optimise, push and simulate 25 steps over rough terrain"
     )
     d.add_argument("--out-dir", default="out", help="output folder (default out/)")
-    d.add_argument("--seed", type=number(int), default=0, help="terrain seed (default 0)")
+    d.add_argument("--seed", type=seed_int, default=0, help="terrain seed (default 0)")
     d.add_argument(
         "--robustness-weight",
-        type=finite_float,
+        type=number(float, lo=0.0, hi=MAX_ROBUSTNESS_WEIGHT),
         default=None,
         help="weight of the recoverable-push margin in the optimiser (default: psp optimize's)",
     )

@@ -4,7 +4,9 @@
 --out plan.json [--plot plan.png]``
     Optimise over a generated terrain, warm-started from the heuristic planner
     (:func:`psp_opt.optim.keyframe_nlp.optimize_plan`), and write psp-plan/1 JSON with an
-    ``"optimizer"`` block (status, solve_seconds, iterations, objective, ...).
+    ``"optimizer"`` block (status, solve_seconds, iterations, objective, ...). IPOPT
+    stopping without success is an error (exit 2) naming its status, unless
+    ``--allow-fallback``.
 """
 
 from __future__ import annotations
@@ -12,15 +14,35 @@ from __future__ import annotations
 import argparse
 import time
 
-from psp_opt.cli.args import add_seed, add_terrain_kind, number
+from psp_opt.cli.args import add_allow_large, add_seed, add_terrain_kind, announce, number
 from psp_opt.cli.plan import write_summary_plot
+
+MAX_ROBUSTNESS_WEIGHT = 1.0e4
+"""Largest ``--robustness-weight``: far above the useful range (default 5), far below
+weights that overflow IPOPT's scaling."""
+
+
+def check_nlp_size(n_steps: int, allow_large: bool) -> None:
+    """Refuse a keyframe NLP above :data:`psp_opt.sizes.MAX_NLP_VARIABLES` variables."""
+    from psp_opt.sizes import MAX_NLP_VARIABLES, check_size, nlp_variables_estimate
+
+    check_size(
+        f"keyframe NLP variables ({n_steps} steps)",
+        nlp_variables_estimate(n_steps),
+        MAX_NLP_VARIABLES,
+        allow_large,
+        announce,
+    )
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
     """``psp optimize``: optimise a plan and write it (and a plot)."""
+    from psp_opt.cli.args import check_outputs
     from psp_opt.optim.keyframe_nlp import optimize_plan
     from psp_opt.terrain.generators import make_terrain
 
+    check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
+    check_nlp_size(args.steps, args.allow_large)
     terrain = make_terrain(args.terrain, args.steps, args.seed)
     t0 = time.perf_counter()
     plan = optimize_plan(
@@ -28,6 +50,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         args.steps,
         speed_mps=args.speed,
         robustness_weight=args.robustness_weight,
+        allow_fallback=args.allow_fallback,
     )
     total = time.perf_counter() - t0
     plan.to_json(args.out)
@@ -70,10 +93,17 @@ def add_commands(subparsers) -> None:
     )
     p.add_argument(
         "--robustness-weight",
-        type=number(float, lo=0.0),
+        type=number(float, lo=0.0, hi=MAX_ROBUSTNESS_WEIGHT),
         default=DEFAULT_ROBUSTNESS_WEIGHT,
         help="weight of the recoverable-push margin (default 5, 0 switches it off)",
     )
+    p.add_argument(
+        "--allow-fallback",
+        action="store_true",
+        help="when IPOPT stops without success, use its last point if it violates no "
+        "constraint (default: an error naming IPOPT's status)",
+    )
+    add_allow_large(p)
     p.add_argument("--out", required=True, help="output plan JSON")
     p.add_argument("--plot", help="write a summary figure (PNG)")
     p.set_defaults(func=cmd_optimize)

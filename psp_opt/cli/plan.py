@@ -5,8 +5,72 @@ from __future__ import annotations
 import argparse
 import time
 
-from psp_opt.cli.args import add_seed, add_terrain_kind, finite_float, positive_int
-from psp_opt.errors import InvalidParameterError
+from psp_opt.cli.args import (
+    add_allow_large,
+    add_seed,
+    add_terrain_kind,
+    announce,
+    check_outputs,
+    number,
+    positive_int,
+)
+from psp_opt.errors import FileFormatError, InvalidParameterError
+
+MAX_KEYFRAME_SPEED_MPS = 5.0
+"""Largest keyframe apex speed read from a file (m/s); the planner's own limit is lower."""
+
+MAX_KEYFRAME_VALUE = 100.0
+"""Largest absolute apex height (m), heading (rad) or turnaround offset (m) in a file."""
+
+
+def check_keyframes_file(path, backward: bool) -> None:
+    """Strict check of a keyframes file before :func:`psp_opt.planning.load_keyframes`:
+    numbers must be numbers (not strings or booleans), bounded, and every apex velocity's
+    sign must match the walking direction (``>= 0``, or ``<= 0`` with ``--backward``)."""
+    from psp_opt.files import read_document
+
+    data = read_document(path, "keyframes file")
+    rows = data.get("keyframes") if isinstance(data, dict) else data
+    if not isinstance(rows, list) or not rows:
+        raise FileFormatError(f"keyframes file {str(path)!r} needs a non-empty 'keyframes' list")
+    for i, row in enumerate(rows):
+        if not isinstance(row, dict):
+            raise FileFormatError(f"keyframe {i} must be a table/object, got {row!r:.80}")
+        for key in ("apex_velocity", "apex_height", "heading", "turnaround_offset"):
+            v = row.get(key)
+            if v is None:
+                continue
+            bound = MAX_KEYFRAME_SPEED_MPS if key == "apex_velocity" else MAX_KEYFRAME_VALUE
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise FileFormatError(f"keyframe {i} {key} must be a number, got {v!r:.80}")
+            if not abs(v) <= bound:
+                raise FileFormatError(
+                    f"keyframe {i} {key} is {v!r}: it must be finite and within +-{bound:g}"
+                )
+        v = row.get("apex_velocity")
+        if isinstance(v, int | float) and (v > 0 if backward else v < 0):
+            raise InvalidParameterError(
+                f"keyframe {i} has apex_velocity {v!r}: "
+                + (
+                    "a backward walk (--backward) needs apex velocities <= 0"
+                    if backward
+                    else "negative apex velocities walk backward: give --backward"
+                )
+            )
+
+
+def check_plan_size(n_steps: int, dt_s: float, allow_large: bool) -> None:
+    """Refuse a plan whose estimated samples exceed the limit (:mod:`psp_opt.sizes`)."""
+    from psp_opt.sizes import MAX_PLAN_SAMPLES, check_size, plan_samples_estimate
+
+    est = plan_samples_estimate(n_steps, dt_s)
+    check_size(
+        f"plan samples ({n_steps} steps at dt {dt_s:g} s)",
+        est,
+        MAX_PLAN_SAMPLES,
+        allow_large,
+        announce,
+    )
 
 
 def plan_from_args(args: argparse.Namespace):
@@ -15,11 +79,14 @@ def plan_from_args(args: argparse.Namespace):
     from psp_opt.terrain.blocks import load_terrain
     from psp_opt.terrain.generators import make_terrain
 
+    check_plan_size(args.steps, args.dt, args.allow_large)
+    if args.keyframes_file:
+        check_keyframes_file(args.keyframes_file, args.backward)
+    options = PlannerOptions(dt_s=args.dt)
     if args.terrain_file:
         terrain = load_terrain(args.terrain_file)
     else:
         terrain = make_terrain(args.terrain, args.steps, args.seed)
-    options = PlannerOptions(dt_s=args.dt)
     keyframes = load_keyframes(args.keyframes_file) if args.keyframes_file else None
     n = args.steps
     if keyframes is not None and len(keyframes) < n:
@@ -45,10 +112,13 @@ def plan_from_args(args: argparse.Namespace):
 
 
 def write_summary_plot(plan, path: str) -> None:
-    """The plan's summary figure as PNG (announced on stdout)."""
+    """The plan's summary figure, written atomically (announced on stdout)."""
+    from psp_opt.files import atomic_path
     from psp_opt.viz import plot_plan_summary, save_figure
 
-    save_figure(plot_plan_summary(plan), path)
+    fig = plot_plan_summary(plan)
+    with atomic_path(path) as tmp:
+        save_figure(fig, tmp)
     print(f"plot -> {path}")
 
 
@@ -67,6 +137,7 @@ def print_margins(plan) -> None:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """``psp plan``: plan and write psp-plan/1 JSON (and a plot)."""
+    check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
     plan, seconds = plan_from_args(args)
     plan.to_json(args.out)
     print(
@@ -88,8 +159,16 @@ def add_commands(subparsers) -> None:
     p.add_argument("--keyframes-file", help="keyframes file (TOML or JSON)")
     p.add_argument("--steps", type=positive_int, required=True, help="number of steps")
     add_seed(p)
-    p.add_argument("--speed", type=finite_float, default=0.6, help="average apex speed, m/s")
-    p.add_argument("--dt", type=finite_float, default=0.005, help="sampling period, s")
+    p.add_argument(
+        "--speed",
+        type=number(float, lo=0.05, hi=2.0),
+        default=0.6,
+        help="average apex speed, m/s (0.05..2; --backward walks backward)",
+    )
+    p.add_argument(
+        "--dt", type=number(float, lo=1e-6, hi=0.1), default=0.005, help="sampling period, s"
+    )
+    add_allow_large(p)
     p.add_argument(
         "--backward", action="store_true", help="walk backward, retracing the path from its far end"
     )

@@ -15,8 +15,16 @@ Drake is imported only when a command runs.
 from __future__ import annotations
 
 import argparse
+import contextlib
 
-from psp_opt.cli.args import add_seed, add_terrain_kind, positive_int
+from psp_opt.cli.args import (
+    add_allow_large,
+    add_seed,
+    add_terrain_kind,
+    check_outputs,
+    positive_int,
+    require_drake,
+)
 
 
 def _load_or_plan(args: argparse.Namespace):
@@ -24,7 +32,10 @@ def _load_or_plan(args: argparse.Namespace):
 
     if args.plan:
         return Plan.from_json(args.plan)
+    from psp_opt.cli.plan import check_plan_size
     from psp_opt.planning import plan_walk
+
+    check_plan_size(args.steps, 0.005, args.allow_large)
     from psp_opt.terrain.generators import make_terrain
 
     terrain = make_terrain(args.terrain, args.steps, args.seed)
@@ -33,6 +44,11 @@ def _load_or_plan(args: argparse.Namespace):
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """``psp simulate``: execute a plan in Drake and write psp-sim/1."""
+    check_outputs(
+        args, ("--out", "out", False), ("--plot", "plot", True), ("--record", "record", False)
+    )
+    require_drake("simulate")
+    from psp_opt.files import atomic_path
     from psp_opt.sim.controller import ControllerGains
     from psp_opt.sim.plan_adapter import parse_push, simulate_plan
     from psp_opt.sim.simulate import SimulationConfig
@@ -43,12 +59,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.controller == "track":
         gains = ControllerGains(robust_dp=False, lateral_dp=False, replacement="dcm")
     config = SimulationConfig(gains=gains)
-    result = simulate_plan(plan, pushes, config, record_html=args.record)
+    with contextlib.ExitStack() as stack:
+        html = stack.enter_context(atomic_path(args.record)) if args.record else None
+        result = simulate_plan(plan, pushes, config, record_html=html)
     result.write_json(args.out)
     if args.plot:
         from psp_opt.sim.plots import plot_simulation
 
-        plot_simulation(result, plan, args.plot)
+        with atomic_path(args.plot) as tmp:
+            plot_simulation(result, plan, tmp)
     ticks = result.qp_tick_wall_s
     wheels = result.to_dict()["wheels"]
     print(
@@ -64,11 +83,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 def cmd_playback(args: argparse.Namespace) -> int:
     """``psp playback``: IK replay of a plan in meshcat."""
+    check_outputs(args, ("--record", "record", False))
+    require_drake("playback")
+    from psp_opt.files import atomic_path
     from psp_opt.plan import Plan
     from psp_opt.sim.playback import playback
 
     plan = Plan.from_json(args.plan)
-    err = playback(plan, record_html=args.record)
+    with contextlib.ExitStack() as stack:
+        html = stack.enter_context(atomic_path(args.record)) if args.record else None
+        err = playback(plan, record_html=html)
     print(
         f"posed {err.size} frames, CoM pose error max {1e3 * err.max():.2f} mm"
         + (f" -> {args.record}" if args.record else "")
@@ -101,6 +125,7 @@ def add_commands(subparsers) -> None:
     sim.add_argument("--record", help="write a self-contained meshcat replay (HTML)")
     sim.add_argument("--out", required=True, help="psp-sim/1 JSON output")
     sim.add_argument("--plot", help="write a figure of the run (PNG)")
+    add_allow_large(sim)
     sim.add_argument(
         "--controller",
         choices=("robust", "track"),

@@ -15,6 +15,7 @@ import numpy as np
 
 from psp_opt.errors import FileFormatError, TerrainError
 from psp_opt.files import read_document
+from psp_opt.model.frames import heading_frame
 from psp_opt.validation import finite_array
 
 PLANARITY_TOL_M = 1e-6
@@ -128,8 +129,8 @@ class Block:
         if bad.any():
             i, j = (int(v) for v in np.argwhere(bad)[0])
             raise FileFormatError(
-                f"block corner {i} coordinate {j} is {corners[i, j]!r}: corners must be finite "
-                f"and within +-{MAX_COORDINATE_M:g} m"
+                f"block corner {i} coordinate {j} is {float(corners[i, j])!r}: corners must "
+                f"be finite and within +-{MAX_COORDINATE_M:g} m"
             )
         bottom = d.get("bottom_z", float(np.min(corners[:, 2])) - 1.0)
         if not _is_number(bottom) or not abs(float(bottom)) <= MAX_COORDINATE_M:
@@ -179,8 +180,7 @@ def box_block(
     so that it rises by ``pitch_slope`` metres per metre along the long axis.
     """
     cx, cy = (float(v) for v in center_xy)
-    e = np.array([np.cos(yaw_rad), np.sin(yaw_rad)])
-    n = np.array([-e[1], e[0]])
+    e, n = heading_frame(yaw_rad)
     corners = []
     for s, l in ((-1, -1), (1, -1), (1, 1), (-1, 1)):
         xy = np.array([cx, cy]) + s * 0.5 * length_m * e + l * 0.5 * width_m * n
