@@ -164,7 +164,7 @@ def plot_lateral_push(
     k = np.arange(len(result.nominal.steps) - 1)
     off_nom = _lateral_apex_offsets(result.nominal)
     ax_b.fill_between(
-        k, 0.8 * np.abs(off_nom), 1.2 * np.abs(off_nom), color="0.88", label="nominal +-20 %"
+        k, 0.8 * np.abs(off_nom), 1.2 * np.abs(off_nom), color="0.88", label="nominal ±20 %"
     )
     ax_b.plot(k, np.abs(off_nom), "o--", c="0.4", label="nominal")
     if reference is not None:

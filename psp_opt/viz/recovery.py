@@ -36,7 +36,7 @@ def plot_recoveries(
     q = np.linspace(policy.stages_m.min(), policy.stages_m.max(), 300)
     v_nom = p.nominal_speed(q)
     ax_a.plot(q, v_nom, "k-", lw=1, label="planned")
-    for sgn in (-1, 1):  # B(eps) edges: sigma = +-eps
+    for sgn in (-1, 1):  # B(eps) edges: sigma = ±eps
         v2 = sgn * p.epsilon / p.manifold_scale + p.nominal_speed_squared(q)
         ax_a.plot(q, np.sqrt(np.maximum(v2, 0)), "r:", lw=0.8)
     ax_c2 = ax_c.twinx()
