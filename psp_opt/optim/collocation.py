@@ -103,10 +103,50 @@ class CollocationNlp:
 
     def _build(self) -> None:
         N, M = self.n_steps, self.intervals
-        r, o, po = self.robot, self.options, self.planner_options
-        g, H = r.gravity_mps2, po.dual_support_half_s
+        r, o = self.robot, self.options
         opti = ca.Opti()
         self.opti = opti
+        X, P = self._declare(opti)
+        x, xd, T, u, h, sl, v, rmin = (
+            X[k] for k in ("x", "xd", "T", "u", "h", "slope", "v", "rmin")
+        )
+        w = [ca.sqrt(r.gravity_mps2 / h[k]) for k in range(N)]
+        f = [P["s_hint"][k] + u[k] for k in range(N)]
+        terms = self._trajectory_terms(X, P, w, f)
+        self._constrain(X, P, terms)
+        # boundary conditions and apex velocities (orbital energy at each step's first node)
+        opti.subject_to(x[0] == f[0])
+        opti.subject_to(xd[0] == v[0])
+        for k in range(1, N):
+            i = k * M
+            energy = xd[i] ** 2 - w[k] ** 2 * (x[i] - f[k]) ** 2
+            opti.subject_to(energy == (v[k] ** 2 if k < N - 1 else 0.0))
+            opti.subject_to(x[i] <= f[k] - 0.01)
+        opti.subject_to(x[N * M] <= f[N - 1])
+        opti.subject_to(xd >= 0)
+        dvs = ca.vertcat(
+            *[recoverable_push(v[k], h[k], x[(k + 1) * M] - f[k], r) for k in range(N - 1)]
+        )
+        opti.subject_to(dvs - rmin >= 0)
+        J = self._objective(X, P, dvs)
+        opti.minimize(J)
+        self._J = J
+        self._defects = ca.vertcat(*terms["defects"], *terms["heights"])
+        opti.solver(
+            "ipopt",
+            {"expand": True, "print_time": False, "error_on_fail": False},
+            {
+                "print_level": 0,
+                "sb": "yes",
+                "max_iter": int(o.max_iterations),
+                "tol": 1e-8,
+                "mu_strategy": "adaptive",
+            },
+        )
+
+    def _declare(self, opti) -> tuple[dict, dict]:
+        """The decision variables ``X`` and parameters ``P`` (kept as ``self.X``, ``self.P``)."""
+        N, M = self.n_steps, self.intervals
         x = opti.variable(N * M + 1)
         xd = opti.variable(N * M + 1)
         T = opti.variable(N)
@@ -131,11 +171,15 @@ class CollocationNlp:
             "w_rob": opti.parameter(),
         }
         self.P = P
-        w = [ca.sqrt(g / h[k]) for k in range(N)]
-        f = [P["s_hint"][k] + u[k] for k in range(N)]
-        zf = [P["z_hint"][k] + P["dz_du"][k] * u[k] for k in range(N)]
-        lmin = r.leg_length_min_m + o.leg_margin_m
-        lmax = r.leg_length_max_m - o.leg_margin_m
+        return self.X, P
+
+    def _trajectory_terms(self, X, P, w, f) -> dict[str, list]:
+        """Trapezoidal defects, squared legs, cone rows, and per-switch heights, step lengths,
+        vertical-velocity jumps and swing times (lists of expressions)."""
+        N, M = self.n_steps, self.intervals
+        r, o, po = self.robot, self.options, self.planner_options
+        x, xd, T, h, sl = X["x"], X["xd"], X["T"], X["h"], X["slope"]
+        zf = [P["z_hint"][k] + P["dz_du"][k] * X["u"][k] for k in range(N)]
         mu = r.friction_coefficient * (1.0 - o.friction_margin)
         defects = []
         legs, cones = [], []
@@ -163,20 +207,38 @@ class CollocationNlp:
             lengths.append(f[k + 1] - f[k])
             jumps.append((sl[k + 1] - sl[k]) * xd[ib])
         for k in range(1, N - 1):
-            sw.append(T[k] - 2 * H - P["stretch"][k])
-        opti.subject_to(ca.vertcat(*defects) == 0)
-        opti.subject_to(ca.vertcat(*heights) == 0)
+            sw.append(T[k] - 2 * po.dual_support_half_s - P["stretch"][k])
+        return {
+            "defects": defects,
+            "legs": legs,
+            "cones": cones,
+            "heights": heights,
+            "lengths": lengths,
+            "jumps": jumps,
+            "swing": sw,
+        }
+
+    def _constrain(self, X, P, terms) -> None:
+        """Dynamics, continuity, robot limits, footholds on their blocks, variable bounds."""
+        N = self.n_steps
+        r, o, po = self.robot, self.options, self.planner_options
+        opti, T, u, h, sl, v = self.opti, X["T"], X["u"], X["h"], X["slope"], X["v"]
+        H = po.dual_support_half_s
+        lmin = r.leg_length_min_m + o.leg_margin_m
+        lmax = r.leg_length_max_m - o.leg_margin_m
+        opti.subject_to(ca.vertcat(*terms["defects"]) == 0)
+        opti.subject_to(ca.vertcat(*terms["heights"]) == 0)
         jmax = o.vertical_velocity_jump_max_mps
-        opti.subject_to(opti.bounded(-jmax, ca.vertcat(*jumps), jmax))
-        L = ca.vertcat(*legs)
+        opti.subject_to(opti.bounded(-jmax, ca.vertcat(*terms["jumps"]), jmax))
+        L = ca.vertcat(*terms["legs"])
         opti.subject_to(opti.bounded(lmin**2, L, lmax**2))
         opti.subject_to(
             ca.vertcat(*[h[k] ** 2 - lmin**2 * (1 + sl[k] ** 2) for k in range(N)]) >= 0
         )
-        opti.subject_to(ca.vertcat(*cones) >= 0)
+        opti.subject_to(ca.vertcat(*terms["cones"]) >= 0)
         smax = r.step_length_max_m - o.step_length_margin_m
-        opti.subject_to(opti.bounded(0.05, ca.vertcat(*lengths), smax))
-        opti.subject_to(ca.vertcat(*sw) >= r.min_swing_time_s + o.swing_time_margin_s)
+        opti.subject_to(opti.bounded(0.05, ca.vertcat(*terms["lengths"]), smax))
+        opti.subject_to(ca.vertcat(*terms["swing"]) >= r.min_swing_time_s + o.swing_time_margin_s)
         opti.subject_to(T[0] >= H + 0.01)
         opti.subject_to(opti.bounded(0.05, T, 3.0))
         for k in range(N):
@@ -189,20 +251,11 @@ class CollocationNlp:
         opti.subject_to(opti.bounded(r.leg_length_min_m, h, r.leg_length_max_m))
         opti.subject_to(opti.bounded(-o.slope_max, sl, o.slope_max))
         opti.subject_to(opti.bounded(o.velocity_min_mps, v, o.velocity_max_mps))
-        # boundary conditions and apex velocities (orbital energy at each step's first node)
-        opti.subject_to(x[0] == f[0])
-        opti.subject_to(xd[0] == v[0])
-        for k in range(1, N):
-            i = k * M
-            energy = xd[i] ** 2 - w[k] ** 2 * (x[i] - f[k]) ** 2
-            opti.subject_to(energy == (v[k] ** 2 if k < N - 1 else 0.0))
-            opti.subject_to(x[i] <= f[k] - 0.01)
-        opti.subject_to(x[N * M] <= f[N - 1])
-        opti.subject_to(xd >= 0)
-        dvs = ca.vertcat(
-            *[recoverable_push(v[k], h[k], x[(k + 1) * M] - f[k], r) for k in range(N - 1)]
-        )
-        opti.subject_to(dvs - rmin >= 0)
+
+    def _objective(self, X, P, dvs):
+        """The keyframe NLP's objective on the collocation variables."""
+        N, r, o = self.n_steps, self.robot, self.options
+        v, h, sl, u, rmin = X["v"], X["h"], X["slope"], X["u"], X["rmin"]
         vref = P["v_ref"]
         vfull = ca.vertcat(v, 0.0)
         J = o.speed_weight * ((ca.sum1(v) / (N - 1) - vref) / V_SCALE_MPS) ** 2
@@ -215,20 +268,7 @@ class CollocationNlp:
         J += o.slope_smoothness_weight * ca.sumsqr(ca.diff(sl) / SLOPE_SCALE) / (N - 1)
         dv_ref = recoverable_push(vref, r.apex_height_m, 0.2, r)
         J -= P["w_rob"] * (0.5 * rmin + 0.5 * ca.sum1(dvs) / (N - 1)) / dv_ref
-        opti.minimize(J)
-        self._J = J
-        self._defects = ca.vertcat(*defects, *heights)
-        opti.solver(
-            "ipopt",
-            {"expand": True, "print_time": False, "error_on_fail": False},
-            {
-                "print_level": 0,
-                "sb": "yes",
-                "max_iter": int(o.max_iterations),
-                "tol": 1e-8,
-                "mu_strategy": "adaptive",
-            },
-        )
+        return J
 
     def solve(
         self,
@@ -243,10 +283,33 @@ class CollocationNlp:
     ) -> CollocationResult:
         """Solve over ``terrain`` along ``hints``, warm-started from a keyframe design
         (its orbits sampled at the nodes)."""
-        N, M = self.n_steps, self.intervals
+        N = self.n_steps
         if len(hints) != N:
             raise InvalidParameterError(f"{len(hints)} hints for a {N}-step collocation problem")
         opti, P, X = self.opti, self.P, self.X
+        values = self._parameter_values(terrain, hints, stretch_s, slope_ref)
+        values.update(v_ref=float(speed_mps), w_rob=float(robustness_weight))
+        s_hint = values["s_hint"]
+        init = self._sampled_orbits(warm_start, s_hint)
+        run = solve_opti(
+            opti, [(P[k], val) for k, val in values.items()], [(X[k], v) for k, v in init.items()]
+        )
+        value = run.value
+        return CollocationResult(
+            status=run.status,
+            success=run.success,
+            solve_seconds=run.seconds,
+            iterations=run.iterations,
+            objective=float(value(self._J)),
+            durations_s=np.asarray(value(X["T"]), float).ravel(),
+            apex_velocity_mps=np.append(np.asarray(value(X["v"]), float).ravel(), 0.0),
+            foot_path_m=s_hint + np.asarray(value(X["u"]), float).ravel(),
+            max_defect=float(np.max(np.abs(np.asarray(value(self._defects), float)))),
+        )
+
+    def _parameter_values(self, terrain, hints, stretch_s, slope_ref) -> dict:
+        """Values of the parameters that depend on the terrain and the path (not the goals)."""
+        N = self.n_steps
         hint = np.array([[hh.x_m, hh.y_m] for hh in hints])
         e, _ = heading_frames([hh.heading_rad for hh in hints])
         s_hint = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(hint, axis=0), axis=1))])
@@ -266,7 +329,7 @@ class CollocationNlp:
                 a, c = max(k - 1, 0), min(k + 1, N - 1)
                 ds = s_hint[c] - s_hint[a]
                 slope_ref[k] = (z_hint[c] - z_hint[a]) / ds if ds > 1e-9 else 0.0
-        values = {
+        return {
             "s_hint": s_hint,
             "hint": hint,
             "e": e,
@@ -277,11 +340,11 @@ class CollocationNlp:
             "normal_se": np.array(nse),
             "slope_ref": slope_ref,
             "stretch": np.full(N, 0.005) if stretch_s is None else np.asarray(stretch_s, float),
-            "v_ref": float(speed_mps),
-            "w_rob": float(robustness_weight),
         }
-        # warm start: sample the closed-form orbits of the design at the nodes
-        d = warm_start
+
+    def _sampled_orbits(self, d: KeyframeDesign, s_hint: np.ndarray) -> dict:
+        """Initial values: the closed-form orbits of the design ``d`` sampled at the nodes."""
+        N, M = self.n_steps, self.intervals
         g = self.robot.gravity_mps2
         xs, xds, Ts = np.empty(N * M + 1), np.empty(N * M + 1), np.empty(N)
         f = s_hint + d.foot_shift_m[:, 0]
@@ -301,7 +364,7 @@ class CollocationNlp:
                 sk, sdk = s0 * np.exp(-w * tau), -w * s0 * np.exp(-w * tau)
             xs[k * M : (k + 1) * M + 1] = f[k] + sk
             xds[k * M : (k + 1) * M + 1] = sdk
-        init = {
+        return {
             "x": xs,
             "xd": xds,
             "T": Ts,
@@ -311,21 +374,6 @@ class CollocationNlp:
             "v": d.apex_velocity_mps[:-1],
             "rmin": 0.0,
         }
-        run = solve_opti(
-            opti, [(P[k], val) for k, val in values.items()], [(X[k], v) for k, v in init.items()]
-        )
-        value = run.value
-        return CollocationResult(
-            status=run.status,
-            success=run.success,
-            solve_seconds=run.seconds,
-            iterations=run.iterations,
-            objective=float(value(self._J)),
-            durations_s=np.asarray(value(X["T"]), float).ravel(),
-            apex_velocity_mps=np.append(np.asarray(value(X["v"]), float).ravel(), 0.0),
-            foot_path_m=s_hint + np.asarray(value(X["u"]), float).ravel(),
-            max_defect=float(np.max(np.abs(np.asarray(value(self._defects), float)))),
-        )
 
 
 _CACHE: dict[tuple, CollocationNlp] = {}

@@ -96,6 +96,7 @@ from __future__ import annotations
 
 from collections import OrderedDict
 from dataclasses import dataclass, replace
+from functools import partial
 
 import numpy as np
 
@@ -295,7 +296,7 @@ class _Tightening:
         return replace(data, params=params)
 
 
-def _plan_of_design(terrain, hints, design, robot, options, first_stance):
+def _plan_of_design(terrain, hints, design, *, robot, options, first_stance):
     """``(specs, plan)`` of a design, through the planner's exact closed forms and checks."""
     specs, com0 = specs_from_design(terrain, hints, design, robot)
     specs = make_exact(specs, com0, robot, first_stance)
@@ -308,6 +309,37 @@ def _plan_of_design(terrain, hints, design, robot, options, first_stance):
         start_com_W=com0,
     )
     return specs, plan
+
+
+def _starting_point(nlp, terrain, hints, speed_mps, robustness_weight, first_stance):
+    """``(heuristic plan or None, problem data, warm-start design)`` of the first solve.
+
+    The planner's plan on the same hints warm-starts the NLP and gives the dual-support
+    stretches; without it the analytic warm start is used.
+    """
+    nlp_options = nlp.options
+    heuristic = _heuristic_plan(
+        terrain,
+        hints,
+        speed_mps,
+        nlp.robot,
+        nlp.planner_options,
+        first_stance,
+        nlp_options.stop_at_end,
+    )
+    data = nlp.problem_data(
+        terrain,
+        hints,
+        speed_mps=speed_mps,
+        robustness_weight=robustness_weight,
+        first_stance=first_stance,
+        stretch_s=plan_stretches(heuristic) if heuristic is not None else None,
+    )
+    if heuristic is not None:
+        warm = design_from_plan(heuristic, hints, nlp_options.stop_at_end)
+    else:
+        warm = analytic_warm_start(nlp, data, speed_mps)
+    return heuristic, data, warm
 
 
 def optimize_plan_details(
@@ -351,28 +383,47 @@ def optimize_plan_details(
         SolverError: IPOPT did not succeed and ``allow_fallback`` is False.
     """
     hints = _foothold_hints(terrain, n_steps, hints)
-    N = len(hints)
-    nlp = get_nlp(N, robot, options, nlp_options)
-    heuristic = _heuristic_plan(
-        terrain, hints, speed_mps, robot, options, first_stance, nlp_options.stop_at_end
+    nlp = get_nlp(len(hints), robot, options, nlp_options)
+    heuristic, data, warm = _starting_point(
+        nlp, terrain, hints, speed_mps, robustness_weight, first_stance
     )
-    data = nlp.problem_data(
-        terrain,
-        hints,
-        speed_mps=speed_mps,
-        robustness_weight=robustness_weight,
-        first_stance=first_stance,
-        stretch_s=plan_stretches(heuristic) if heuristic is not None else None,
-    )
-    if heuristic is not None:
-        warm = design_from_plan(heuristic, hints, nlp_options.stop_at_end)
-    else:
-        warm = analytic_warm_start(nlp, data, speed_mps)
     warm_obj, _, _ = nlp.evaluate(warm, data)
-    tightening = _Tightening(data, N)
+    design_plan = partial(
+        _plan_of_design, terrain, hints, robot=robot, options=options, first_stance=first_stance
+    )
+    sol, specs, plan, attempt, seconds, iters = _solve_until_the_plan_passes(
+        nlp, data, warm, design_plan, nlp_options.max_tightenings, allow_fallback
+    )
+    summary = {
+        "status": sol.status,
+        "solve_seconds": seconds,
+        "iterations": iters,
+        "objective": sol.objective,
+        "warm_start_objective": warm_obj,
+        "warm_start": "plan_walk" if heuristic is not None else "analytic",
+        "tightenings": attempt,
+        "robustness_weight": float(robustness_weight),
+        "speed_goal": float(speed_mps),
+        "recoverability_sigma_max": sol.recoverability.tolist(),
+        "n_variables": nlp.n_variables,
+        "n_constraints": nlp.n_constraints,
+        "build_seconds": nlp.build_seconds,
+    }
+    plan = replace(plan, extra={**plan.extra, "optimizer": summary})
+    return OptimizationResult(plan, specs, sol, warm, warm_obj, heuristic, attempt)
+
+
+def _solve_until_the_plan_passes(nlp, data, start, design_plan, max_tightenings, allow_fallback):
+    """Solve, and re-solve with tightened margins while the plan check fails.
+
+    Returns ``(solution, specs, plan, tightenings, solve_seconds, iterations)``, the totals
+    over all solves. ``design_plan(design)`` gives ``(specs, plan)`` or raises the plan
+    check's :class:`InfeasiblePlanError`.
+    """
+    tightening = _Tightening(data, nlp.n_steps)
     last_error: InfeasiblePlanError | None = None
-    total_seconds, total_iters, start = 0.0, 0, warm
-    for attempt in range(int(nlp_options.max_tightenings) + 1):
+    total_seconds, total_iters = 0.0, 0
+    for attempt in range(int(max_tightenings) + 1):
         sol = nlp.solve(data, start)
         total_seconds += sol.solve_seconds
         total_iters += sol.iterations
@@ -385,32 +436,16 @@ def optimize_plan_details(
                 status=sol.status,
             )
         try:
-            specs, plan = _plan_of_design(terrain, hints, sol.design, robot, options, first_stance)
+            specs, plan = design_plan(sol.design)
         except InfeasiblePlanError as exc:
             last_error = exc
             data = tightening.tighten(exc, data)
             start = sol.design
             continue
-        summary = {
-            "status": sol.status,
-            "solve_seconds": total_seconds,
-            "iterations": total_iters,
-            "objective": sol.objective,
-            "warm_start_objective": warm_obj,
-            "warm_start": "plan_walk" if heuristic is not None else "analytic",
-            "tightenings": attempt,
-            "robustness_weight": float(robustness_weight),
-            "speed_goal": float(speed_mps),
-            "recoverability_sigma_max": sol.recoverability.tolist(),
-            "n_variables": nlp.n_variables,
-            "n_constraints": nlp.n_constraints,
-            "build_seconds": nlp.build_seconds,
-        }
-        plan = replace(plan, extra={**plan.extra, "optimizer": summary})
-        return OptimizationResult(plan, specs, sol, warm, warm_obj, heuristic, attempt)
+        return sol, specs, plan, attempt, total_seconds, total_iters
     assert last_error is not None
     raise InfeasiblePlanError(
-        f"the optimised design still fails the plan check after {nlp_options.max_tightenings} "
+        f"the optimised design still fails the plan check after {max_tightenings} "
         f"tightenings: {last_error}",
         constraint=last_error.constraint,
         step=last_error.step,
