@@ -1,8 +1,6 @@
 """Push-recovery figures: Examples 4 and 5 (paper Figs. 8 and 9) and a robustness chart.
 
-Headless (Agg canvas, no pyplot). Run as a script to write the three figures::
-
-    .venv/bin/python -m psp_opt.viz.push [out_dir]
+Headless (Agg canvas, no pyplot); ``psp push --plot`` and ``psp demo`` draw them.
 
 * :func:`plot_push` / :func:`plot_sagittal_push` (Fig. 8): sagittal phase portrait of the
   nominal plan (dashed) and of the closed-loop run with the re-placed foot (solid), the
@@ -16,7 +14,6 @@ Headless (Agg canvas, no pyplot). Run as a script to write the three figures::
 from __future__ import annotations
 
 import os
-import sys
 from collections.abc import Sequence
 
 import numpy as np
@@ -229,34 +226,3 @@ def plot_robustness(rows: Sequence[RobustnessRow], *, path=None) -> Figure:
     fig.tight_layout()
     _save(fig, path)
     return fig
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Write example4_push.png, example5_push.png and robustness.png into a folder."""
-    from psp_opt.control.closed_loop import (
-        ClosedLoopOptions,
-        Disturbance,
-        simulate_plan_closed_loop,
-    )
-    from psp_opt.control.robustness import robustness_table
-    from psp_opt.planning import plan_walk
-    from psp_opt.terrain.generators import make_terrain
-
-    argv = sys.argv[1:] if argv is None else argv
-    out = argv[0] if argv else "."
-    os.makedirs(out, exist_ok=True)
-    flat = plan_walk(make_terrain("flat", 8, 0), 8)
-    r4 = simulate_plan_closed_loop(flat, [Disturbance(0.5, "sagittal", step=2)])
-    plot_sagittal_push(r4, path=os.path.join(out, "example4_push.png"))
-    flat10 = plan_walk(make_terrain("flat", 10, 0), 10)
-    push = [Disturbance(0.25, "lateral", step=2)]
-    r5 = simulate_plan_closed_loop(flat10, push)
-    r5_old = simulate_plan_closed_loop(flat10, push, ClosedLoopOptions(lateral_targeting=False))
-    plot_lateral_push(r5, reference=r5_old, path=os.path.join(out, "example5_push.png"))
-    plans = {
-        kind: plan_walk(make_terrain(kind, 8, 0), 8)
-        for kind in ("flat", "convex", "inclined", "circular")
-    }
-    rows = robustness_table(plans, iterations=8)
-    plot_robustness(rows, path=os.path.join(out, "robustness.png"))
-    return 0
