@@ -225,6 +225,8 @@ class PlanSamples:
             if key in ("external_force", "lam") and d.get(key) is None:
                 continue
             rows = d[key]
+            if key not in ("contacts", "forces") and np.asarray(rows).dtype.kind not in "iuf":
+                raise FileFormatError(f"samples.{key} must hold numbers only")
             if len(rows) != n:
                 raise FileFormatError(f"samples.{key} has {len(rows)} rows for {n} times")
             if width is not None and np.shape(rows) != (n, width):

@@ -28,8 +28,9 @@ from psp_opt.terrain.blocks import MAX_COORDINATE_M
 MAX_PLAN_SAMPLES = 2_000_000
 """Largest number of samples in a plan (a 25-step plan at 5 ms has about 3000)."""
 
-MAX_VALUE = 1.0e9
-"""Largest absolute value of any number in a plan that is not a position (SI units)."""
+MAX_VALUE = 1.0e6
+"""Largest absolute value of any number in a plan that is not a position (SI units): a
+thousand times the largest force of a 30 kg robot's plan."""
 
 FOOT_TOLERANCE_M = 0.02
 """How far (m) a foothold may lie off its block's top face, horizontally or vertically."""

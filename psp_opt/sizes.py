@@ -50,7 +50,10 @@ def check_size(
     Raises:
         SizeLimitError: ``estimate > limit`` (or not finite) and not ``allow_large``.
     """
-    est = float(estimate)
+    try:
+        est = float(estimate)
+    except OverflowError:  # an integer beyond floats
+        est = math.inf
     if not (math.isfinite(est) and est <= limit):
         if not allow_large:
             raise SizeLimitError(quantity, est, limit)
@@ -63,7 +66,10 @@ def plan_samples_estimate(n_steps: int, dt_s: float) -> float:
     """Upper estimate of the samples of an ``n_steps`` plan sampled every ``dt_s`` s."""
     if not dt_s > 0.0:
         return math.inf
-    return n_steps * SECONDS_PER_STEP_BOUND / dt_s
+    try:
+        return float(n_steps) * SECONDS_PER_STEP_BOUND / dt_s
+    except OverflowError:
+        return math.inf
 
 
 def nlp_variables_estimate(n_steps: int) -> int:

@@ -37,6 +37,10 @@ def _bound_text(kind: type, lo: float | None, hi: float | None) -> str:
     return "finite" if kind is float else what
 
 
+INT_MAX = 2**63 - 1
+"""Largest integer magnitude any option accepts (a 64-bit integer)."""
+
+
 def number(
     kind: type = float, lo: float | None = None, hi: float | None = None
 ) -> Callable[[str], float]:
@@ -47,18 +51,20 @@ def number(
     """
 
     def parse(text: str):
+        shown = repr(text if len(text) <= 40 else text[:37] + "...")
         try:
             v = kind(text)
         except (TypeError, ValueError) as exc:
             noun = "an integer" if kind is int else "a number"
-            raise argparse.ArgumentTypeError(f"not {noun}: {text!r}") from exc
+            raise argparse.ArgumentTypeError(f"not {noun}: {shown}") from exc
         bad = (
             (kind is float and not math.isfinite(v))
+            or (kind is int and abs(v) > INT_MAX)
             or (lo is not None and v < lo)
             or (hi is not None and v > hi)
         )
         if bad:
-            raise argparse.ArgumentTypeError(f"must be {_bound_text(kind, lo, hi)}, got {text!r}")
+            raise argparse.ArgumentTypeError(f"must be {_bound_text(kind, lo, hi)}, got {shown}")
         return v
 
     parse.__name__ = kind.__name__  # argparse names the type in its messages

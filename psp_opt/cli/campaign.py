@@ -28,7 +28,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     """``psp sweep``: run (or resume) a campaign."""
     from psp_opt.campaign.cluster import require_dask
     from psp_opt.campaign.config import load_config
+    from psp_opt.files import check_output_dir
 
+    check_output_dir(args.out, "--out", ("trials.parquet",))
     config = load_config(args.config)
     require_dask()
     if args.scheduler is not None and not args.scheduler.strip():
@@ -54,8 +56,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_sweep_report(args: argparse.Namespace) -> int:
     """``psp sweep-report``: figures and a summary of a campaign."""
-    from psp_opt.campaign.report import write_report
+    from pathlib import Path
 
+    from psp_opt.campaign.report import write_report
+    from psp_opt.files import check_output_dir
+
+    report_dir = args.report_dir if args.report_dir is not None else Path(args.dir) / "report"
+    names = ("fragility.png", "heatmap.png", "model_errors.png", "summary.md")
+    check_output_dir(report_dir, "--report-dir", names)
     paths = write_report(
         args.dir,
         args.report_dir,

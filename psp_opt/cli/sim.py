@@ -48,12 +48,12 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         args, ("--out", "out", False), ("--plot", "plot", True), ("--record", "record", False)
     )
     require_drake("simulate")
+    plan = _load_or_plan(args)  # before Drake's slow imports: bad plans fail fast
     from psp_opt.files import atomic_path
     from psp_opt.sim.controller import ControllerGains
     from psp_opt.sim.plan_adapter import parse_push, simulate_plan
     from psp_opt.sim.simulate import SimulationConfig
 
-    plan = _load_or_plan(args)
     pushes = [parse_push(spec, plan) for spec in args.push]
     gains = ControllerGains()
     if args.controller == "track":
@@ -85,11 +85,12 @@ def cmd_playback(args: argparse.Namespace) -> int:
     """``psp playback``: IK replay of a plan in meshcat."""
     check_outputs(args, ("--record", "record", False))
     require_drake("playback")
-    from psp_opt.files import atomic_path
     from psp_opt.plan import Plan
+
+    plan = Plan.from_json(args.plan)  # before Drake's slow imports: bad plans fail fast
+    from psp_opt.files import atomic_path
     from psp_opt.sim.playback import playback
 
-    plan = Plan.from_json(args.plan)
     with contextlib.ExitStack() as stack:
         html = stack.enter_context(atomic_path(args.record)) if args.record else None
         err = playback(plan, record_html=html)
