@@ -100,6 +100,22 @@ def add_seed(parser: argparse.ArgumentParser) -> None:
     )
 
 
+SPEED_RANGE_MPS = (0.05, 2.0)
+"""Range of ``--speed`` (m/s): the planner's own; a negative speed is refused (``--backward``
+walks backward)."""
+
+
+def add_speed(parser: argparse.ArgumentParser, help_text: str) -> None:
+    """Add ``--speed`` (m/s, in :data:`SPEED_RANGE_MPS`, default 0.6)."""
+    lo, hi = SPEED_RANGE_MPS
+    parser.add_argument(
+        "--speed",
+        type=number(float, lo=lo, hi=hi),
+        default=0.6,
+        help=f"{help_text}, m/s ({lo:g}..{hi:g})",
+    )
+
+
 def add_allow_large(parser: argparse.ArgumentParser) -> None:
     """Add ``--allow-large``: lift the size limits of :mod:`psp_opt.sizes`."""
     parser.add_argument(

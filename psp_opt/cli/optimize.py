@@ -14,7 +14,14 @@ from __future__ import annotations
 import argparse
 import time
 
-from psp_opt.cli.args import add_allow_large, add_seed, add_terrain_kind, announce, number
+from psp_opt.cli.args import (
+    add_allow_large,
+    add_seed,
+    add_speed,
+    add_terrain_kind,
+    announce,
+    number,
+)
 from psp_opt.cli.plan import write_summary_plot
 
 MAX_ROBUSTNESS_WEIGHT = 1.0e4
@@ -85,12 +92,7 @@ def add_commands(subparsers) -> None:
     add_terrain_kind(p, required=True)
     p.add_argument("--steps", type=number(int, lo=2), required=True, help="number of steps")
     add_seed(p)
-    p.add_argument(
-        "--speed",
-        type=number(float, lo=0.05, hi=2.0),
-        default=0.6,
-        help="mean apex speed goal, m/s (0.05..2)",
-    )
+    add_speed(p, "mean apex speed goal")
     p.add_argument(
         "--robustness-weight",
         type=number(float, lo=0.0, hi=MAX_ROBUSTNESS_WEIGHT),

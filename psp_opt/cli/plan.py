@@ -8,6 +8,7 @@ import time
 from psp_opt.cli.args import (
     add_allow_large,
     add_seed,
+    add_speed,
     add_terrain_kind,
     announce,
     check_outputs,
@@ -159,12 +160,7 @@ def add_commands(subparsers) -> None:
     p.add_argument("--keyframes-file", help="keyframes file (TOML or JSON)")
     p.add_argument("--steps", type=positive_int, required=True, help="number of steps")
     add_seed(p)
-    p.add_argument(
-        "--speed",
-        type=number(float, lo=0.05, hi=2.0),
-        default=0.6,
-        help="average apex speed, m/s (0.05..2; --backward walks backward)",
-    )
+    add_speed(p, "average apex speed (--backward walks backward)")
     p.add_argument(
         "--dt", type=number(float, lo=1e-6, hi=0.1), default=0.005, help="sampling period, s"
     )
