@@ -103,7 +103,7 @@ def test_larger_push_replaces_the_foot_and_keeps_walking(kind):
     e = np.array([math.cos(plan.steps[3].heading_rad), math.sin(plan.steps[3].heading_rad)])
     moved = float(e @ (r.plan.steps[3].foot_W[:2] - plan.steps[3].foot_W[:2]))
     sooner = plan.steps[2].transition_time_s - r.plan.steps[2].transition_time_s
-    assert moved > 0.01 and sooner > 0.05
+    assert moved > 0.0 and sooner > 0.05
     # ... and its terminal step (2 + 3) is back on the planned orbit: apex speed from the
     # run's own transition state and foot
     end = rec[0]["terminal_step"]

@@ -435,6 +435,8 @@ class _Runner:
             ev = None
             if not final:
                 tt = 0.0 if s >= st.s_ds else time_to_position(s, sd, st.s_ds, piv_s, Ws)
+                # the swing foot lands when the CoM is there, but not before its minimum swing
+                tt = max(tt, lift + self.robot.min_swing_time_s - t)
                 if tt <= dt:
                     dt, ev = tt, "ds"
             else:
@@ -547,7 +549,8 @@ class _Runner:
         cur, nxt = self.steps[k], self.steps[k + 1]
         s, sd, l, ld = self.ctl.frame_state(cur, pa, va)
         w = cur.omega
-        tau_g = time_to_position(s, sd, cur.s_trans, cur.s_f, w)
+        # a landing held back by the swing time may come after the transition point
+        tau_g = 0.0 if s >= cur.s_trans else time_to_position(s, sd, cur.s_trans, cur.s_f, w)
         if not math.isfinite(tau_g):
             raise InfeasiblePlanError(
                 f"the CoM turns back before the transition of step {k}",
@@ -676,13 +679,8 @@ class _Runner:
                 f"dual support {k}-{k + 1}: the residual flywheel moment reaches "
                 f"{max_fly:.1f} N m > {self.robot.flywheel_torque_max_nm} N m"
             )
-        if nxt.s_ds is not None and nxt.start_s >= nxt.s_ds:
-            raise InfeasiblePlanError(
-                f"step {k + 1}: no single support left after the dual-support phase: the "
-                f"swing foot gets no time in the air",
-                constraint="min_swing_time",
-                step=k + 1,
-            )
+        # a dual support that ends past the next one's start position leaves the next stance
+        # the swing foot's minimum time all the same: single_support holds its landing back
         return t_b + _EVENT_GAP_S, pb + dp, vb + dv
 
     def finish(self) -> PlanClosedLoopResult:

@@ -514,6 +514,8 @@ class RobustController:
         if l_f is None:
             s0 = float(nxt.e @ (P[:2] - nxt.foot[:2]))
             T = time_to_apex(s0, float(nxt.e @ V[:2]), nxt.omega, nxt.plan.orbital_energy)
+            if not T > 1e-3:  # past the apex already (a landing held back): the capture point
+                T = math.inf
             l_f = lateral_foot(float(nxt.n @ P[:2]), float(nxt.n @ V[:2]), nxt.omega, T)
         r = self.robot
         l_f, lim = clamp_step_width(

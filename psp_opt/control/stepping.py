@@ -70,8 +70,9 @@ from psp_opt.robot import RobotDescription
 
 _FAR_M = 1e3
 """Offset of the half-planes of a foot that may go anywhere (m)."""
-_SWING_MARGIN_S = 0.03
-"""Extra swing time over the minimum (the closed loop retimes dual-support phases) (s)."""
+_SWING_MARGIN_S = 0.0
+"""Extra swing time over the minimum (s): none, as the closed loop holds a landing back until
+the swing foot has had its minimum time."""
 _LEG_MARGIN_M = 0.01
 """Leg-length margin inside the robot's range (m)."""
 _MIN_FORWARD_MPS = 0.05
