@@ -20,7 +20,8 @@
     recovery within the limits absorbs is a result, not an error: one line naming the
     violated limit and exit code 1 (``--out`` is not written).
 
-``psp recover`` exits with 1 when the state is not recovered; bad input exits with 2.
+``psp recover`` exits with 0 whether or not the state is recovered (it studies one state
+and says which); bad input exits with 2.
 """
 
 from __future__ import annotations
@@ -107,7 +108,7 @@ def cmd_recover(args: argparse.Namespace) -> int:
         f"{state}: sigma {result.sigma[0]:.3g} -> {result.sigma[-1]:.3g} "
         f"(epsilon {result.epsilon:.3g}), J = {result.cost:.4g}; wrote {args.out}"
     )
-    return 0 if result.recovered else 1
+    return 0  # a study of one state: "NOT recovered" is reported, not an exit code
 
 
 def _disturbance(args: argparse.Namespace):
