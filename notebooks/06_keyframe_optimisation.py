@@ -1,0 +1,218 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: ipynb,py:percent
+#     text_representation:
+#       extension: .py
+#       format_name: percent
+#       format_version: '1.3'
+#       jupytext_version: 1.19.8
+#   kernelspec:
+#     display_name: Python 3
+#     language: python
+#     name: python3
+# ---
+
+# %% [markdown]
+# # 06 Keyframe optimisation vs the heuristic planner
+#
+# The paper picks the keyframes (apex velocities and heights), the CoM surfaces and the
+# footholds by hand-tuned rules, as `plan_walk` does. `psp_opt.optim.keyframe_nlp` replaces
+# these rules with one small nonlinear programme over all steps (CasADi + IPOPT), written
+# with the pendulum's closed forms: the orbits of consecutive steps must intersect
+# (position and velocity) at each transition, on the same CoM height; feet stay on their
+# blocks; legs, friction cones, step length and width, swing time, swing clearance and the
+# vertical-velocity jump at each switch are constrained. The objective asks for the mean
+# apex speed goal, smooth apex velocities and heights, CoM surfaces that follow the
+# terrain (Remark 1), footholds near the path, and, with `robustness_weight`, a large
+# recoverability margin before each transition: the Theorem's tube radius for a disturbance
+# at apex, `sigma_0^max = eps + 2 v_apex^2 s_trans tau_max / (m g)`, expressed as the largest
+# apex-speed push the flywheel alone absorbs,
+# `dv = sqrt(v_apex^2 + 2 s_trans tau_max / (m h)) - v_apex` (m/s). (Maximising `sigma_0^max`
+# itself would reward walking faster, since sigma's scale grows with `v_apex^2`, although a
+# faster walk absorbs smaller velocity pushes.)
+#
+# The NLP is warm-started from the heuristic plan, and its solution goes through the same
+# `plan_from_steps` and checks as the planner's. At the end, a direct-collocation baseline
+# (the whole sagittal trajectory as decision variables, TOWR-like) solves the same problem
+# on the same terrain for a solve-time comparison.
+
+# %%
+# %matplotlib inline
+import time
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from psp_opt import make_terrain, plan_walk
+from psp_opt.optim.collocation import solve_collocation
+from psp_opt.optim.keyframe_nlp import (
+    DEFAULT_NLP_OPTIONS,
+    optimize_plan,
+    optimize_plan_details,
+    recoverability_sigma,
+    recoverable_push,
+)
+from psp_opt.planning import check_plan_limits, footholds_from_terrain
+from psp_opt.viz.plan_plots import plot_plan_summary
+
+plt.rcParams["figure.dpi"] = 72  # modest PNGs in the committed notebooks
+
+# %% [markdown]
+# ## Heuristic plan and optimised plan on a rough terrain
+#
+# A convex terrain of 10 blocks (seed 1). `optimize_plan_details` returns the plan and what
+# the optimiser did: the warm-start (heuristic) design and its objective, the last IPOPT
+# solve and the number of re-solves with tightened margins. The first call also builds the
+# NLP (cached per number of steps, robot and options; terrain, path and weights are
+# parameters).
+
+# %%
+N_STEPS = 10
+terrain = make_terrain("convex", N_STEPS, seed=1)
+t0 = time.perf_counter()
+heuristic = plan_walk(terrain, N_STEPS, speed_mps=0.6)
+heuristic_seconds = time.perf_counter() - t0
+t0 = time.perf_counter()
+result = optimize_plan_details(terrain, N_STEPS, speed_mps=0.6)
+optimise_seconds = time.perf_counter() - t0
+optimised = result.plan
+summary = optimised.extra["optimizer"]
+print(f"heuristic plan_walk: {heuristic_seconds * 1e3:.0f} ms")
+print(
+    f"keyframe NLP: {summary['n_variables']} variables, {summary['n_constraints']} constraints, "
+    f"built in {summary['build_seconds'] * 1e3:.0f} ms"
+)
+print(
+    f"IPOPT {summary['status']} in {summary['iterations']} iterations, "
+    f"{summary['solve_seconds'] * 1e3:.0f} ms (whole call {optimise_seconds * 1e3:.0f} ms, "
+    f"{summary['tightenings']} tightenings)"
+)
+print(
+    f"objective {summary['objective']:.4f}, warm start ({summary['warm_start']}) "
+    f"{summary['warm_start_objective']:.4f}"
+)
+check_plan_limits(heuristic)
+check_plan_limits(optimised)
+print("both plans pass check_plan_limits (legs, friction cones, flywheel moment)")
+for name, p in (("heuristic", heuristic), ("optimised", optimised)):
+    m = p.margins()
+    print(
+        f"{name:9s}: {p.duration_s:.2f} s, flywheel <= {m['max_flywheel_torque_nm']:.2f} N m, "
+        f"friction angle <= {m['max_friction_angle_deg']:.1f} deg, legs "
+        f"{m['leg_length_min_m']:.3f}..{m['leg_length_max_m']:.3f} m"
+    )
+
+# %% [markdown]
+# ## Keyframes and recoverability per step
+#
+# Apex velocities and apex heights (CoM surface height above each foot) of both plans, the
+# Theorem's `sigma_0^max` before each transition (for the optimised plan
+# `plan.extra["optimizer"]["recoverability_sigma_max"]`; for the heuristic plan the same
+# formula on the warm-start design), and the recoverable apex-speed push `dv` that the
+# optimiser maximises. The speed goal is on the *mean* apex speed; the robustness term
+# (default weight 5) lifts the smallest push margin above the heuristic plan's, which
+# `robustness_weight=0` does not. Objective values with different weights are not
+# comparable (the term is a reward).
+
+# %%
+warm = result.warm_start
+sigma_heuristic = recoverability_sigma(
+    warm.apex_velocity_mps[:-1],
+    warm.transition_after_m,
+    heuristic.robot,
+    DEFAULT_NLP_OPTIONS.sigma_epsilon,
+)
+sigma_optimised = np.array(summary["recoverability_sigma_max"])
+no_robustness = optimize_plan(terrain, N_STEPS, speed_mps=0.6, robustness_weight=0.0)
+sigma_no_robustness = np.array(no_robustness.extra["optimizer"]["recoverability_sigma_max"])
+
+
+def push_margin(plan):
+    # largest apex-speed push (m/s) the flywheel absorbs before each transition
+    v = np.array([st.apex_velocity_mps for st in plan.steps[:-1]])
+    h = np.array([st.apex_height_m for st in plan.steps[:-1]])
+    e = [np.array([np.cos(st.heading_rad), np.sin(st.heading_rad)]) for st in plan.steps]
+    s_after = np.array(
+        [e[k] @ (st.transition_com_W[:2] - st.foot_W[:2]) for k, st in enumerate(plan.steps[:-1])]
+    )
+    return recoverable_push(v, h, s_after, plan.robot)
+
+
+dv_heuristic = push_margin(heuristic)
+dv_optimised = push_margin(optimised)
+dv_no_robustness = push_margin(no_robustness)
+v_h = np.array([st.apex_velocity_mps for st in heuristic.steps])
+v_o = np.array([st.apex_velocity_mps for st in optimised.steps])
+h_h = np.array([st.apex_height_m for st in heuristic.steps])
+h_o = np.array([st.apex_height_m for st in optimised.steps])
+print("step  v_apex heur/opt (m/s)  h_apex heur/opt (m)  sigma_0^max heur/opt (m^4/s^2)")
+for k in range(N_STEPS):
+    sig = f"{sigma_heuristic[k]:.4f} / {sigma_optimised[k]:.4f}" if k < N_STEPS - 1 else "(stop)"
+    print(f"{k:4d}  {v_h[k]:8.3f} / {v_o[k]:.3f}     {h_h[k]:7.3f} / {h_o[k]:.3f}      {sig}")
+for name, s in (
+    ("heuristic", sigma_heuristic),
+    ("optimised", sigma_optimised),
+    ("optimised, robustness_weight=0", sigma_no_robustness),
+):
+    print(f"sigma_0^max {name:30s}: min {s.min():.4f}, mean {s.mean():.4f}")
+for name, s in (
+    ("heuristic", dv_heuristic),
+    ("optimised", dv_optimised),
+    ("optimised, robustness_weight=0", dv_no_robustness),
+):
+    print(f"recoverable push {name:25s}: min {s.min():.3f} m/s, mean {s.mean():.3f} m/s")
+
+steps = np.arange(N_STEPS)
+fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), layout="constrained")
+axes[0].plot(steps, v_h, "o--", label="heuristic (plan_walk)")
+axes[0].plot(steps, v_o, "s-", label="optimised")
+axes[0].axhline(0.6, color="0.6", lw=0.8, ls=":", label="speed goal")
+axes[0].set(xlabel="step", ylabel="apex velocity (m/s)", title="apex velocities")
+axes[1].plot(steps, h_h, "o--", label="heuristic")
+axes[1].plot(steps, h_o, "s-", label="optimised")
+axes[1].set(xlabel="step", ylabel="apex height above the foot (m)", title="apex heights")
+axes[2].plot(steps[:-1], dv_heuristic, "o--", label="heuristic")
+axes[2].plot(steps[:-1], dv_optimised, "s-", label="optimised")
+axes[2].plot(steps[:-1], dv_no_robustness, "^:", label="optimised, robustness_weight=0")
+axes[2].set(
+    xlabel="transition after step", ylabel="recoverable apex push (m/s)", title="robustness"
+)
+for ax in axes:
+    ax.legend(fontsize=8)
+plt.show()
+
+# %% [markdown]
+# ## The optimised plan
+#
+# The package's summary figure: 3D terrain and top view, phase portraits, leg forces with
+# their friction-cone angles, and CoM accelerations.
+
+# %%
+plot_plan_summary(optimised, title="optimised keyframes, convex terrain, 10 steps")
+
+# %% [markdown]
+# ## Direct-collocation baseline
+#
+# `solve_collocation` poses the same model, terrain, limits and objective as a trapezoidal
+# direct collocation (10 intervals per step, free step durations), warm-started from the
+# same heuristic design. Only its outcome and solve time are compared; it is not turned
+# into a plan. Both are solved in tens to hundreds of milliseconds, so their ratio depends
+# on the machine and its load (`bench/bench_optim.py` takes medians over many terrains).
+
+# %%
+hints = footholds_from_terrain(terrain, N_STEPS)
+t0 = time.perf_counter()
+collocation = solve_collocation(terrain, hints, warm, speed_mps=0.6)
+collocation_seconds = time.perf_counter() - t0
+print(
+    f"collocation: IPOPT {collocation.status} in {collocation.iterations} iterations, "
+    f"{collocation.solve_seconds * 1e3:.0f} ms (with the build {collocation_seconds * 1e3:.0f} "
+    f"ms), objective {collocation.objective:.4f}, largest defect {collocation.max_defect:.1e}"
+)
+print(
+    f"keyframe NLP: {summary['solve_seconds'] * 1e3:.0f} ms; collocation / keyframe solve time "
+    f"= {collocation.solve_seconds / summary['solve_seconds']:.1f}"
+)
+dv = np.abs(collocation.apex_velocity_mps - result.solution.design.apex_velocity_mps).max()
+print(f"largest apex-velocity difference between the two solutions: {dv:.3f} m/s")
