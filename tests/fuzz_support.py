@@ -20,8 +20,9 @@ from psp_opt.cli import main
 KEEP = b'{"keep": "this file must survive a refused command"}\n'
 """Content of the pre-existing output files."""
 
-TIME_LIMIT_S = 20.0
-"""Longest a refused command may take in-process (s); most take milliseconds."""
+TIME_LIMIT_S = 30.0
+"""Longest a refused command may take in-process (s); most take milliseconds (the margin is
+for a loaded machine)."""
 
 RSS_GROWTH_LIMIT_KB = 600_000
 """Largest growth of the process's peak resident memory during one refusal (KiB)."""

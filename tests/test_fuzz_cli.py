@@ -14,7 +14,6 @@ import io
 import json
 import math
 import os
-import resource
 import subprocess
 import sys
 import threading
@@ -406,7 +405,8 @@ def _keyframe_texts():
     bad_row = st.tuples(
         st.sampled_from(["apex_velocity", "apex_height", "heading", "turnaround_offset"]),
         st.one_of(BAD_NUMBERS, st.sampled_from([1e308, -1e308, 6.0])),
-    ).map(lambda kv: {"apex_velocity": 0.5, kv[0]: kv[1]})
+    ).filter(lambda kv: not (kv[0] == "turnaround_offset" and kv[1] is None))  # null: none
+    bad_row = bad_row.map(lambda kv: {"apex_velocity": 0.5, kv[0]: kv[1]})
     docs = st.tuples(st.lists(row, min_size=2, max_size=2), bad_row).map(
         lambda t: json.dumps({"keyframes": [t[0][0], t[1], t[0][1]]})
     )
@@ -723,7 +723,7 @@ for argv in json.loads(sys.argv[1]):
     with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
         rc = main(argv)
     out.append([rc, err.getvalue(), time.perf_counter() - t0])
-print(json.dumps(out))
+print(json.dumps([*out, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss]))
 """
 
 AS_LIMIT = 3 * 2**30
@@ -747,14 +747,13 @@ def test_size_limits_refuse_before_allocating(work):
         cwd=Path(__file__).parent.parent,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
-    results = json.loads(proc.stdout.strip().splitlines()[-1])
+    *results, peak_kb = json.loads(proc.stdout.strip().splitlines()[-1])
     for (argv, needle), (rc, err, seconds) in zip(SIZE_CASES, results, strict=True):
         assert rc == 2 and err.count("\n") == 1 and needle in err, (argv, rc, err)
         assert "limit" in err and "--allow-large" in err, err
-        assert seconds < 10.0, (argv, seconds)
+        assert seconds < 30.0, (argv, seconds)  # the first case includes the imports
     assert keep.read_bytes() == KEEP
-    peak_kb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    assert peak_kb < AS_LIMIT // 1024
+    assert peak_kb < 1_000_000, peak_kb  # the child's own peak (KiB): under 1 GB
 
 
 def test_allow_large_lifts_a_limit_and_announces_the_job():

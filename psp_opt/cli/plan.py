@@ -38,9 +38,9 @@ def check_keyframes_file(path, backward: bool) -> None:
         if not isinstance(row, dict):
             raise FileFormatError(f"keyframe {i} must be a table/object, got {row!r:.80}")
         for key in ("apex_velocity", "apex_height", "heading", "turnaround_offset"):
-            v = row.get(key)
-            if v is None:
+            if key not in row or (key == "turnaround_offset" and row[key] is None):
                 continue
+            v = row[key]
             bound = MAX_KEYFRAME_SPEED_MPS if key == "apex_velocity" else MAX_KEYFRAME_VALUE
             if isinstance(v, bool) or not isinstance(v, int | float):
                 raise FileFormatError(f"keyframe {i} {key} must be a number, got {v!r:.80}")
