@@ -65,6 +65,7 @@ def _problem(plan, dv_W, n_steps, flywheel=0.0):
         half,
         S.t_s[i] + half + 0.004,
         flywheel,
+        terminal_transition_W=last.transition_com_W,
     )
 
 
@@ -101,7 +102,13 @@ def _replay(problem, plan_, robot):
         st = problem.steps[j]
         z_sw = surf[0] * P[0] + surf[1] * P[1] + surf[2]
         a, b, c = st.surface
-        if j < n_steps - 1:  # a re-placed step's surface passes through its switch point
+        Q = problem.terminal_transition_W
+        if j == n_steps - 1 and np.all(np.isfinite(Q)) and problem.terminal_apex_velocity_mps > 0:
+            # the terminal surface: through the switch point and the plan's next transition
+            # point, with the planned slope across the heading (a 3 x 3 linear system)
+            A = np.array([[P[0], P[1], 1.0], [Q[0], Q[1], 1.0], [st.n[0], st.n[1], 0.0]])
+            a, b, c = np.linalg.solve(A, [z_sw, Q[2], st.n @ (a, b)])
+        else:  # a re-placed step's surface passes through its switch point
             c = z_sw - a * P[0] - b * P[1]
         surf = (a, b, c)
         surfaces.append((surf, z_sw))
@@ -116,9 +123,9 @@ def _check(problem, sol, robot, terrain):
     bad = []
     states, w_last, surfaces = _replay(problem, sol, robot)
     (a, b, c), z_sw = surfaces[-1]
-    P = states[-1][0]
-    if abs(a * P[0] + b * P[1] + c - z_sw) > 0.01 + 1e-6:
-        bad.append(("continuity", len(problem.steps)))
+    Q = problem.terminal_transition_W
+    if np.all(np.isfinite(Q)) and abs(a * Q[0] + b * Q[1] + c - Q[2]) > 1e-9:
+        bad.append(("rejoin", len(problem.steps)))  # back on the plan's surfaces at Q
     feet = [problem.stance_foot_W, *sol.footholds_W]
     T = [problem.t0_s, *sol.switch_times_s]
     half = problem.half_ds_s

@@ -23,7 +23,13 @@ from psp_opt.control.boundary_layer import BoundaryLayerController
 from psp_opt.control.dp import DPParameters, scaled_to_robot, stage_transition, table_one_parameters
 from psp_opt.control.policy import Policy, build_policy
 from psp_opt.control.replacement import foot_replacement, n_step_replacement
-from psp_opt.control.stepping import RecoveryPlan, RecoveryProblem, StepTarget, solve_recovery
+from psp_opt.control.stepping import (
+    RecoveryPlan,
+    RecoveryProblem,
+    StepTarget,
+    rejoining_surface,
+    solve_recovery,
+)
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.model.pendulum import CoMSurface, time_to_position
 from psp_opt.plan import Plan, PlanStep
@@ -929,9 +935,7 @@ class RobustController:
             r_max,
             1.5 * half,
             tuple(self.terrain.blocks[cur.block].plane) if cur.block is not None else None,
-            float(np.dot(last.transition_com_W[:2] - last.foot_W[:2], self.steps[end].e))
-            if end < len(nom) - 1
-            else math.nan,
+            last.transition_com_W.copy() if end < len(nom) - 1 else None,
         )
 
     def _plan_recovery(self, state: ControllerState, k: int, p, v, kind: str) -> bool:
@@ -958,6 +962,20 @@ class RobustController:
                 if alt.feasible:
                     sol, end, half = alt, e, h
                     break
+        if not sol.feasible and kind == "replanned" and old is not None and old.stance == k:
+            # the state drifted off the horizon within its stance and no new one fits: keep
+            # following the one solved before (re-solved again at the next touchdown)
+            self._event(
+                state.t_s,
+                k + 1,
+                "replan_failed",
+                constraint=sol.worst_constraint,
+                violations={a: float(b) for a, b in sol.violations.items()},
+            )
+            self.recovery = replace(
+                old, t_solved=state.t_s, com_W=p.copy(), com_velocity_W=v.copy()
+            )
+            return False
         if not sol.feasible:
             self._event(
                 state.t_s,
@@ -1037,12 +1055,19 @@ class RobustController:
         nxt.recovery_foot, nxt.recovery_block = None, None
         nxt.moved = nxt.replaced = True
         rec = self.recovery
-        if rec is not None and k + 1 < rec.end and nxt.s_trans is not None:
-            # a re-placed step's CoM surface: its planned slopes through the switch point
+        if rec is not None:
+            # a re-placed step's CoM surface: its planned slopes through the switch point; the
+            # terminal one's joins the switch point to the plan's next transition point
             cur = self.steps[k]
             z = float(cur.surface.height(P[0], P[1]))
             sb = nxt.surface
-            nxt.surface = CoMSurface(sb.a, sb.b, z - sb.a * float(P[0]) - sb.b * float(P[1]))
+            rejoin = k + 1 == rec.end and np.all(np.isfinite(nxt.plan.transition_com_W))
+            if k + 1 <= rec.end and not rejoin:
+                nxt.surface = CoMSurface(sb.a, sb.b, z - sb.a * float(P[0]) - sb.b * float(P[1]))
+            elif rejoin:
+                q = nxt.plan.transition_com_W
+                plan_surf = (nxt.plan.surface.a, nxt.plan.surface.b, nxt.plan.surface.c)
+                nxt.surface = CoMSurface(*rejoining_surface(np, P, z, q, nxt.e, plan_surf))
         nxt.omega = self._apex_omega(k + 1)
         self._event(
             t,

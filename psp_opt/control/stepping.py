@@ -30,8 +30,10 @@ Constraints (those of the planner and of the closed loop):
   trailing foot at ``T_j`` and ``T_j + half`` (the dual-support ends: the pendulum's distance
   to a foot is largest at the ends of a stance), CoM heights from the planned CoM surfaces;
 * CoM height continuity: a re-placed step's CoM surface keeps the plan's slopes and passes
-  through its switch point (the planner's rule); the terminal step keeps the plan's surface,
-  which must meet the previous one within 1 cm at the switch;
+  through its switch point (the planner's rule); the terminal step's passes through its switch
+  point and through the plan's next transition point, with the plan's lateral slope
+  (:func:`rejoining_surface`), so that the walk is back on the plan's surfaces at the next
+  switch; a final stop's is re-anchored like the others (nothing follows it);
 * each foot inside the top face of a terrain block (``margin_m`` from its edges): a foot may go
   to any block, chosen by solving once with free feet and snapping each foot to the block it
   landed on, and once on the planned blocks; the cheaper feasible one is kept;
@@ -86,7 +88,6 @@ CONSTRAINT_NAMES = {
     "block": "foothold_on_block",
     "forward": "forward_motion",
     "flywheel": "flywheel_torque",
-    "continuity": "com_height_continuity",
     "friction": "friction_cone",
     "terminal": "terminal_lateral",
     "energy": "terminal_orbit",
@@ -98,8 +99,6 @@ CONSTRAINT_NAMES = {
 """Names of the horizon's constraints in :attr:`RecoveryPlan.violations` and in the errors."""
 MAX_STANCE_S = 1.0
 """Longest stance of a horizon (s): a walk that stalls on one foot is no recovery."""
-_HEIGHT_GAP_M = 0.01
-"""Largest CoM height gap at the terminal switch between the two steps' surfaces (m)."""
 _LATERAL_TOL_M = 0.02
 """The terminal lateral offset is within this of the plan's (m) (a hard constraint)."""
 _STOP_SHORT_M = 0.03
@@ -163,9 +162,10 @@ class RecoveryProblem:
             ``half_ds_s``): the next swing starts then.
         stance_face: ``(a, b, c)`` of the stance foot's block top ``z = a x + b y + c``
             (default: horizontal through the foot), for its friction cone.
-        terminal_transition_m: where the terminal step's planned transition is, along its
-            heading from its foot (m); the plan's next swing must fit between ``T_N`` and
-            the terminal orbit's arrival there. NaN (default): no next step.
+        terminal_transition_W: (3,) the plan's transition CoM point from the terminal step to
+            the next one (m): the plan's next swing must fit between ``T_N`` and the terminal
+            orbit's arrival there, and the terminal CoM surface rejoins the plan's there.
+            None (default): no next step.
     """
 
     t0_s: float
@@ -183,9 +183,11 @@ class RecoveryProblem:
     pivot_shift_max_m: float = 0.0
     ds_after_s: float | None = None
     stance_face: tuple[float, float, float] | None = None
-    terminal_transition_m: float = math.nan
+    terminal_transition_W: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.terminal_transition_W is None:
+            object.__setattr__(self, "terminal_transition_W", np.full(3, np.nan))
         if self.stance_face is None:
             object.__setattr__(self, "stance_face", (0.0, 0.0, float(self.stance_foot_W[2])))
         if not self.steps:
@@ -257,6 +259,19 @@ def _friction(P, surf, u, zu, plane, mu):
     return leg_cone(leg, plane, mu)
 
 
+def rejoining_surface(lib, P, z_sw, Q, e, planned):
+    """``(a, b, c)`` of the terminal step's CoM surface: through the switch point ``(P, z_sw)``
+    and the plan's next transition point ``Q`` (3,), with ``planned``'s slope across the
+    heading ``e``; its slope along ``e`` is what joins the two (numbers or CasADi)."""
+    n = (-e[1], e[0])
+    s_lat = planned[0] * n[0] + planned[1] * n[1]
+    de = lib.fmax(e[0] * (Q[0] - P[0]) + e[1] * (Q[1] - P[1]), 0.05)
+    dn = n[0] * (Q[0] - P[0]) + n[1] * (Q[1] - P[1])
+    s_sag = (Q[2] - z_sw - s_lat * dn) / de
+    a, b = s_sag * e[0] + s_lat * n[0], s_sag * e[1] + s_lat * n[1]
+    return a, b, z_sw - a * P[0] - b * P[1]
+
+
 def _chain(lib, T, U, R, prm):
     """Constraint expressions of the chain: ``{name: list of (expr >= 0)}``, terminal, cost.
 
@@ -318,15 +333,18 @@ def _chain(lib, T, U, R, prm):
         for Pv in (Va, Vb):
             c["forward"].append(e_prev[0] * Pv[0] + e_prev[1] * Pv[1] - _MIN_FORWARD_MPS)
         # step j's CoM surface: its planned slopes through the switch point (height
-        # continuity), except the terminal one, which keeps the plan's and must meet it
+        # continuity), the terminal one's through it and the plan's next transition point
         z_sw = surf_prev[0] * Pb[0] + surf_prev[1] * Pb[1] + surf_prev[2]
         a_j, b_j = st["surf"][0], st["surf"][1]
         if j < N - 1:
             surf = (a_j, b_j, z_sw - a_j * Pb[0] - b_j * Pb[1])
         else:
-            surf = st["surf"]
-            gap = z_sw - (a_j * Pb[0] + b_j * Pb[1] + surf[2])
-            c["continuity"] = [_HEIGHT_GAP_M - gap, _HEIGHT_GAP_M + gap]
+            # walking on: rejoin the plan's surfaces at the next transition; a final stop:
+            # re-anchored like the others (nothing follows it)
+            nx = prm["next"]
+            rej = rejoining_surface(lib, Pb, z_sw, prm["q_point"], st["e"], st["surf"])
+            anchored = (a_j, b_j, z_sw - a_j * Pb[0] - b_j * Pb[1])
+            surf = tuple(nx * r + (1.0 - nx) * q for r, q in zip(rej, anchored, strict=True))
         out.setdefault("surfaces", []).append(surf)
         h = (surf[0] * u[0] + surf[1] * u[1] + surf[2]) - zu
         c["apex"] += [h - prm["lmin"], prm["lmax"] - h]
@@ -417,7 +435,11 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
         )
     th0 = problem.stance_heading_rad
     walk = problem.terminal_apex_velocity_mps > 0.0
-    nxt = walk and math.isfinite(problem.terminal_transition_m)
+    last = problem.steps[-1]
+    q_point = np.asarray(problem.terminal_transition_W, float)
+    nxt = walk and bool(np.all(np.isfinite(q_point)))
+    if not nxt:
+        q_point = np.asarray(last.planned_foot_W, float) + np.array([*last.e, 1.0])
     return {
         "g": robot.gravity_mps2,
         "half": problem.half_ds_s,
@@ -447,7 +469,8 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
         "v_term": problem.terminal_apex_velocity_mps,
         "d_stop": _STOP_SHORT_M if problem.terminal_apex_velocity_mps <= 0.0 else 0.0,
         "zeta_term": problem.terminal_lateral_m,
-        "q_trans": problem.terminal_transition_m if nxt else 0.0,
+        "q_trans": float(np.dot(q_point[:2] - last.planned_foot_W[:2], last.e)) if nxt else 0.0,
+        "q_point": q_point,
         "next": 1.0 if nxt else 0.0,
         "walk": 1.0 if walk else 0.0,
         "steps": steps,
