@@ -12,7 +12,7 @@ from psp_opt.control.closed_loop import Disturbance, simulate_plan_closed_loop  
 from psp_opt.control.robust_controller import RobustController  # noqa: E402
 from psp_opt.planning import plan_walk  # noqa: E402
 from psp_opt.sim.plan_adapter import parse_push, simulate_plan  # noqa: E402
-from psp_opt.sim.robust import RobustLayer  # noqa: E402
+from psp_opt.sim.robust import DRAKE_OPTIONS, RobustLayer  # noqa: E402
 from psp_opt.sim.simulate import SimulationConfig  # noqa: E402
 from psp_opt.terrain.generators import make_terrain  # noqa: E402
 
@@ -35,12 +35,17 @@ def push_plan():
 
 @pytest.fixture(scope="module")
 def forward_runs(push_plan):
-    """One 180 N, 0.1 s forward push at mid-stance of step 2 in both loops."""
+    """One 180 N, 0.1 s forward push at mid-stance of step 2 in both loops, the controller
+    with the same options in both (Drake's: its detection thresholds decide when the horizon
+    is planned; with the reduced loop's own, it plans 37 ms earlier, mid-pulse, and takes a
+    quick short step onto the stance's block instead)."""
     plan = push_plan
     push = parse_push("step=2,force=180,direction=sagittal,duration=0.1,phase=0.5", plan)
     drake = simulate_plan(plan, [push], FINE_LOG)
     reduced = simulate_plan_closed_loop(
-        plan, [Disturbance.force_pulse(180.0, 0.1, "sagittal", step=2, phase=0.5)]
+        plan,
+        [Disturbance.force_pulse(180.0, 0.1, "sagittal", step=2, phase=0.5)],
+        DRAKE_OPTIONS,
     )
     return push, drake, reduced
 
