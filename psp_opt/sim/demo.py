@@ -6,7 +6,8 @@ robust controller (:func:`psp_opt.sim.plan_adapter.simulate_plan`), with one sag
 (:data:`DEMO_PUSH`), and writes into ``out_dir``:
 
 * ``sim.json``: the psp-sim/1 record;
-* ``sim.html``: a self-contained meshcat replay;
+* ``sim.html``: a self-contained meshcat replay whose camera follows the robot
+  (:func:`psp_opt.sim.meshcat_scene.write_replay`; no live meshcat URL is printed);
 * ``sim.png``: CoM vs plan, torso attitude, foot forces; ``sim_first_stage.png``: sigma,
   omega, tau_y of the first stage and the re-placed touchdowns.
 
@@ -41,6 +42,7 @@ def run_sim_demo(out_dir: Path, seed: int, plan=None) -> dict:
         "push": {...}, "files": {name: path}}``.
     """
     from psp_opt.planning import plan_walk
+    from psp_opt.sim.meshcat_scene import recording_meshcat, start_camera, write_replay
     from psp_opt.sim.plan_adapter import parse_push, simulate_plan
     from psp_opt.sim.plots import plot_first_stage, plot_simulation
     from psp_opt.terrain.generators import make_terrain
@@ -56,7 +58,11 @@ def run_sim_demo(out_dir: Path, seed: int, plan=None) -> dict:
         "plot": out / "sim.png",
         "first_stage_plot": out / "sim_first_stage.png",
     }
-    result = simulate_plan(plan, [push], record_html=files["replay_html"])
+    meshcat = recording_meshcat()  # no live URL: the server ends with the process
+    result = simulate_plan(plan, [push], meshcat=meshcat)
+    if result.com_W.size:
+        start_camera(meshcat, result.com_W[0])
+    write_replay(meshcat, files["replay_html"])
     result.write_json(files["sim_json"])
     import matplotlib.pyplot as plt
 
