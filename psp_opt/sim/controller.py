@@ -35,12 +35,17 @@ from pydrake.multibody.tree import JacobianWrtVariable
 from pydrake.solvers import MathematicalProgram, OsqpSolver, SolverOptions
 from pydrake.systems.framework import BasicVector, EventStatus, LeafSystem
 
+from psp_opt.errors import InvalidParameterError
 from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES
 from psp_opt.sim.reference import SampledReference
 from psp_opt.sim.swing import SwingTrajectory, earliest_apex, retimed, swing_apex_z
 
 WHEELS = ("pitch_wheel", "roll_wheel")
 """The reaction-wheel joints (about the torso's y and x axes); their motors are ``{name}_motor``."""
+
+
+REPLACEMENT_RULES = ("robust", "dcm", "none")
+"""Values of :attr:`ControllerGains.replacement`."""
 
 
 @dataclass(frozen=True)
@@ -183,6 +188,12 @@ class ControllerGains:
     replacement_min_m: float = 0.01
     retarget_until: float = 0.7
     retime_until: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.replacement not in REPLACEMENT_RULES:
+            raise InvalidParameterError(
+                f"replacement must be one of {REPLACEMENT_RULES}, got {self.replacement!r}"
+            )
 
 
 @dataclass(frozen=True)
