@@ -8,8 +8,10 @@ robust controller (:func:`psp_opt.sim.plan_adapter.simulate_plan`), with one sag
 * ``sim.json``: the psp-sim/1 record;
 * ``sim.html``: a self-contained meshcat replay whose camera follows the robot
   (:func:`psp_opt.sim.meshcat_scene.write_replay`; no live meshcat URL is printed);
-* ``sim.png``: CoM vs plan, torso attitude, foot forces; ``sim_first_stage.png``: sigma,
-  omega, tau_y of the first stage and the re-placed touchdowns.
+* ``sim.png``: simulated vs planned CoM and foot forces, torso attitude, wheel speeds and
+  torques over the whole run (:func:`psp_opt.sim.plots.plot_simulation`);
+  ``sim_first_stage.png``: sigma, omega, tau_y of the first stage and the re-placed
+  touchdowns.
 
 Errors of the planner (``InfeasiblePlanError``, a ``PspError``) propagate to the caller.
 """
