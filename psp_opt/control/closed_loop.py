@@ -115,6 +115,8 @@ from psp_opt.control.robust_controller import (
 )
 from psp_opt.control.world import WorldErrors, WorldState
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.limits import step_normal
+from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import propagate_1d, time_to_position
 from psp_opt.plan import Plan, PlanSamples
 from psp_opt.planning.arc import SingleSupportArc
@@ -289,7 +291,7 @@ class _Runner:
         self.ctl = RobustController(plan, options)
         ctl = self.ctl
         self.base, self.eps, self.half, self.ds_plan = ctl.base, ctl.eps, ctl.half, ctl.ds_plan
-        self.normals, self.steps, self.events = ctl.normals, ctl.steps, ctl.events
+        self.steps, self.events = ctl.steps, ctl.events
         # samples: (t, p, v, a, contacts, external force, forces or None, flywheel or None, lam)
         self.rows: list[tuple] = []
         self.ctrl_log: list[tuple[float, int, float, float, float]] = []
@@ -298,13 +300,20 @@ class _Runner:
         self.warnings: list[str] = []
         self.sigma_tr: list[float] = []
 
+    def normal(self, k: int) -> np.ndarray:
+        """Contact normal (3,) of step k's foot on its block (the one limit computation's rule
+        for a block index of -1: the block under the foot)."""
+        st = self.steps[k]
+        terrain = self.world.terrain if self.world.terrain is not None else self.nom.terrain
+        return step_normal(terrain, st.block, st.foot)
+
     def _phase_position(self, d: Disturbance) -> float:
         """Sagittal position (frame of ``d.step``) of the plan at the push's phase (m)."""
         if d.step is None:
             return math.nan
         ss = [(a, b) for m, a, b, ks in self.nom.modes if m != "dual" and tuple(ks) == (d.step,)]
         st = self.nom.steps[d.step]
-        e = np.array([math.cos(st.heading_rad), math.sin(st.heading_rad)])
+        e = heading_frame(st.heading_rad)[0]
         if not ss:
             return float(e @ st.foot_W[:2])
         ta, tb = ss[0]
@@ -520,7 +529,7 @@ class _Runner:
         """Duration (s) of dual-support phase k with the least flywheel moment (its end at
         most ``top`` half durations after ``d0`` when given)."""
         cur, nxt = self.steps[k], self.steps[k + 1]
-        nrm = (self.normals[cur.block], self.normals[nxt.block])
+        nrm = (self.normal(k), self.normal(k + 1))
 
         def cost(dur):
             c = quintic_coefficients(*ends, dur)
@@ -594,7 +603,7 @@ class _Runner:
         coeffs = quintic_coefficients(pa, va, aa, pb, vb, ab, dur)
         t0c = t_a
         feet = (self.world.foot(cur.foot, cur.block), self.world.foot(nxt.foot, nxt.block))
-        nrm = (self.normals[cur.block], self.normals[nxt.block])
+        nrm = (self.normal(k), self.normal(k + 1))
         t = t_a
         h_samp = 0.5 * self.opt.control_period_s
         max_fly = 0.0
@@ -720,7 +729,7 @@ class _Runner:
                         step=int(kk),
                     )
                 f = forces[i][j]
-                nrm = self.normals[self.steps[kk].block]
+                nrm = self.normal(kk)
                 fn = float(f @ nrm)
                 ft = float(np.linalg.norm(f - fn * nrm))
                 if fn < -1e-9 or ft > mu * fn + 1e-6:

@@ -31,6 +31,7 @@ from psp_opt.control.stepping import (
     solve_recovery,
 )
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import CoMSurface, time_to_position
 from psp_opt.plan import Plan, PlanStep
 from psp_opt.planning.lateral import clamp_step_width, lateral_apex_offset, lateral_foot
@@ -260,7 +261,7 @@ def _r(x: float) -> float:
 
 
 def _heading(th: float) -> tuple[np.ndarray, np.ndarray]:
-    return np.array([math.cos(th), math.sin(th)]), np.array([-math.sin(th), math.cos(th)])
+    return heading_frame(th)
 
 
 def _lateral_chain(l, ld, feet, omegas, durations) -> tuple[float, float]:

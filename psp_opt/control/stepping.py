@@ -68,6 +68,7 @@ import numpy as np
 
 from psp_opt.control.contact_cones import leg_cone, transfer_cone
 from psp_opt.errors import InvalidParameterError
+from psp_opt.model.frames import heading_frame
 from psp_opt.robot import RobotDescription
 
 _FAR_M = 1e3
@@ -133,11 +134,11 @@ class StepTarget:
 
     @property
     def e(self) -> np.ndarray:
-        return np.array([math.cos(self.heading_rad), math.sin(self.heading_rad)])
+        return heading_frame(self.heading_rad)[0]
 
     @property
     def n(self) -> np.ndarray:
-        return np.array([-math.sin(self.heading_rad), math.cos(self.heading_rad)])
+        return heading_frame(self.heading_rad)[1]
 
 
 @dataclass(frozen=True, eq=False)
@@ -449,7 +450,7 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
         "z0": float(u0[2]),
         "surf0": tuple(problem.stance_surface),
         "w0": math.sqrt(robot.gravity_mps2 / h0),
-        "e0": np.array([math.cos(th0), math.sin(th0)]),
+        "e0": heading_frame(th0)[0],
         "t0": problem.t0_s,
         "t_lo": problem.swing_liftoff_s,
         "t_swing": robot.min_swing_time_s + _SWING_MARGIN_S,

@@ -63,6 +63,7 @@ from psp_opt.control.contact_cones import leg_cone, transfer_cone
 from psp_opt.control.viability_blocks import combinations, project
 from psp_opt.control.viability_push import DIRECTIONS, check_push, lip_propagate, push_state
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.model.frames import heading_frames
 from psp_opt.plan import Plan
 from psp_opt.validation import finite, non_negative, positive
 
@@ -194,8 +195,8 @@ def _setup(plan: Plan, k: int, opt: ViabilityOptions) -> SimpleNamespace:
         opt=opt,
         walk=tgt is not None and not tgt.turnaround and tgt.orbital_energy > (2 * tol) ** 2,
         w=np.array([s.omega for s in st]),
-        e=np.array([[math.cos(s.heading_rad), math.sin(s.heading_rad)] for s in st]),
-        nl=np.array([[-math.sin(s.heading_rad), math.cos(s.heading_rad)] for s in st]),
+        e=heading_frames([s.heading_rad for s in st])[0],
+        nl=heading_frames([s.heading_rad for s in st])[1],
         surf=np.array([[s.surface.a, s.surface.b, s.surface.c, s.foot_W[2]] for s in st]),
         foot0=steps[k].foot_W.copy(),
         face0=plan.terrain.blocks[steps[k].block_index].plane,
