@@ -39,14 +39,9 @@ without the flywheel). The limit, the largest ``dv`` in ``[0, dv_max]`` with a r
 CasADi Opti NLP (IPOPT) maximising ``dv`` per block combination from several starts; answers
 are re-evaluated in NumPy and kept only if they meet every constraint to 1e-6.
 
-Numbers (bench/bench_viability.py, N = 3, push at step 2, phases 0.2-0.8): on flat ground 0.93-1.31
-m/s outward (towards the stance side) and 1.41-1.88 inward with the flywheel and touchdown right
-after the push, 0.62-0.78 / 0.89-1.05 with a 0.15 s reaction and no flywheel (the issue's
-capture-point search: 1.1-1.4 / 1.7-2.2 and 0.57-0.74 / 0.84-1.15; lower here with the flywheel:
-the walk must be back on the planned orbit, energy and phase too, and the swing foot cannot land
-before its lift-off plus the swing time). Sagittal limits are large (often ``dv_max``): the swing
-foot's speed is free. The NLP is local: other starts found 0.86, not 0.72 m/s, for a backward
-push on the inclined terrain, whose optimum balances over long stances with the flywheel.
+The table of limits is printed by ``bench/bench_viability.py``. Sagittal limits are large (often
+``dv_max``): the swing foot's speed is free. The NLP is local (several starts per block
+combination); the brute-force grids of ``tests/test_viability.py`` bound it on small cases.
 """
 
 from __future__ import annotations
@@ -183,7 +178,7 @@ def _setup(plan: Plan, k: int, opt: ViabilityOptions) -> SimpleNamespace:
     last, tol = len(steps) - 1, opt.energy_tol_mps
     st = [steps[min(k + j, last)] for j in range(n + 1)]
     tgt = steps[k + n] if k + n < last else None
-    t_nom, u_nom = [], []
+    t_nom, u_nom, (e, nl) = [], [], heading_frames([s.heading_rad for s in st])
     for j in range(1, n + 1):
         t = steps[k + j - 1].transition_time_s if k + j - 1 < last else math.nan
         t_nom.append(t if math.isfinite(t) else (t_nom[-1] if t_nom else ss[0][1]) + 0.6)
@@ -195,8 +190,8 @@ def _setup(plan: Plan, k: int, opt: ViabilityOptions) -> SimpleNamespace:
         opt=opt,
         walk=tgt is not None and not tgt.turnaround and tgt.orbital_energy > (2 * tol) ** 2,
         w=np.array([s.omega for s in st]),
-        e=heading_frames([s.heading_rad for s in st])[0],
-        nl=heading_frames([s.heading_rad for s in st])[1],
+        e=e,
+        nl=nl,
         surf=np.array([[s.surface.a, s.surface.b, s.surface.c, s.foot_W[2]] for s in st]),
         foot0=steps[k].foot_W.copy(),
         face0=plan.terrain.blocks[steps[k].block_index].plane,
