@@ -23,9 +23,12 @@
 # * **first stage**: every step gets a sagittal DP policy (and a lateral one after the
 #   lateral turnaround) with the boundary layer of Eq. (14), looked up every 2 ms;
 # * **second stage**: when the policy's exact prediction says the state will not be inside
-#   `B(epsilon)` at the transition (it left the recoverability bundle `R`), the next foot
-#   is re-placed by Eq. (16) from the transition state, within the robot's limits, and the
-#   lateral foot by the lateral rule.
+#   `B(epsilon)` at the transition (it left the recoverability bundle `R`), a recovery
+#   horizon re-plans the next three footholds *and* their touchdown times on the terrain's
+#   blocks, within the robot's limits (leg lengths, step length and width, swing time,
+#   friction cones), so that the walk is back on the planned orbit three steps later
+#   (`psp_opt.control.stepping`; Eq. (16) of the paper is its one-step special case and the
+#   fallback when no horizon is admissible).
 #
 # `simulate_plan_closed_loop(plan, [Disturbance(...)])` applies velocity impulses (here
 # at mid-stance of step 2, the third step, as in Example 5) and returns the run as a `Plan`
@@ -114,12 +117,13 @@ print_events(small)
 plot_push(small)
 
 # %% [markdown]
-# ## Example 4: a large sagittal push and Eq. (16) (Fig. 8)
+# ## Example 4: a large sagittal push and a recovery horizon (Fig. 8)
 #
 # A push of 0.5 m/s is too large: the prediction leaves `B(epsilon)` at the transition
-# (event `outside_R`), so the next foot is re-placed by Eq. (16),
-# `x_foot = x_trans + sqrt(x'_trans^2 - v_apex^2) / omega`, evaluated at the actual
-# transition state; the re-placed step then runs at the planned apex velocity again. In
+# (event `outside_R`), so the horizon re-plans the next steps (event `recovery`, re-solved
+# at each touchdown: `replanned`). The faster CoM is caught by stepping sooner than planned
+# and a little further; Eq. (16) would only move the foot, at the planned time. Three steps
+# later the walk is back on the planned orbit. In
 # panel (a) the dashed curves are the original phase portrait and the solid ones the
 # re-planned one (hollow triangles: planned feet, red: re-placed). The run ends at the
 # final stop with the CoM almost over the last foot and almost at rest.

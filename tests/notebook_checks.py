@@ -41,8 +41,11 @@ def _check_05(ns: dict) -> None:
     assert not [e for e in small.events if e["kind"] in ("outside_R", "replaced")]
     assert np.abs(ns["small_sag"]).max() < 1e-9
     assert abs(ns["small_sigma"]) <= small.epsilon
-    # Eq. (16): at least one foot re-placed forward, and the run stops nearly at rest
-    assert len(big.replaced_steps) >= 1 and ns["big_sag"].max() > 0.05
+    # the horizon: the next foot re-placed, sooner (0.05 s or more) and not behind the plan,
+    # and the run stops nearly at rest
+    k = ns["PUSH_STEP"]
+    sooner = ns["plan"].steps[k].transition_time_s - big.plan.steps[k].transition_time_s
+    assert k + 1 in big.replaced_steps and sooner > 0.05 and ns["big_sag"][k + 1] > 0.0
     assert ns["big_final_speed"] < 0.15 and ns["big_final_distance"] < 0.05
     # the lateral push moves feet across the heading
     assert np.abs(ns["lateral_lat"]).max() > 0.05
