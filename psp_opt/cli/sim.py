@@ -89,8 +89,12 @@ def cmd_playback(args: argparse.Namespace) -> int:
 
     plan = Plan.from_json(args.plan)  # before Drake's slow imports: bad plans fail fast
     from psp_opt.files import atomic_path
-    from psp_opt.sim.playback import playback
+    from psp_opt.sim.playback import playback, serve_playback
 
+    if not args.record:  # a live viewer on localhost until Ctrl-C
+        err = serve_playback(plan)
+        print(f"posed {err.size} frames, CoM pose error max {1e3 * err.max():.2f} mm")
+        return 0
     with contextlib.ExitStack() as stack:
         html = stack.enter_context(atomic_path(args.record)) if args.record else None
         err = playback(plan, record_html=html)

@@ -17,7 +17,6 @@ import numpy as np
 from pydrake.systems.analysis import Simulator
 
 from psp_opt.errors import InvalidParameterError
-from psp_opt.files import write_text
 from psp_opt.sim.biped_model import SIDES
 from psp_opt.sim.controller import WHEELS, foot_contact_forces_W, loaded_friction_ratio, torso_rpy
 from psp_opt.sim.diagram import (
@@ -29,7 +28,13 @@ from psp_opt.sim.diagram import (
     flat_terrain,
 )
 from psp_opt.sim.initial_state import leg_ik, pose_biped, set_initial_state
-from psp_opt.sim.meshcat_scene import draw_reference, frame_camera
+from psp_opt.sim.meshcat_scene import (
+    draw_reference,
+    frame_camera,
+    recording_meshcat,
+    start_camera,
+    write_replay,
+)
 from psp_opt.sim.reference import SampledReference
 from psp_opt.sim.result import (
     FRICTION_RATIO_MIN_NORMAL_N,
@@ -97,11 +102,7 @@ def simulate(
     """
     config = config or SimulationConfig()
     if record_html is not None and meshcat is None:
-        from pydrake.geometry import Meshcat, MeshcatParams
-
-        params = MeshcatParams()
-        params.port = 0
-        meshcat = Meshcat(params)
+        meshcat = recording_meshcat()  # prints no URL: it dies with the process
     built = build_diagram(reference, terrain, pushes, config, meshcat, robust)
     if meshcat is not None:
         draw_reference(meshcat, reference)
@@ -121,8 +122,9 @@ def simulate(
     if built.visualizer is not None:
         built.visualizer.StopRecording()
         built.visualizer.PublishRecording()
-        if record_html is not None:
-            write_text(record_html, meshcat.StaticHtml())
+        if record_html is not None:  # the camera follows the torso; #t=SECONDS opens there
+            start_camera(meshcat, log["com"][0])
+            write_replay(meshcat, record_html)
     mem = controller.memory(controller.GetMyContextFromRoot(root))
     stats = controller.stats
     return SimulationResult(
