@@ -423,3 +423,37 @@ def test_fast_forward_push_down_steps_keeps_every_contact_in_its_friction_cone()
     assert any(e["kind"] == "recovery" for e in r.events)
     for piece in split_at_disturbances(r.to_dict()):
         check_plan_document(piece, nominal=False)
+
+
+
+def test_a_failed_re_solve_keeps_the_horizon_it_had(monkeypatch):
+    """When a re-solve within the recovery stance finds nothing admissible (here: the solver's
+    answer to the first re-solve is marked infeasible), the controller logs ``replan_failed``
+    and keeps following the horizon it had, instead of giving up on it for Eq. (16)."""
+    from dataclasses import replace
+
+    import psp_opt.control.robust_controller as rc
+
+    solve, feet, failed_at = rc.solve_recovery, [], []
+
+    def failing_first_re_solve(problem, *args, **kwargs):
+        sol = solve(problem, *args, **kwargs)
+        same_stance = bool(feet) and np.allclose(feet[-1], problem.stance_foot_W)
+        feet.append(problem.stance_foot_W)
+        if same_stance and not failed_at:  # the first re-solve within a stance ...
+            failed_at.append(problem.t0_s)
+        if failed_at and problem.t0_s == failed_at[0]:  # ... and its longer/shorter retries
+            return replace(sol, feasible=False, violations={"flywheel_torque": 0.01})
+        return sol
+
+    monkeypatch.setattr(rc, "solve_recovery", failing_first_re_solve)
+    plan = _plan("flat")
+    r = simulate_plan_closed_loop(plan, [Disturbance(0.4, "sagittal", step=2)])
+    kinds = [e["kind"] for e in r.events]
+    assert kinds.index("recovery") < kinds.index("replan_failed")
+    assert "fallback" not in kinds and "no_recovery" not in kinds
+    failed = next(e for e in r.events if e["kind"] == "replan_failed")
+    assert failed["constraint"] == "flywheel_torque" and failed["t"] == failed_at[0]
+    assert {3, 4, 5} <= set(r.replaced_steps)
+    for piece in split_at_disturbances(r.to_dict()):
+        check_plan_document(piece, nominal=False)
