@@ -296,3 +296,44 @@ def read_toml(path, what: str = "config file") -> dict:
         raise FileFormatError(
             f"{what} {os.fspath(path)!r} is malformed (not valid TOML): {_one_line(exc)}"
         ) from exc
+
+
+INPUT_SUFFIXES = (".toml", ".json")
+"""The suffixes of the input files read by :func:`read_input` (terrain, keyframe, robot,
+DP-config and campaign files): TOML or JSON, chosen by the suffix."""
+
+
+def read_input(path, what: str = "input file"):
+    """A TOML (``.toml``) or JSON (``.json``) file's content, chosen by its suffix.
+
+    Unlike :func:`read_document`, any other suffix (or none) is an error, not JSON.
+
+    Raises:
+        FileFormatError: another suffix, or the file cannot be read or parsed (one line
+            naming ``what``).
+    """
+    suffix = Path(os.fspath(path)).suffix.lower()
+    if suffix not in INPUT_SUFFIXES:
+        shown = f"suffix {suffix!r}" if suffix else "no suffix"
+        raise FileFormatError(
+            f"{what} {os.fspath(path)!r} has {shown}: name it .toml (TOML) or .json (JSON)"
+        )
+    return read_document(path, what)
+
+
+def check_keys(mapping: dict, known, where: str) -> None:
+    """Refuse a key of ``mapping`` not in ``known``: one line naming the key and ``where``
+    it is, with the nearest known key as a suggestion (a misspelling, ``apex_heigth``).
+
+    Raises:
+        FileFormatError: the first unknown key (in the file's order).
+    """
+    import difflib
+
+    known = list(known)
+    for key in mapping:
+        if key in known:
+            continue
+        near = difflib.get_close_matches(str(key), known, n=1, cutoff=0.6)
+        hint = f" (did you mean {near[0]!r}?)" if near else f" (known: {', '.join(known)})"
+        raise FileFormatError(f"{where}: unknown key {str(key)!r:.80}{hint}")

@@ -125,3 +125,57 @@ class RobotDescription:
 
 DEFAULT_ROBOT = RobotDescription()
 """The description used when none is given."""
+
+
+ROBOT_FIELDS = tuple(RobotDescription.__dataclass_fields__)
+"""The keys of a robot file: the field names of :class:`RobotDescription`."""
+
+
+def robot_from_dict(data, where: str = "robot") -> RobotDescription:
+    """A :class:`RobotDescription` from a dict of its field names; the others keep their
+    defaults. Every value must be a number (not a boolean or a string).
+
+    Raises:
+        FileFormatError: not a table, an unknown key (named) or a value that is not a number.
+        InvalidParameterError: a value out of range (:class:`RobotDescription`'s checks).
+    """
+    from psp_opt.errors import FileFormatError
+    from psp_opt.files import check_keys
+
+    if not isinstance(data, dict):
+        raise FileFormatError(f"{where} must be a table/object of robot fields")
+    check_keys(data, ROBOT_FIELDS, where)
+    for key, value in data.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise FileFormatError(f"{where}: {key} must be a number, got {value!r:.80}")
+    try:
+        return RobotDescription(**{k: float(v) for k, v in data.items()})
+    except InvalidParameterError as exc:
+        raise InvalidParameterError(f"{where}: {exc}") from exc
+
+
+def load_robot(path) -> RobotDescription:
+    """Read a robot file: TOML (``.toml``) or JSON (``.json``) with the field names of
+    :class:`RobotDescription` at the top level (or in a ``robot`` table); fields left out
+    keep the built-in robot's values (:data:`DEFAULT_ROBOT`). For example::
+
+        leg_length_max_m = 1.6
+        step_length_max_m = 1.0
+        step_width_max_m = 0.8
+
+    Raises:
+        FileFormatError: another suffix, an unreadable file, an unknown key or a non-number.
+        InvalidParameterError: a value out of range.
+    """
+    import os
+
+    from psp_opt.files import read_input
+
+    data = read_input(path, "robot file")
+    if isinstance(data, dict) and isinstance(data.get("robot"), dict):
+        if len(data) > 1:
+            from psp_opt.files import check_keys
+
+            check_keys(data, ("robot",), f"robot file {os.fspath(path)!r}")
+        data = data["robot"]
+    return robot_from_dict(data, f"robot file {os.fspath(path)!r}")

@@ -309,15 +309,16 @@ def config_from_dict(data: dict) -> CampaignConfig:
 
 
 def load_config(path: str | Path) -> CampaignConfig:
-    """Read and validate a campaign TOML file.
+    """Read and validate a campaign file: TOML (``.toml``) or JSON (``.json``) by its suffix
+    (any other is an error), with the sections and keys of the module docstring.
 
     Raises:
         FileFormatError: the file is missing or not valid TOML.
         InvalidParameterError: see :func:`config_from_dict` (the message names the file).
     """
-    from psp_opt.files import read_toml
+    from psp_opt.files import read_input
 
-    data = read_toml(path, "campaign config")
+    data = read_input(path, "campaign config")
     try:
         return config_from_dict(data)
     except InvalidParameterError as exc:

@@ -125,6 +125,41 @@ def add_allow_large(parser: argparse.ArgumentParser) -> None:
     )
 
 
+def add_robot(parser: argparse.ArgumentParser) -> None:
+    """Add ``--robot FILE``: a robot description (:func:`psp_opt.robot.load_robot`)."""
+    parser.add_argument(
+        "--robot",
+        metavar="FILE",
+        help="robot description (TOML or JSON with the field names of RobotDescription; "
+        "default: the built-in robot)",
+    )
+
+
+def robot_from_args(args: argparse.Namespace):
+    """The robot of ``--robot`` (:func:`psp_opt.robot.load_robot`), or the built-in one."""
+    from psp_opt.robot import DEFAULT_ROBOT, load_robot
+
+    path = getattr(args, "robot", None)
+    return load_robot(path) if path else DEFAULT_ROBOT
+
+
+def check_plan_robot(plan, args: argparse.Namespace, what: str) -> None:
+    """With ``--robot``, refuse a plan file made for another robot (one line naming the
+    first field that differs): a plan is executed by the robot it was made for."""
+    if not getattr(args, "robot", None):
+        return
+    from psp_opt.errors import InvalidParameterError
+
+    robot = robot_from_args(args)
+    for name in robot.__dataclass_fields__:
+        mine, theirs = getattr(robot, name), getattr(plan.robot, name)
+        if mine != theirs:
+            raise InvalidParameterError(
+                f"{what} was made for another robot: its {name} is {theirs!r}, --robot "
+                f"{args.robot!r} has {mine!r} (plan again with --robot, or leave --robot out)"
+            )
+
+
 def announce(line: str) -> None:
     """Print one progress line of an accepted large job (stdout, flushed)."""
     print(line, flush=True)

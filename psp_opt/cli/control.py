@@ -2,7 +2,7 @@
 
 ``psp policy [--config F.toml] --out policy.npz``
     Build the sagittal DP policy (Table I defaults, overridden by
-    :meth:`~psp_opt.control.dp.DPParameters.from_toml`) and write it; prints the build time
+    :meth:`~psp_opt.control.dp.DPParameters.from_file`) and write it; prints the build time
     and the table size.
 
 ``psp recover --initial X XDOT [--policy policy.npz] --out rec.json [--plot rec.png]``
@@ -11,7 +11,8 @@
     (:func:`psp_opt.control.closed_loop_1d.recovery_document`).
 
 ``psp push --terrain KIND --steps N [--seed S] --push-step K [--phase P] (--delta-v DV |
---force F --duration D) --direction {sagittal,lateral} --out push.json [--plot push.png]``
+--force F --duration D) --direction {sagittal,lateral} [--robot robot.toml] --out push.json
+[--plot push.png]``
     Plan a walk, push the robot at the fraction P of step K's single support by a velocity
     impulse of DV m/s or a force pulse of F N lasting D s, and run the robust controller in
     closed loop (:func:`psp_opt.control.closed_loop.simulate_plan_closed_loop`); writes the
@@ -31,11 +32,13 @@ import time
 
 from psp_opt.cli.args import (
     add_allow_large,
+    add_robot,
     add_seed,
     add_terrain_kind,
     announce,
     check_outputs,
     number,
+    robot_from_args,
 )
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 
@@ -61,9 +64,9 @@ def cmd_policy(args: argparse.Namespace) -> int:
     from psp_opt.control.policy import build_policy
 
     check_outputs(args, ("--out", "out", False))
-    params = DPParameters.from_toml(args.config) if args.config else DPParameters()
+    params = DPParameters.from_file(args.config) if args.config else DPParameters()
     t0 = time.perf_counter()
-    policy = build_policy(params, allow_large=args.allow_large, announce=announce)
+    policy = build_policy(params, allow_large=args.allow_large, announce=announce, progress=True)
     dt = time.perf_counter() - t0
     policy.save(args.out)
     print(
@@ -147,21 +150,33 @@ def cmd_push(args: argparse.Namespace) -> int:
     from psp_opt.control.closed_loop import simulate_plan_closed_loop
     from psp_opt.files import atomic_path
     from psp_opt.planning import plan_walk
+    from psp_opt.sizes import StageProgress
     from psp_opt.terrain.generators import make_terrain
 
     check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
     dist, what = _disturbance(args)
     n = args.steps
-    check_plan_size(n, 0.005, args.allow_large)
-    plan = plan_walk(make_terrain(args.terrain, n, args.seed), n)
-    t0 = time.perf_counter()
-    try:
-        result = simulate_plan_closed_loop(plan, [dist])
-    except InfeasiblePlanError as exc:  # the push was not recovered: a result, exit 1
-        print(f"NOT recovered from a {what} {args.direction} push at step {args.push_step}: {exc}")
+    large = check_plan_size(n, 0.005, args.allow_large)
+    robot = robot_from_args(args)
+    with StageProgress(("plan", "closed loop", "write"), "psp push", large) as stages:
+        stages.start("plan")
+        plan = plan_walk(make_terrain(args.terrain, n, args.seed), n, robot=robot)
+        stages.start("closed loop")
+        t0 = time.perf_counter()
+        try:
+            result = simulate_plan_closed_loop(plan, [dist])
+        except InfeasiblePlanError as exc:  # the push was not recovered: a result, exit 1
+            failed = exc
+        else:
+            failed = None
+            dt = time.perf_counter() - t0
+            stages.start("write")
+            result.plan.to_json(args.out)
+    if failed is not None:
+        print(
+            f"NOT recovered from a {what} {args.direction} push at step {args.push_step}: {failed}"
+        )
         return 1
-    dt = time.perf_counter() - t0
-    result.plan.to_json(args.out)
     if args.plot:
         from psp_opt.viz.push import plot_push
 
@@ -179,7 +194,7 @@ def cmd_push(args: argparse.Namespace) -> int:
 def add_commands(subparsers) -> None:
     """Add ``policy``, ``recover`` and ``push`` to the ``psp`` sub-parsers."""
     p = subparsers.add_parser("policy", help="build a DP recovery policy (Eq. 13) to .npz")
-    p.add_argument("--config", metavar="F", help="TOML file with DPParameters fields")
+    p.add_argument("--config", metavar="F", help="TOML or JSON file with DPParameters fields")
     p.add_argument("--out", required=True, metavar="policy.npz", help="output file")
     add_allow_large(p)
     p.set_defaults(func=cmd_policy)
@@ -237,5 +252,6 @@ def add_commands(subparsers) -> None:
     u.add_argument("--direction", choices=("sagittal", "lateral"), default="sagittal")
     u.add_argument("--out", required=True, metavar="push.json", help="output JSON")
     u.add_argument("--plot", metavar="push.png", help="optional figure")
+    add_robot(u)
     add_allow_large(u)
     u.set_defaults(func=cmd_push)

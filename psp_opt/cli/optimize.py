@@ -1,7 +1,7 @@
 """``psp optimize``: optimise keyframes, CoM surfaces and footholds (CasADi + IPOPT).
 
 ``psp optimize --terrain KIND --steps N --seed S [--speed 0.6] [--robustness-weight W]
---out plan.json [--plot plan.png]``
+[--robot robot.toml] --out plan.json [--plot plan.png]``
     Optimise over a generated terrain, warm-started from the heuristic planner
     (:func:`psp_opt.optim.keyframe_nlp.optimize_plan`), and write psp-plan/1 JSON with an
     ``"optimizer"`` block (status, solve_seconds, iterations, objective, ...). IPOPT
@@ -16,11 +16,13 @@ import time
 
 from psp_opt.cli.args import (
     add_allow_large,
+    add_robot,
     add_seed,
     add_speed,
     add_terrain_kind,
     announce,
     number,
+    robot_from_args,
 )
 from psp_opt.cli.plan import write_summary_plot
 
@@ -29,38 +31,46 @@ MAX_ROBUSTNESS_WEIGHT = 1.0e4
 weights that overflow IPOPT's scaling."""
 
 
-def check_nlp_size(n_steps: int, allow_large: bool) -> None:
-    """Refuse a keyframe NLP above :data:`psp_opt.sizes.MAX_NLP_VARIABLES` variables."""
-    from psp_opt.sizes import MAX_NLP_VARIABLES, check_size, nlp_variables_estimate
+def check_nlp_size(n_steps: int, allow_large: bool) -> bool:
+    """Refuse a keyframe NLP above :data:`psp_opt.sizes.MAX_NLP_VARIABLES` variables; return
+    whether it is a large job that ``allow_large`` accepts (it then shows progress)."""
+    from psp_opt.sizes import MAX_NLP_VARIABLES, check_size, is_large, nlp_variables_estimate
 
-    check_size(
+    est = check_size(
         f"keyframe NLP variables ({n_steps} steps)",
         nlp_variables_estimate(n_steps),
         MAX_NLP_VARIABLES,
         allow_large,
         announce,
     )
+    return is_large(est, MAX_NLP_VARIABLES)
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
     """``psp optimize``: optimise a plan and write it (and a plot)."""
     from psp_opt.cli.args import check_outputs
     from psp_opt.optim.keyframe_nlp import optimize_plan
+    from psp_opt.sizes import StageProgress
     from psp_opt.terrain.generators import make_terrain
 
     check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
-    check_nlp_size(args.steps, args.allow_large)
+    large = check_nlp_size(args.steps, args.allow_large)
+    robot = robot_from_args(args)
     terrain = make_terrain(args.terrain, args.steps, args.seed)
-    t0 = time.perf_counter()
-    plan = optimize_plan(
-        terrain,
-        args.steps,
-        speed_mps=args.speed,
-        robustness_weight=args.robustness_weight,
-        allow_fallback=args.allow_fallback,
-    )
-    total = time.perf_counter() - t0
-    plan.to_json(args.out)
+    with StageProgress(("warm start + IPOPT", "write"), "psp optimize", large) as stages:
+        stages.start("warm start + IPOPT")
+        t0 = time.perf_counter()
+        plan = optimize_plan(
+            terrain,
+            args.steps,
+            speed_mps=args.speed,
+            robustness_weight=args.robustness_weight,
+            allow_fallback=args.allow_fallback,
+            robot=robot,
+        )
+        total = time.perf_counter() - t0
+        stages.start("write")
+        plan.to_json(args.out)
     opt = plan.extra["optimizer"]
     print(
         f"optimised {len(plan.steps)} steps over {plan.duration_s:.2f} s: IPOPT {opt['status']} "
@@ -105,6 +115,7 @@ def add_commands(subparsers) -> None:
         help="when IPOPT stops without success, use its last point if it violates no "
         "constraint (default: an error naming IPOPT's status)",
     )
+    add_robot(p)
     add_allow_large(p)
     p.add_argument("--out", required=True, help="output plan JSON")
     p.add_argument("--plot", help="write a summary figure (PNG)")

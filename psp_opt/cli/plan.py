@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 from psp_opt.cli.args import (
     add_allow_large,
+    add_robot,
     add_seed,
     add_speed,
     add_terrain_kind,
@@ -14,6 +16,7 @@ from psp_opt.cli.args import (
     check_outputs,
     number,
     positive_int,
+    robot_from_args,
 )
 from psp_opt.errors import FileFormatError, InvalidParameterError
 
@@ -26,17 +29,13 @@ MAX_KEYFRAME_VALUE = 100.0
 
 def check_keyframes_file(path, backward: bool) -> None:
     """Strict check of a keyframes file before :func:`psp_opt.planning.load_keyframes`:
-    numbers must be numbers (not strings or booleans), bounded, and every apex velocity's
-    sign must match the walking direction (``>= 0``, or ``<= 0`` with ``--backward``)."""
-    from psp_opt.files import read_document
+    ``.toml`` or ``.json``, no unknown keys, numbers must be numbers (not strings or
+    booleans), bounded, and every apex velocity's sign must match the walking direction
+    (``>= 0``, or ``<= 0`` with ``--backward``)."""
+    from psp_opt.planning.keyframes import keyframe_rows
 
-    data = read_document(path, "keyframes file")
-    rows = data.get("keyframes") if isinstance(data, dict) else data
-    if not isinstance(rows, list) or not rows:
-        raise FileFormatError(f"keyframes file {str(path)!r} needs a non-empty 'keyframes' list")
+    rows = keyframe_rows(path)
     for i, row in enumerate(rows):
-        if not isinstance(row, dict):
-            raise FileFormatError(f"keyframe {i} must be a table/object, got {row!r:.80}")
         for key in ("apex_velocity", "apex_height", "heading", "turnaround_offset"):
             if key not in row or (key == "turnaround_offset" and row[key] is None):
                 continue
@@ -60,9 +59,10 @@ def check_keyframes_file(path, backward: bool) -> None:
             )
 
 
-def check_plan_size(n_steps: int, dt_s: float, allow_large: bool) -> None:
-    """Refuse a plan whose estimated samples exceed the limit (:mod:`psp_opt.sizes`)."""
-    from psp_opt.sizes import MAX_PLAN_SAMPLES, check_size, plan_samples_estimate
+def check_plan_size(n_steps: int, dt_s: float, allow_large: bool) -> bool:
+    """Refuse a plan whose estimated samples exceed the limit (:mod:`psp_opt.sizes`);
+    return whether it is a large job that ``allow_large`` accepts (it then shows progress)."""
+    from psp_opt.sizes import MAX_PLAN_SAMPLES, check_size, is_large, plan_samples_estimate
 
     est = plan_samples_estimate(n_steps, dt_s)
     check_size(
@@ -72,6 +72,7 @@ def check_plan_size(n_steps: int, dt_s: float, allow_large: bool) -> None:
         allow_large,
         announce,
     )
+    return is_large(est, MAX_PLAN_SAMPLES)
 
 
 def plan_from_args(args: argparse.Namespace):
@@ -83,6 +84,7 @@ def plan_from_args(args: argparse.Namespace):
     check_plan_size(args.steps, args.dt, args.allow_large)
     if args.keyframes_file:
         check_keyframes_file(args.keyframes_file, args.backward)
+    robot = robot_from_args(args)
     options = PlannerOptions(dt_s=args.dt)
     if args.terrain_file:
         terrain = load_terrain(args.terrain_file)
@@ -93,6 +95,12 @@ def plan_from_args(args: argparse.Namespace):
     if keyframes is not None and len(keyframes) < n:
         raise InvalidParameterError(
             f"--steps {n} but the keyframes file has only {len(keyframes)} keyframes"
+        )
+    if keyframes is not None and len(keyframes) > n:
+        print(
+            f"warning: the keyframes file has {len(keyframes)} keyframes; --steps {n} plans "
+            f"with the first {n} and ignores the other {len(keyframes) - n}",
+            file=sys.stderr,
         )
     if keyframes is not None:
         keyframes = keyframes[:n]
@@ -108,6 +116,7 @@ def plan_from_args(args: argparse.Namespace):
         speed_mps=args.speed,
         options=options,
         backward=args.backward,
+        robot=robot,
     )
     return plan, time.perf_counter() - t0
 
@@ -138,9 +147,17 @@ def print_margins(plan) -> None:
 
 def cmd_plan(args: argparse.Namespace) -> int:
     """``psp plan``: plan and write psp-plan/1 JSON (and a plot)."""
+    from psp_opt.sizes import MAX_PLAN_SAMPLES, StageProgress, is_large, plan_samples_estimate
+
     check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
-    plan, seconds = plan_from_args(args)
-    plan.to_json(args.out)
+    large = args.allow_large and is_large(
+        plan_samples_estimate(args.steps, args.dt), MAX_PLAN_SAMPLES
+    )
+    with StageProgress(("plan", "write"), "psp plan", large) as stages:
+        stages.start("plan")
+        plan, seconds = plan_from_args(args)
+        stages.start("write")
+        plan.to_json(args.out)
     print(
         f"planned {len(plan.steps)} steps over {plan.duration_s:.2f} s in "
         f"{seconds * 1e3:.1f} ms -> {args.out}"
@@ -164,6 +181,7 @@ def add_commands(subparsers) -> None:
     p.add_argument(
         "--dt", type=number(float, lo=1e-6, hi=0.1), default=0.005, help="sampling period, s"
     )
+    add_robot(p)
     add_allow_large(p)
     p.add_argument(
         "--backward", action="store_true", help="walk backward, retracing the path from its far end"

@@ -3,13 +3,16 @@
 Drake is imported only when a command runs.
 
 ``psp simulate --terrain KIND --steps N --seed S [--plan plan.json] [--push SPEC ...]
-[--record sim.html] [--controller robust|track] --out sim.json [--plot sim.png]``
+[--record sim.html] [--controller robust|track] [--robot robot.toml] --out sim.json
+[--plot sim.png]``
     Plan a walk (or read ``--plan``) and execute it in Drake
     (:func:`psp_opt.sim.plan_adapter.simulate_plan`); writes psp-sim/1. Exit code 1 if the
-    robot fell.
+    robot fell. The Drake biped is built from the plan's robot (``--robot``, or the
+    built-in one); with ``--plan``, ``--robot`` must be the robot the plan was made for.
 
-``psp playback plan.json [--record plan.html]``
-    Kinematic replay of a plan (IK from CoM and feet, no dynamics) in meshcat.
+``psp playback plan.json [--record plan.html] [--robot robot.toml]``
+    Kinematic replay of a plan (IK from CoM and feet, no dynamics) in meshcat, on the
+    plan's robot (``--robot``, if given, must be that robot).
 """
 
 from __future__ import annotations
@@ -19,11 +22,14 @@ import contextlib
 
 from psp_opt.cli.args import (
     add_allow_large,
+    add_robot,
     add_seed,
     add_terrain_kind,
     check_outputs,
+    check_plan_robot,
     positive_int,
     require_drake,
+    robot_from_args,
 )
 
 
@@ -31,15 +37,18 @@ def _load_or_plan(args: argparse.Namespace):
     from psp_opt.plan import Plan
 
     if args.plan:
-        return Plan.from_json(args.plan)
+        plan = Plan.from_json(args.plan)
+        check_plan_robot(plan, args, f"--plan {args.plan!r}")
+        return plan
     from psp_opt.cli.plan import check_plan_size
     from psp_opt.planning import plan_walk
 
     check_plan_size(args.steps, 0.005, args.allow_large)
+    robot = robot_from_args(args)
     from psp_opt.terrain.generators import make_terrain
 
     terrain = make_terrain(args.terrain, args.steps, args.seed)
-    return plan_walk(terrain, args.steps)
+    return plan_walk(terrain, args.steps, robot=robot)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
@@ -88,6 +97,7 @@ def cmd_playback(args: argparse.Namespace) -> int:
     from psp_opt.plan import Plan
 
     plan = Plan.from_json(args.plan)  # before Drake's slow imports: bad plans fail fast
+    check_plan_robot(plan, args, f"plan {args.plan!r}")
     from psp_opt.files import atomic_path
     from psp_opt.sim.playback import playback, serve_playback
 
@@ -130,6 +140,7 @@ def add_commands(subparsers) -> None:
     sim.add_argument("--record", help="write a self-contained meshcat replay (HTML)")
     sim.add_argument("--out", required=True, help="psp-sim/1 JSON output")
     sim.add_argument("--plot", help="write a figure of the run (PNG)")
+    add_robot(sim)
     add_allow_large(sim)
     sim.add_argument(
         "--controller",
@@ -146,4 +157,5 @@ def add_commands(subparsers) -> None:
     )
     play.add_argument("plan", help="psp-plan/1 JSON")
     play.add_argument("--record", help="write a self-contained meshcat replay (HTML)")
+    add_robot(play)
     play.set_defaults(func=cmd_playback)

@@ -15,8 +15,8 @@ from typing import Literal
 
 import numpy as np
 
-from psp_opt.errors import InvalidParameterError
-from psp_opt.files import read_toml
+from psp_opt.errors import FileFormatError, InvalidParameterError
+from psp_opt.files import check_keys, read_input
 from psp_opt.robot import DEFAULT_ROBOT, GRAVITY_MPS2, RobotDescription
 from psp_opt.validation import finite, non_negative, positive
 
@@ -283,9 +283,15 @@ class DPParameters:
     def from_dict(cls, data: dict) -> DPParameters:
         """Inverse of :meth:`to_dict`; unknown keys raise InvalidParameterError naming them."""
         known = {f.name for f in fields(cls)}
-        unknown = sorted(set(data) - known)
+        unknown = [k for k in data if k not in known]
         if unknown:
-            raise InvalidParameterError(f"unknown DP parameter(s): {', '.join(unknown)}")
+            import difflib
+
+            near = difflib.get_close_matches(str(unknown[0]), sorted(known), n=1, cutoff=0.6)
+            hint = f" (did you mean {near[0]!r}?)" if near else ""
+            raise InvalidParameterError(
+                f"unknown DP parameter(s): {', '.join(map(str, unknown))}{hint}"
+            )
         kw = dict(data)
         for k, v in kw.items():
             _check_field_type(k, v)
@@ -295,21 +301,31 @@ class DPParameters:
         return cls(**kw)
 
     @classmethod
-    def from_toml(cls, path: str | os.PathLike) -> DPParameters:
-        """Parameters from a TOML file: its top-level keys, or those of a ``[dp]`` table,
-        override the defaults by field name.
+    def from_file(cls, path: str | os.PathLike) -> DPParameters:
+        """Parameters from a TOML (``.toml``) or JSON (``.json``) file, by its suffix (any
+        other is an error): its top-level keys, or those of a ``dp`` table (then alone),
+        override the defaults by field name; an unknown key is an error naming it.
 
         Raises:
-            FileFormatError: the file is missing or not valid TOML.
-            InvalidParameterError: unknown or invalid fields.
+            FileFormatError: another suffix, a missing or malformed file.
+            InvalidParameterError: unknown or invalid fields (the message names the file).
         """
-        data = read_toml(path, "config file")
+        data = read_input(path, "config file")
+        where = f"config file {os.fspath(path)!r}"
+        if not isinstance(data, dict):
+            raise FileFormatError(f"{where} must hold a table/object of DP parameters")
         if "dp" in data and isinstance(data["dp"], dict):
+            check_keys(data, ("dp",), where)
             data = data["dp"]
         try:
             return cls.from_dict(data)
-        except TypeError as exc:
-            raise InvalidParameterError(f"config file {str(path)!r}: {exc}") from exc
+        except (TypeError, InvalidParameterError) as exc:
+            raise InvalidParameterError(f"{where}: {exc}") from exc
+
+    @classmethod
+    def from_toml(cls, path: str | os.PathLike) -> DPParameters:
+        """:meth:`from_file` (the name of old: a ``.json`` file is read as JSON)."""
+        return cls.from_file(path)
 
 
 def table_one_parameters(**overrides) -> DPParameters:

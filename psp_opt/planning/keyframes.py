@@ -28,9 +28,7 @@ per step, in step order):
 
 from __future__ import annotations
 
-import json
 import math
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -190,30 +188,46 @@ def turnaround_scenario(
     return hints, kfs
 
 
+KEYFRAME_KEYS = ("apex_velocity", "apex_height", "heading", "turnaround_offset")
+"""The keys of a keyframe in a keyframes file (any other is an error)."""
+
+
+def keyframe_rows(path: str | Path) -> list[dict]:
+    """The keyframe tables of a keyframes file, checked for unknown keys.
+
+    The file is TOML (``.toml``: ``[[keyframes]]`` tables) or JSON (``.json``:
+    ``{"keyframes": [...]}`` or a bare list), by its suffix; any other suffix, a top-level
+    key other than ``keyframes`` or a keyframe key outside :data:`KEYFRAME_KEYS` is an
+    error naming it.
+
+    Raises:
+        FileFormatError: one line naming the file and the problem.
+    """
+    from psp_opt.files import check_keys, read_input
+
+    data = read_input(path, "keyframes file")
+    if isinstance(data, dict):
+        check_keys(data, ("keyframes",), f"keyframes file {str(path)!r}")
+    rows = data.get("keyframes") if isinstance(data, dict) else data
+    if not isinstance(rows, list) or not rows:
+        raise FileFormatError(f"keyframes file {str(path)!r} needs a non-empty 'keyframes' list")
+    for i, r in enumerate(rows):
+        if not isinstance(r, dict):
+            raise FileFormatError(f"keyframe {i} must be a table/object, got {r!r:.80}")
+        check_keys(r, KEYFRAME_KEYS, f"keyframes file {str(path)!r}, keyframe {i}")
+    return rows
+
+
 def load_keyframes(path: str | Path) -> list[Keyframe]:
-    """Read keyframes from TOML (``[[keyframes]]`` tables) or JSON (``{"keyframes": [...]}``).
+    """Read keyframes from TOML (``[[keyframes]]`` tables) or JSON (``{"keyframes": [...]}``),
+    strictly (:func:`keyframe_rows`: by suffix, unknown keys refused).
 
     Each entry: ``apex_velocity`` (m/s), ``apex_height`` (m), ``heading`` (rad), and
     optionally ``turnaround_offset`` (m).
     """
-    p = Path(path)
-    if not p.is_file():
-        raise FileFormatError(f"keyframes file not found: {p}")
-    try:
-        data = (
-            tomllib.loads(p.read_text())
-            if p.suffix.lower() == ".toml"
-            else json.loads(p.read_text())
-        )
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as exc:
-        raise FileFormatError(f"keyframes file {p} is malformed: {exc}") from exc
-    rows = data.get("keyframes") if isinstance(data, dict) else data
-    if not isinstance(rows, list) or not rows:
-        raise FileFormatError(f"keyframes file {p} needs a non-empty 'keyframes' list")
+    rows = keyframe_rows(path)
     out = []
     for i, r in enumerate(rows):
-        if not isinstance(r, dict):
-            raise FileFormatError(f"keyframe {i} must be a table/object, got {r!r}")
         try:
             out.append(
                 Keyframe(

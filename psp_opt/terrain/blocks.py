@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from psp_opt.errors import FileFormatError, TerrainError
-from psp_opt.files import read_document
+from psp_opt.files import check_keys, read_input
 from psp_opt.model.frames import heading_frame
 from psp_opt.validation import finite_array
 
@@ -282,6 +282,13 @@ class Terrain:
         )
 
 
+TERRAIN_KEYS = ("blocks", "path", "kind", "seed")
+"""The top-level keys of a terrain file."""
+
+BLOCK_KEYS = ("corners", "bottom_z")
+"""The keys of a block in a terrain file."""
+
+
 def load_terrain(path: str | Path) -> Terrain:
     """Read a terrain from a TOML or JSON file holding a list of blocks.
 
@@ -292,8 +299,21 @@ def load_terrain(path: str | Path) -> Terrain:
 
     JSON: ``{"blocks": [{"corners": [...]}, ...]}``. An optional ``path`` gives
     ``[x, y, heading]`` per block for the foothold rules (default: block centres).
+
+    The file is read by its suffix (``.toml`` or ``.json``; any other is an error); a key
+    outside :data:`TERRAIN_KEYS` (top level) or :data:`BLOCK_KEYS` (a block) is an error
+    naming it. A psp-plan/1 file's ``terrain`` block is read too.
     """
-    data = read_document(path, "terrain file")
+    data = read_input(path, "terrain file")
+    where = f"terrain file {str(path)!r}"
     if isinstance(data, dict) and isinstance(data.get("terrain"), dict):
+        if not str(data.get("format", "")).startswith("psp-plan/"):  # a plan's terrain
+            check_keys(data, ("terrain",), where)
         data = data["terrain"]
+    if isinstance(data, dict):
+        check_keys(data, TERRAIN_KEYS, where)
+        if isinstance(data.get("blocks"), list):
+            for i, b in enumerate(data["blocks"]):
+                if isinstance(b, dict):
+                    check_keys(b, BLOCK_KEYS, f"{where}, block {i}")
     return Terrain.from_dict(data, kind="file")
