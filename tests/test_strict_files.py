@@ -328,3 +328,52 @@ def test_keyframes_beyond_steps_are_reported(tmp_path):
         ["plan", "--terrain", "flat", "--keyframes-file", f, "--steps", "4", "--out", out]
     )
     assert rc == 0 and err == ""
+
+
+@pytest.mark.skipif(importlib.util.find_spec("pydrake") is None, reason="needs Drake")
+def test_robot_file_reaches_the_drake_model(tmp_path):
+    """``psp simulate`` builds its biped from the plan's robot (``reference_from_plan`` ->
+    ``build_diagram`` -> ``add_biped``): a plan made with ``--robot`` carries it there."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from psp_opt.plan import Plan
+    from psp_opt.sim.diagram import add_biped
+    from psp_opt.sim.plan_adapter import reference_from_plan
+
+    robot = tmp_path / "robot.toml"
+    robot.write_text("mass_kg = 45.0\nflywheel_speed_max_radps = 300.0\n")
+    out = tmp_path / "p.json"
+    rc, _, err, _ = run_cli(
+        ["plan", "--terrain", "flat", "--steps", "4", "--robot", robot, "--out", out]
+    )
+    assert rc == 0, err
+    reference = reference_from_plan(Plan.from_json(out))
+    assert reference.robot == load_robot(robot)
+    plant = MultibodyPlant(0.0)
+    instance = add_biped(plant, reference.robot)
+    plant.Finalize()
+    assert plant.CalcTotalMass(plant.CreateDefaultContext(), [instance]) == pytest.approx(45.0)
+    limits = plant.GetVelocityUpperLimits()
+    assert 300.0 in limits.tolist()
+
+
+def test_push_takes_the_robot_file(tmp_path):
+    robot = tmp_path / "robot.toml"
+    robot.write_text("mass_kg = 40.0\n")
+    out = tmp_path / "push.json"
+    argv = ["push", "--terrain", "flat", "--steps", "4", "--push-step", "1"]
+    argv += ["--delta-v", "0.1", "--robot", robot, "--out", out]
+    rc, _, err, _ = run_cli(argv)
+    assert rc == 0, err
+    assert json.loads(out.read_text())["robot"]["mass_kg"] == 40.0
+
+
+@pytest.mark.skipif(importlib.util.find_spec("casadi") is None, reason="needs CasADi")
+def test_optimize_takes_the_robot_file(tmp_path):
+    robot = tmp_path / "robot.json"
+    robot.write_text(json.dumps({"mass_kg": 40.0}))
+    out = tmp_path / "opt.json"
+    argv = ["optimize", "--terrain", "flat", "--steps", "3", "--robot", robot, "--out", out]
+    rc, _, err, _ = run_cli(argv)
+    assert rc == 0, err
+    assert json.loads(out.read_text())["robot"]["mass_kg"] == 40.0
