@@ -315,6 +315,8 @@ class Plan:
     @staticmethod
     def from_dict(d: dict) -> Plan:
         """Read a psp-plan/1 object (raises :class:`FileFormatError` when it is not one)."""
+        from psp_opt.plan_validation import check_step_fields
+
         if not isinstance(d, dict) or d.get("format") != PLAN_FORMAT:
             raise FileFormatError(
                 f"not a {PLAN_FORMAT} document (format = {d.get('format')!r})"
@@ -336,6 +338,8 @@ class Plan:
                 )
             )
             terrain = Terrain.from_dict(d["terrain"])
+            for k, s in enumerate(d["steps"]):
+                check_step_fields(k, s)  # numbers, not strings (one-line FileFormatError)
             steps = tuple(PlanStep.from_dict(s) for s in d["steps"])
             samples = PlanSamples.from_dict(d["samples"])
             modes = tuple(

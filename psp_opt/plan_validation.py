@@ -16,9 +16,15 @@ calls :func:`validate_plan`, which checks:
 
 Any failure is a :class:`~psp_opt.errors.FileFormatError` naming the first offending
 value (one line).
+
+Before that, :meth:`~psp_opt.plan.Plan.from_dict` calls :func:`check_step_fields` on each
+step object: its numbers must be JSON numbers (not strings such as ``"0.1"``, nor
+booleans), as the sample series must be (:meth:`~psp_opt.plan.PlanSamples.from_dict`).
 """
 
 from __future__ import annotations
+
+import numbers
 
 import numpy as np
 
@@ -38,6 +44,81 @@ FOOT_TOLERANCE_M = 0.02
 LEG_TOLERANCE_M = 0.05
 """How far (m) a CoM-to-foot distance may exceed the robot's leg-length limits: the
 reduced-order closed loop's re-placed footholds stay inside them, with round-off."""
+
+
+_STEP_INTEGERS = ("index", "block")
+"""Integer fields of a step (``block`` is optional)."""
+
+_STEP_NUMBERS = (
+    "heading",
+    "omega",
+    "apex_velocity",
+    "apex_height",
+    "orbital_energy",
+    "lateral_apex_offset",
+    "touchdown_time",
+    "liftoff_time",
+)
+"""Number fields of a step (all but the first three are optional)."""
+
+_STEP_VECTORS = (
+    ("foot", False),
+    ("surface", False),
+    ("transition_com", True),
+    ("transition_com_velocity", True),
+)
+"""``(field, nullable)`` of a step's lists of 3 numbers (the transition fields are
+``null`` for the last step)."""
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool | np.bool_)
+
+
+def _bad_step_field(k: int, name: str, what: str, x) -> FileFormatError:
+    return FileFormatError(f"plan step {k} {name} must be {what}, got {x!r:.60}")
+
+
+def check_step_fields(k: int, d) -> None:
+    """Check that the step object ``d`` (the ``k``-th of ``steps``) holds numbers where
+    psp-plan/1 has numbers: ``index`` and ``block`` integers, the scalars numbers, ``foot``
+    and ``surface`` lists of 3 numbers, the transition fields and the apex entries numbers
+    or ``null`` (how a plan writes a missing value). Fields that are absent are left to
+    :meth:`~psp_opt.plan.PlanStep.from_dict`. Raises a one-line
+    :class:`~psp_opt.errors.FileFormatError` naming the step and the field."""
+    if not isinstance(d, dict):
+        raise FileFormatError(f"plan step {k} must be an object, got {d!r:.60}")
+    for name in _STEP_INTEGERS:
+        x = d.get(name)
+        if name in d and not (isinstance(x, numbers.Integral) and _is_number(x)):
+            raise _bad_step_field(k, name, "an integer", x)
+    for name in _STEP_NUMBERS:
+        if name in d and not _is_number(d[name]):
+            raise _bad_step_field(k, name, "a number", d[name])
+    if d.get("transition_time") is not None and not _is_number(d["transition_time"]):
+        raise _bad_step_field(k, "transition_time", "a number or null", d["transition_time"])
+    for name, nullable in _STEP_VECTORS:
+        if name not in d or (nullable and d[name] is None):
+            continue
+        x = d[name]
+        if not (isinstance(x, list) and len(x) == 3 and all(_is_number(v) for v in x)):
+            raise _bad_step_field(k, name, "a list of 3 numbers" + (" or null" * nullable), x)
+    apex = d.get("apex")
+    if apex is None:
+        return
+    if not isinstance(apex, dict):
+        raise _bad_step_field(k, "apex", "an object", apex)
+    parts = (("keyed", ("height", "velocity")), ("achieved", ("time", "height", "velocity")))
+    for part, keys in parts:
+        entry = apex.get(part)
+        if entry is None:
+            continue
+        if not isinstance(entry, dict):
+            raise _bad_step_field(k, f"apex.{part}", "an object or null", entry)
+        for key in keys:
+            x = entry.get(key)
+            if x is not None and not _is_number(x):
+                raise _bad_step_field(k, f"apex.{part}.{key}", "a number or null", x)
 
 
 def _check_finite(name: str, values, bound: float) -> None:

@@ -5,6 +5,10 @@ Each estimate is computed from the arguments alone, before any array is allocate
 :class:`~psp_opt.errors.SizeLimitError` naming the quantity, the estimate and the limit.
 ``--allow-large`` lifts the limits of a command (a large job then announces its size).
 
+A job accepted as large also shows progress on stderr (:func:`progress_bar`, a tqdm bar):
+the DP's stages when a policy is built, and the stages of the command otherwise
+(:class:`StageProgress`). A job within the limits shows none, so its output is unchanged.
+
 | quantity | estimate | limit |
 |---|---|---|
 | plan samples | ``n_steps * 2 s / dt`` (2 s: the longest step, at 0.05 m/s) | 1 000 000 |
@@ -16,7 +20,8 @@ Each estimate is computed from the arguments alone, before any array is allocate
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+import sys
+from collections.abc import Callable, Sequence
 
 from psp_opt.errors import SizeLimitError
 
@@ -62,6 +67,93 @@ def check_size(
     return est
 
 
+def is_large(estimate: float, limit: float) -> bool:
+    """Whether ``estimate`` exceeds ``limit`` (or is not finite): the test of :func:`check_size`."""
+    try:
+        est = float(estimate)
+    except OverflowError:
+        return True
+    return not (math.isfinite(est) and est <= limit)
+
+
+PROGRESS_INTERVAL_S = 0.5
+"""Shortest time between two redraws of a progress bar on a terminal (s)."""
+
+PROGRESS_LOG_INTERVAL_S = 30.0
+"""Shortest time between two progress lines when stderr is not a terminal (a log file)."""
+
+PROGRESS_DELAY_S = 1.0
+"""A progress bar appears only once its job has run this long (s): a large job refused
+for another reason within that time still prints one error line."""
+
+
+class _NoBar:
+    """The progress bar of a job within the limits: does nothing (tqdm is not imported)."""
+
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def set_postfix_str(self, s: str = "", refresh: bool = True) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        pass
+
+
+def progress_bar(total: int, desc: str, enabled: bool, unit: str = "it"):
+    """A tqdm progress bar on stderr of ``total`` units, if ``enabled`` (a job accepted as
+    large); otherwise a bar that prints nothing. On a terminal it redraws at most every
+    :data:`PROGRESS_INTERVAL_S`; into a file or pipe at most every
+    :data:`PROGRESS_LOG_INTERVAL_S`; on neither before :data:`PROGRESS_DELAY_S`."""
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    return tqdm(
+        total=total,
+        desc=desc,
+        unit=unit,
+        file=sys.stderr,
+        mininterval=PROGRESS_INTERVAL_S if tty else PROGRESS_LOG_INTERVAL_S,
+        delay=PROGRESS_DELAY_S,
+        dynamic_ncols=tty,
+        ascii=not tty,
+    )
+
+
+class StageProgress:
+    """A progress bar over the named stages of a command (:func:`progress_bar`).
+
+    ``start(name)`` completes the stage before (if any) and names the one that begins;
+    leaving the ``with`` block normally completes the last one. Disabled, it prints nothing.
+    """
+
+    def __init__(self, stages: Sequence[str], desc: str, enabled: bool) -> None:
+        self._bar = progress_bar(len(stages), desc, enabled, unit="stage")
+        self._started = False
+
+    def start(self, name: str) -> None:
+        if self._started:
+            self._bar.update(1)
+        self._started = True
+        self._bar.set_postfix_str(name)
+
+    def __enter__(self) -> StageProgress:
+        return self
+
+    def __exit__(self, exc_type, *exc) -> None:
+        if exc_type is None and self._started:
+            self._bar.update(1)
+        self._bar.close()
+
+
 def plan_samples_estimate(n_steps: int, dt_s: float) -> float:
     """Upper estimate of the samples of an ``n_steps`` plan sampled every ``dt_s`` s."""
     if not dt_s > 0.0:
@@ -91,6 +183,13 @@ def dp_estimates(params) -> dict[str, float]:
     states = grid_points(params.state_min_mps, params.state_max_mps, params.state_step_mps)
     controls = float(params.control_resolution[0]) * float(params.control_resolution[1])
     return {"table entries": (stages + 1) * states, "work": stages * states * controls}
+
+
+def dp_is_large(est: dict[str, float]) -> bool:
+    """Whether either DP estimate (:func:`dp_estimates`) exceeds its limit."""
+    return is_large(est["table entries"], MAX_DP_TABLE_ENTRIES) or is_large(
+        est["work"], MAX_DP_WORK
+    )
 
 
 def check_dp_size(params, allow_large: bool = False, announce=None) -> dict[str, float]:

@@ -10,10 +10,12 @@ two cheap cases (a bad plan file and a missing Drake).
 
 from __future__ import annotations
 
+import importlib.util
 import io
 import json
 import math
 import os
+import re
 import subprocess
 import sys
 import threading
@@ -625,6 +627,113 @@ def test_bad_plan_files_for_playback(work, data):
     assert_refused(["playback", f, "--record", _keep(work, "keep.html")], work)
 
 
+STEP_NUMBER_FIELDS = [
+    ["index"],
+    ["block"],
+    ["heading"],
+    ["omega"],
+    ["apex_velocity"],
+    ["apex_height"],
+    ["orbital_energy"],
+    ["lateral_apex_offset"],
+    ["touchdown_time"],
+    ["liftoff_time"],
+    ["transition_time"],
+    ["foot", 0],
+    ["surface", 2],
+    ["transition_com", 1],
+    ["transition_com_velocity", 0],
+    ["apex", "keyed", "height"],
+    ["apex", "achieved", "velocity"],
+]
+"""Paths of a (first) step's numbers in psp-plan/1."""
+
+
+def _step_number_mutations(doc: dict):
+    """Strategy: ``(text, step, field)`` of a plan with one step number given as a string
+    (``"0.1"``), a boolean or another non-number."""
+
+    def mutate(t):
+        path, k, bad = t
+        d = json.loads(json.dumps(doc))
+        node = d["steps"][k]
+        for key in path[:-1]:
+            node = node[key]
+        node[path[-1]] = bad(node[path[-1]])
+        return json.dumps(d), k, path[0]
+
+    return st.tuples(
+        st.sampled_from(STEP_NUMBER_FIELDS),
+        st.integers(0, len(doc["steps"]) - 2),  # the last step has null transitions
+        st.sampled_from([str, lambda v: True, lambda v: [v], lambda v: {"v": v}]),
+    ).map(mutate)
+
+
+@FUZZ
+@given(data=st.data())
+def test_step_numbers_given_as_strings_are_refused_on_load(work, data):
+    from psp_opt.errors import FileFormatError
+    from psp_opt.plan import Plan
+
+    doc = json.loads((work / "good_plan.json").read_text())
+    text, k, name = data.draw(_step_number_mutations(doc), label="plan")
+    f = work / "plan_step.json"
+    f.write_text(text)
+    with pytest.raises(FileFormatError) as info:
+        Plan.from_json(f)
+    msg = str(info.value)
+    assert "\n" not in msg and f"plan step {k} {name}" in msg, msg
+
+
+@pytest.mark.parametrize(
+    ("path", "bad", "needle"),
+    [
+        (["omega"], "3.1", "plan step 1 omega must be a number, got '3.1'"),
+        (["heading"], "0.1", "plan step 1 heading must be a number, got '0.1'"),
+        (["foot", 0], "0.1", "plan step 1 foot must be a list of 3 numbers"),
+        (["index"], 1.0, "plan step 1 index must be an integer, got 1.0"),
+        (["turnaround"], False, None),  # not a number field: still accepted
+    ],
+)
+def test_step_number_strings_regressions(work, path, bad, needle):
+    from psp_opt.errors import FileFormatError
+    from psp_opt.plan import Plan
+
+    doc = json.loads((work / "good_plan.json").read_text())
+    node = doc["steps"][1]
+    for key in path[:-1]:
+        node = node[key]
+    node[path[-1]] = bad
+    f = work / "plan_step.json"
+    f.write_text(json.dumps(doc))
+    if needle is None:
+        Plan.from_json(f)
+        return
+    with pytest.raises(FileFormatError, match=re.escape(needle)):
+        Plan.from_json(f)
+    if importlib.util.find_spec("pydrake") is not None:
+        assert_refused(["playback", f, "--record", _keep(work, "keep.html")], work, needle)
+
+
+def test_every_plan_the_package_writes_loads(work):
+    from psp_opt.plan import Plan
+
+    d = work / "written"
+    d.mkdir(exist_ok=True)
+    runs = {
+        "planned.json": ["plan", "--terrain", "stairs", "--steps", "5", "--seed", "3"],
+        "backward.json": ["plan", "--terrain", "flat", "--steps", "4", "--backward"],
+        "optimised.json": ["optimize", "--terrain", "flat", "--steps", "3"],
+        "pushed.json": ["push", "--terrain", "flat", "--steps", "6", "--push-step", "2"]
+        + ["--force", "60", "--duration", "0.1", "--direction", "lateral"],
+    }
+    for name, argv in runs.items():
+        rc, _, err, _ = run_cli([*argv, "--out", d / name])
+        assert rc == 0, (argv, err)
+        plan = Plan.from_json(d / name)
+        assert plan.steps and len(plan.samples) > 1
+
+
 @pytest.mark.parametrize("blob", [b"\xff\xfe\x00\x01", b"", b"{", b"[]", b"NaN"])
 def test_binary_and_empty_plan_files(work, blob):
     pytest.importorskip("pydrake")
@@ -766,6 +875,36 @@ def test_allow_large_lifts_a_limit_and_announces_the_job():
     assert check_size("things", 2000, 1000, allow_large=True, announce=lines.append) == 2000
     assert lines == ["large job: things 2e+03 (limit 1e+03 lifted by --allow-large)"]
     assert check_size("things", 10**400, 1000, allow_large=True) == math.inf
+
+
+@pytest.mark.parametrize(
+    ("argv", "bar", "limit"),
+    [
+        (["policy"], "DP stages", "MAX_DP_TABLE_ENTRIES"),
+        (["plan", "--terrain", "flat", "--steps", "3"], "psp plan", "MAX_PLAN_SAMPLES"),
+        (["optimize", "--terrain", "flat", "--steps", "3"], "psp optimize", "MAX_NLP_VARIABLES"),
+        (
+            ["push", "--terrain", "flat", "--steps", "6", "--push-step", "2", "--delta-v", "0.3"],
+            "psp push",
+            "MAX_PLAN_SAMPLES",
+        ),
+    ],
+)
+def test_a_large_job_shows_progress_and_a_small_one_does_not(
+    tmp_path, monkeypatch, argv, bar, limit
+):
+    import psp_opt.sizes as sizes
+
+    out = tmp_path / ("p.npz" if argv[0] == "policy" else "p.json")
+    rc, small_out, small_err, _ = run_cli([*argv, "--out", out])
+    assert rc == 0 and small_err == "" and "large job" not in small_out, small_err
+    monkeypatch.setattr(sizes, limit, 10)  # the same job, now above a (lowered) limit
+    monkeypatch.setattr(sizes, "PROGRESS_DELAY_S", 0.0)
+    rc, large_out, err, _ = run_cli([*argv, "--allow-large", "--out", out])
+    assert rc == 0, err
+    assert large_out.startswith("large job: ") and "--allow-large" in large_out
+    assert large_out.split("\n", 1)[1].split("\n")[1:] == small_out.split("\n")[1:]
+    assert bar in err and "100%" in err and "Traceback" not in err, err
 
 
 @pytest.mark.parametrize("n", [2, 7])

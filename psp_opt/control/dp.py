@@ -262,8 +262,12 @@ def _best_controls(v2, padded, dnext, b_c, e_c, inner, dmin, inv_dv, v_lo, work:
     return best, best_val
 
 
-def solve_dp_tables(params: DPParameters) -> DPTables:
+def solve_dp_tables(params: DPParameters, progress=None) -> DPTables:
     """Backward DP of Eq. (13), vectorised over (states x controls) per stage.
+
+    ``progress``, if given, is called with no argument after each of the stages
+    (``len(params.stage_grid()) - 1`` calls; :func:`psp_opt.control.policy.build_policy`
+    shows them as a progress bar for a large DP).
 
     Uses the factorisation of the module docstring: per stage, the next squared speed
     is ``v^2 + D_c``, the admissibility test is ``v^2 + Dmin_c > 0`` and the
@@ -331,4 +335,6 @@ def solve_dp_tables(params: DPParameters) -> DPTables:
         omega_tab[n] = np.where(adm, w_c[best], params.omega_ref)
         tau_tab[n] = np.where(adm, tau_c[best], params.tau_ref)
         adm_tab[n] = adm
+        if progress is not None:
+            progress()
     return DPTables(q, v, value, omega_tab, tau_tab, adm_tab, time.perf_counter() - t0)

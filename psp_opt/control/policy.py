@@ -40,7 +40,13 @@ import numpy as np
 from psp_opt.control.dp import DPParameters, DPTables, solve_dp_tables
 from psp_opt.errors import FileFormatError, InvalidParameterError
 from psp_opt.files import atomic_path
-from psp_opt.sizes import MAX_DP_TABLE_ENTRIES, check_dp_size, dp_estimates
+from psp_opt.sizes import (
+    MAX_DP_TABLE_ENTRIES,
+    check_dp_size,
+    dp_estimates,
+    dp_is_large,
+    progress_bar,
+)
 
 POLICY_FORMAT = "psp-policy/1"
 
@@ -330,14 +336,25 @@ def load_policy(path: str | os.PathLike) -> Policy:
 
 
 def build_policy(
-    params: DPParameters | None = None, *, allow_large: bool = False, announce=None
+    params: DPParameters | None = None,
+    *,
+    allow_large: bool = False,
+    announce=None,
+    progress: bool = False,
 ) -> Policy:
     """Solve the DP of Eq. (13) for ``params`` (Table I defaults) and wrap it as a Policy.
 
     The table size and the work are estimated first (:func:`psp_opt.sizes.check_dp_size`):
     above the limits it raises :class:`~psp_opt.errors.SizeLimitError` unless
-    ``allow_large`` (then ``announce``, if given, is called with one line).
+    ``allow_large`` (then ``announce``, if given, is called with one line, and with
+    ``progress`` a bar of the DP's stages is shown on stderr,
+    :func:`psp_opt.sizes.progress_bar`). A DP within the limits shows no bar.
     """
     params = params if params is not None else DPParameters()
-    check_dp_size(params, allow_large, announce)
-    return Policy.from_tables(params, solve_dp_tables(params))
+    est = check_dp_size(params, allow_large, announce)
+    if not (progress and dp_is_large(est)):
+        return Policy.from_tables(params, solve_dp_tables(params))
+    n_stages = len(params.stage_grid()) - 1
+    with progress_bar(n_stages, "DP stages", True, unit="stage") as bar:
+        tables = solve_dp_tables(params, progress=bar.update)
+    return Policy.from_tables(params, tables)
