@@ -283,6 +283,12 @@ def test_misspelt_campaign_and_push_keys(work, extra, needle):
     assert_refused(["sweep", f, "--out", work / "runs", "--no-progress"], work, needle)
 
 
+@pytest.mark.skipif(importlib.util.find_spec("pydrake") is None, reason="needs Drake")
+def test_misspelt_push_spec_key(work):
+    argv = ["simulate", "--terrain", "flat", "--steps", "3", "--push", "step=1,forse=10"]
+    assert_refused([*argv, "--out", work / "keep.json"], work, "unknown push key 'forse'")
+
+
 # --- strict files: suffixes -------------------------------------------------------------------
 
 
