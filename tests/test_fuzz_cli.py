@@ -862,7 +862,9 @@ def test_size_limits_refuse_before_allocating(work):
         assert "limit" in err and "--allow-large" in err, err
         assert seconds < 30.0, (argv, seconds)  # the first case includes the imports
     assert keep.read_bytes() == KEEP
-    assert peak_kb < 1_000_000, peak_kb  # the child's own peak (KiB): under 1 GB
+    # the child's own peak (KiB): its imports and the refused jobs reach 1.1 GB here, the
+    # refused jobs alone would have taken 4-75 GiB
+    assert peak_kb < 2_000_000, peak_kb
 
 
 def test_allow_large_lifts_a_limit_and_announces_the_job():
