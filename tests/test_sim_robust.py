@@ -183,10 +183,11 @@ def test_lateral_push_steps_out_of_its_way(push_plan):
     assert any(e["kind"] == "recovery" for e in res.recovery_events)
 
 
-def test_a_push_beyond_the_controller_is_reported_not_raised(push_plan):
+def test_a_push_beyond_the_controller_is_reported_not_raised(convex_plan):
     """500 N backward for 0.1 s (1.7 m/s): the controller reports what failed; the run ends
-    with a fall or the capture-point rule, never an exception."""
-    plan = push_plan
+    with a fall or the capture-point rule, never an exception (5 steps: the robot that
+    stumbles on over the 7-step plan takes 4x as long to simulate)."""
+    plan = convex_plan
     push = parse_push("step=2,force=-500,direction=sagittal,duration=0.1", plan)
     res = simulate_plan(plan, [push])
     kinds = [e["kind"] for e in res.recovery_events]
