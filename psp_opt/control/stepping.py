@@ -41,8 +41,8 @@ Constraints (those of the planner and of the closed loop):
   support, where the whole force is on one leg and along it (the pivot shift is off there):
   ``(1 + mu^2) (d . n)^2 >= |d|^2 |n|^2`` for the leg ``d`` (foot to CoM) and the face normal
   ``n``, with ``mu`` the robot's coefficient times :data:`FRICTION_SHARE`; and the dual
-  support's peak acceleration (1.875 times the mean, as the loop's quintic has it), from the
-  one stance's surface slope and speed to the next's, inside the cone (``mu (g + a_z) >=
+  support's peak acceleration (``contact_cones.TRANSFER_PEAK`` times the mean), from the one
+  stance's surface slope and speed to the next's, inside the cone (``mu (g + a_z) >=
   |a_xy|``);
 * the CoM keeps moving forward along each heading at the switches (the reduced-order loop
   switches by position), and no stance lasts more than ``MAX_STANCE_S``;
@@ -73,9 +73,6 @@ from psp_opt.robot import RobotDescription
 
 _FAR_M = 1e3
 """Offset of the half-planes of a foot that may go anywhere (m)."""
-_SWING_MARGIN_S = 0.0
-"""Extra swing time over the minimum (s): none, as the closed loop holds a landing back until
-the swing foot has had its minimum time."""
 _LEG_MARGIN_M = 0.01
 """Leg-length margin inside the robot's range (m)."""
 _MIN_FORWARD_MPS = 0.05
@@ -453,7 +450,7 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
         "e0": heading_frame(th0)[0],
         "t0": problem.t0_s,
         "t_lo": problem.swing_liftoff_s,
-        "t_swing": robot.min_swing_time_s + _SWING_MARGIN_S,
+        "t_swing": robot.min_swing_time_s,
         "t_first": problem.earliest_switch_s,
         "lmin": robot.leg_length_min_m + _LEG_MARGIN_M,
         "lmax": robot.leg_length_max_m - _LEG_MARGIN_M,
