@@ -28,7 +28,6 @@ SPLITTING = (
     "psp_opt/control/stepping.py",
     "psp_opt/sim/controller.py",
     "psp_opt/viz/plan_plots.py",
-    "psp_opt/planning/",
 )
 """Files (or folders, ending in ``/``) being split in other issues: exempt from the sizes."""
 

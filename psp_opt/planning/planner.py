@@ -106,6 +106,34 @@ def plan_walk(
             :class:`~psp_opt.errors.KeyframeError` for explicit keyframes.
         TerrainError: a foothold is on no block.
     """
+    hints = _walk_hints(terrain, n_steps, keyframes, hints, backward, first_stance)
+    heuristic = keyframes is None
+    if heuristic:
+        keyframes = heuristic_keyframes(terrain, hints, speed_mps, robot, stop_at_end, backward)
+    if len(keyframes) != len(hints):
+        raise InvalidParameterError(
+            f"{len(keyframes)} keyframes for {len(hints)} footholds: give one keyframe per step"
+        )
+    _check_keyframe_sequence(keyframes)
+    if heuristic:
+        return _plan_with_apex_repair(terrain, hints, keyframes, robot, options, first_stance)
+    try:
+        designs = design_keyed_steps(terrain, hints, keyframes, robot, options, first_stance)
+        return assemble_plan(terrain, designs, robot, options, first_stance, keyed=True)
+    except InfeasiblePlanError as exc:
+        # explicit keyframes are never changed: the error names the keyframe and the limit
+        raise _keyframe_error(exc) from exc
+
+
+def _walk_hints(
+    terrain: Terrain,
+    n_steps: int | None,
+    keyframes: list[Keyframe] | None,
+    hints: list[FootholdHint] | None,
+    backward: bool,
+    first_stance: str,
+) -> list[FootholdHint]:
+    """The checked arguments' foothold hints of :func:`plan_walk`, ``n_steps`` of them."""
     if first_stance not in ("left", "right"):
         raise InvalidParameterError(f"first_stance must be 'left' or 'right', got {first_stance!r}")
     if n_steps is not None and (
@@ -125,28 +153,27 @@ def plan_walk(
         raise InvalidParameterError(f"{n_steps} steps asked but only {len(hints)} foothold hints")
     if n_steps is not None:
         hints = hints[:n_steps]
-    heuristic = keyframes is None
-    if heuristic:
-        keyframes = heuristic_keyframes(terrain, hints, speed_mps, robot, stop_at_end, backward)
-    if len(keyframes) != len(hints):
-        raise InvalidParameterError(
-            f"{len(keyframes)} keyframes for {len(hints)} footholds: give one keyframe per step"
-        )
-    _check_keyframe_sequence(keyframes)
+    return hints
+
+
+def _plan_with_apex_repair(
+    terrain: Terrain,
+    hints: list[FootholdHint],
+    keyframes: list[Keyframe],
+    robot: RobotDescription,
+    options: PlannerOptions,
+    first_stance: str,
+) -> Plan:
+    """Plan heuristic keyframes; a leg too long at a step (after a big step down) is repaired
+    by a lower apex there (:data:`HEURISTIC_APEX_STEP_M`, at most
+    :data:`HEURISTIC_APEX_RETRIES` times), with a warning in the plan."""
     lowered: list[str] = []
     for attempt in range(HEURISTIC_APEX_RETRIES + 1):
         try:
-            design = _design_steps if heuristic else design_keyed_steps
-            designs = design(terrain, hints, keyframes, robot, options, first_stance)
-            plan = assemble_plan(
-                terrain, designs, robot, options, first_stance, keyed=not heuristic
-            )
+            designs = _design_steps(terrain, hints, keyframes, robot, options, first_stance)
+            plan = assemble_plan(terrain, designs, robot, options, first_stance)
             break
         except InfeasiblePlanError as exc:
-            # heuristic keyframes only: a leg too long at a step (after a big step down)
-            # is repaired by a lower apex there; explicit keyframes are never changed
-            if not heuristic:
-                raise _keyframe_error(exc) from exc
             if exc.constraint != "leg_length" or exc.step is None:
                 raise
             if attempt == HEURISTIC_APEX_RETRIES:
@@ -244,7 +271,27 @@ def plan_from_steps(
         raise InvalidParameterError("give at least one step")
     _check_keyframe_sequence([sp.keyframe for sp in specs])
     g = robot.gravity_mps2
-    designs: list[StepDesign] = []
+    designs = [_first_spec_design(specs, options, first_stance, start_com_W, g)]
+    for k in range(1, len(specs)):
+        stance = first_stance if k % 2 == 0 else other_foot(first_stance)
+        prev, design = _next_spec_design(
+            terrain, designs[-1], specs[k], k, stance, robot, options, lateral_rule
+        )
+        _check_spec_transition(terrain, specs[k], design, k, height_tolerance_m)
+        designs[-1] = prev
+        designs.append(design)
+    return assemble_plan(terrain, designs, robot, options, first_stance)
+
+
+def _first_spec_design(
+    specs: list[StepSpec],
+    options: PlannerOptions,
+    first_stance: str,
+    start_com_W: np.ndarray | None,
+    g: float,
+) -> StepDesign:
+    """Step 0 of :func:`plan_from_steps`, starting at its apex with the lateral offset of the
+    first step width (or at ``start_com_W`` (3,), m)."""
     sp0 = specs[0]
     kf0 = sp0.keyframe
     e0, n0 = heading_unit(kf0.heading_rad)
@@ -264,50 +311,70 @@ def plan_from_steps(
     v0[2] = sp0.surface.a * v0[0] + sp0.surface.b * v0[1]
     hint0 = FootholdHint(float(xy[0]), float(xy[1]), kf0.heading_rad, sp0.block_index)
     arc = SingleSupportArc(0.0, p0, v0, np.asarray(sp0.foot_W, float), sp0.surface, w0)
-    designs.append(StepDesign(hint0, kf0, arc.foot_W, sp0.surface, w0, arc, ()))
-    for k in range(1, len(specs)):
-        prev, sp = designs[-1], specs[k]
-        kf = sp.keyframe
-        foot = np.asarray(sp.foot_W, float).copy()
-        block = terrain.blocks[sp.block_index]
-        stance = first_stance if k % 2 == 0 else other_foot(first_stance)
-        e, _ = heading_unit(kf.heading_rad)
-        binding: tuple[str, ...] = ()
-        for _it in range(options.max_iterations if lateral_rule else 1):
-            w = sp.surface.omega(foot, g)
-            nxt = NextOrbit(kf.heading_rad, float(e @ foot[:2]), w, kf.orbital_energy(w))
-            t_star = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
-            P, V, _ = prev.arc.state_at(t_star)
-            if not lateral_rule:
-                break
-            xy, binding = place_lateral(
-                prev.foot_W, foot[:2], kf.heading_rad, P, V, w, nxt.energy, stance, robot
-            )
-            z = block.height_at(xy[0], xy[1])
-            moved = float(np.max(np.abs(np.array([xy[0], xy[1], z]) - foot)))
-            foot = np.array([xy[0], xy[1], z])
-            if moved < 1e-13:
-                break
-        if not block.contains(foot[0], foot[1]) or abs(block.height_at(*foot[:2]) - foot[2]) > 1e-6:
-            raise InfeasiblePlanError(
-                f"foothold {foot.tolist()} is not on the top face of block {sp.block_index}",
-                constraint="foothold_on_block",
-                step=k,
-            )
-        dz = float(sp.surface.height(P[0], P[1]) - P[2])
-        if abs(dz) > height_tolerance_m:
-            raise InfeasiblePlanError(
-                f"the CoM surfaces of steps {k - 1} and {k} are {dz:.4g} m apart at the transition",
-                constraint="com_height_continuity",
-                step=k,
-            )
-        designs[-1] = replace(prev, switch_local_s=t_star)
-        v_new = V.copy()
-        v_new[2] = sp.surface.a * V[0] + sp.surface.b * V[1]
-        hint = FootholdHint(float(foot[0]), float(foot[1]), kf.heading_rad, sp.block_index)
-        arc = SingleSupportArc(prev.arc.t0_s + t_star, P.copy(), v_new, foot, sp.surface, w)
-        designs.append(StepDesign(hint, kf, foot, sp.surface, w, arc, binding))
-    return assemble_plan(terrain, designs, robot, options, first_stance)
+    return StepDesign(hint0, kf0, arc.foot_W, sp0.surface, w0, arc, ())
+
+
+def _next_spec_design(
+    terrain: Terrain,
+    prev: StepDesign,
+    sp: StepSpec,
+    k: int,
+    stance: str,
+    robot: RobotDescription,
+    options: PlannerOptions,
+    lateral_rule: bool,
+) -> tuple[StepDesign, StepDesign]:
+    """``(prev with its switch time, step k)``: the transition from ``prev`` onto the given
+    step ``sp``, whose lateral foot the lateral rule re-places (``lateral_rule``) until it
+    moves less than 1e-13 m."""
+    kf = sp.keyframe
+    foot = np.asarray(sp.foot_W, float).copy()
+    block = terrain.blocks[sp.block_index]
+    e, _ = heading_unit(kf.heading_rad)
+    binding: tuple[str, ...] = ()
+    for _it in range(options.max_iterations if lateral_rule else 1):
+        w = sp.surface.omega(foot, robot.gravity_mps2)
+        nxt = NextOrbit(kf.heading_rad, float(e @ foot[:2]), w, kf.orbital_energy(w))
+        t_star = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
+        P, V, _ = prev.arc.state_at(t_star)
+        if not lateral_rule:
+            break
+        xy, binding = place_lateral(
+            prev.foot_W, foot[:2], kf.heading_rad, P, V, w, nxt.energy, stance, robot
+        )
+        z = block.height_at(xy[0], xy[1])
+        moved = float(np.max(np.abs(np.array([xy[0], xy[1], z]) - foot)))
+        foot = np.array([xy[0], xy[1], z])
+        if moved < 1e-13:
+            break
+    v_new = V.copy()
+    v_new[2] = sp.surface.a * V[0] + sp.surface.b * V[1]
+    hint = FootholdHint(float(foot[0]), float(foot[1]), kf.heading_rad, sp.block_index)
+    arc = SingleSupportArc(prev.arc.t0_s + t_star, P.copy(), v_new, foot, sp.surface, w)
+    design = StepDesign(hint, kf, foot, sp.surface, w, arc, binding)
+    return replace(prev, switch_local_s=t_star), design
+
+
+def _check_spec_transition(
+    terrain: Terrain, sp: StepSpec, design: StepDesign, k: int, height_tolerance_m: float
+) -> None:
+    """Step k's foot is on its block's top face, and its transition CoM on its surface
+    (within ``height_tolerance_m``, m)."""
+    foot, block = design.foot_W, terrain.blocks[sp.block_index]
+    if not block.contains(foot[0], foot[1]) or abs(block.height_at(*foot[:2]) - foot[2]) > 1e-6:
+        raise InfeasiblePlanError(
+            f"foothold {foot.tolist()} is not on the top face of block {sp.block_index}",
+            constraint="foothold_on_block",
+            step=k,
+        )
+    P = design.arc.p0_W
+    dz = float(sp.surface.height(P[0], P[1]) - P[2])
+    if abs(dz) > height_tolerance_m:
+        raise InfeasiblePlanError(
+            f"the CoM surfaces of steps {k - 1} and {k} are {dz:.4g} m apart at the transition",
+            constraint="com_height_continuity",
+            step=k,
+        )
 
 
 def plan_to_specs(plan: Plan) -> list[StepSpec]:

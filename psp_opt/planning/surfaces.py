@@ -38,12 +38,12 @@ import numpy as np
 from psp_opt.errors import InfeasiblePlanError, KeyframeError
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.arc import SingleSupportArc
-from psp_opt.planning.assembly import StepDesign
 from psp_opt.planning.automaton import other_foot
 from psp_opt.planning.keyframes import FootholdHint, Keyframe, heading_unit
 from psp_opt.planning.lateral import clamp_step_width, lateral_foot
 from psp_opt.planning.multicontact import quintic_coefficients
 from psp_opt.planning.options import PlannerOptions
+from psp_opt.planning.step_design import StepDesign
 from psp_opt.planning.transition import NextOrbit, find_transition, time_to_apex
 from psp_opt.robot import RobotDescription
 from psp_opt.terrain.blocks import Terrain
