@@ -4,7 +4,15 @@ Implements Zhao, Fernandez and Sentis, *Robust Phase-Space Planning for Agile
 Legged Locomotion over Various Terrain Topologies*: the prismatic inverted
 pendulum with a flywheel, keyframe planning over rough terrain, the robust
 dynamic-programming controller, a CasADi keyframe optimiser and a Drake biped.
+
+The names below are imported on first use (PEP 562), so ``import psp_opt`` (and the
+``psp`` command line, which imports it) does not load numpy or scipy until a name that
+needs them is asked for; ``from psp_opt import plan_walk`` works as before.
 """
+
+from __future__ import annotations
+
+import importlib
 
 from psp_opt.errors import (
     FileFormatError,
@@ -13,13 +21,37 @@ from psp_opt.errors import (
     PspError,
     TerrainError,
 )
-from psp_opt.plan import Plan
-from psp_opt.planning import Keyframe, PlannerOptions, plan_walk
-from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
-from psp_opt.terrain.blocks import Terrain, load_terrain
-from psp_opt.terrain.generators import TERRAIN_KINDS, make_terrain
 
 __version__ = "0.1.0"
+
+_LAZY = {
+    "DEFAULT_ROBOT": "psp_opt.robot",
+    "RobotDescription": "psp_opt.robot",
+    "Plan": "psp_opt.plan",
+    "Keyframe": "psp_opt.planning",
+    "PlannerOptions": "psp_opt.planning",
+    "plan_walk": "psp_opt.planning",
+    "Terrain": "psp_opt.terrain.blocks",
+    "load_terrain": "psp_opt.terrain.blocks",
+    "TERRAIN_KINDS": "psp_opt.terrain.kinds",
+    "make_terrain": "psp_opt.terrain.generators",
+}
+"""Re-exported name -> the module it comes from (imported when the name is first read)."""
+
+
+def __getattr__(name: str):
+    """Import a re-exported name from its module on first use (then cache it here)."""
+    module = _LAZY.get(name)
+    if module is None:
+        raise AttributeError(f"module 'psp_opt' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
 
 __all__ = [
     "DEFAULT_ROBOT",

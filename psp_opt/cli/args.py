@@ -79,8 +79,8 @@ finite_float = number(float)
 
 
 def add_terrain_kind(parser: argparse.ArgumentParser, **kwargs) -> None:
-    """Add ``--terrain`` choosing one of :data:`psp_opt.terrain.generators.TERRAIN_KINDS`."""
-    from psp_opt.terrain.generators import TERRAIN_KINDS
+    """Add ``--terrain`` choosing one of :data:`psp_opt.terrain.kinds.TERRAIN_KINDS`."""
+    from psp_opt.terrain.kinds import TERRAIN_KINDS
 
     kwargs.setdefault("help", "generated terrain kind")
     parser.add_argument("--terrain", choices=TERRAIN_KINDS, **kwargs)

@@ -64,7 +64,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
             terrain,
             args.steps,
             speed_mps=args.speed,
-            robustness_weight=args.robustness_weight,
+            robustness_weight=robustness_weight_from_args(args),
             allow_fallback=args.allow_fallback,
             robot=robot,
         )
@@ -92,10 +92,24 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_commands(subparsers) -> None:
-    """Add ``optimize`` to the ``psp`` sub-parsers."""
+HELP_DEFAULT_ROBUSTNESS_WEIGHT = 5.0
+"""The default ``--robustness-weight`` the help text names: that of
+:data:`psp_opt.optim.keyframe.options.DEFAULT_ROBUSTNESS_WEIGHT`, which is read only when
+the command runs (it imports numpy and the planner; ``psp --help`` does not), and which a
+test keeps equal to this."""
+
+
+def robustness_weight_from_args(args: argparse.Namespace) -> float:
+    """``--robustness-weight``, or the optimiser's default when it was not given."""
+    if args.robustness_weight is not None:
+        return args.robustness_weight
     from psp_opt.optim.keyframe.options import DEFAULT_ROBUSTNESS_WEIGHT
 
+    return DEFAULT_ROBUSTNESS_WEIGHT
+
+
+def add_commands(subparsers) -> None:
+    """Add ``optimize`` to the ``psp`` sub-parsers."""
     p = subparsers.add_parser(
         "optimize", help="optimise keyframes, CoM surfaces and footholds (CasADi + IPOPT)"
     )
@@ -106,8 +120,9 @@ def add_commands(subparsers) -> None:
     p.add_argument(
         "--robustness-weight",
         type=number(float, lo=0.0, hi=MAX_ROBUSTNESS_WEIGHT),
-        default=DEFAULT_ROBUSTNESS_WEIGHT,
-        help="weight of the recoverable-push margin (default 5, 0 switches it off)",
+        default=None,
+        help="weight of the recoverable-push margin "
+        f"(default {HELP_DEFAULT_ROBUSTNESS_WEIGHT:g}, 0 switches it off)",
     )
     p.add_argument(
         "--allow-fallback",

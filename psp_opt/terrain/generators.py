@@ -25,9 +25,7 @@ import numpy as np
 
 from psp_opt.errors import InvalidParameterError
 from psp_opt.terrain.blocks import Block, Terrain, box_block
-
-TERRAIN_KINDS = ("flat", "stairs", "convex", "concave", "inclined", "circular")
-"""The kinds :func:`make_terrain` accepts."""
+from psp_opt.terrain.kinds import TERRAIN_KINDS as TERRAIN_KINDS  # re-exported
 
 STEP_LENGTH_M = 0.4
 """Block length along the path, one foothold per block (m)."""
