@@ -6,7 +6,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from psp_opt.model.frames import heading_frame, heading_frames, rotation_2d, rotation_z
+from psp_opt.model.frames import (
+    heading_frame,
+    heading_frame_3d,
+    heading_frames,
+    rotation_2d,
+    rotation_z,
+)
 
 
 @pytest.mark.parametrize("theta", [0.0, 0.3, -2.1, math.pi, 5.0])
@@ -34,3 +40,12 @@ def test_heading_frames_vectorises_heading_frame():
         ek, nk = heading_frame(t)
         np.testing.assert_allclose(e[k], ek, atol=1e-15)
         np.testing.assert_allclose(n[k], nk, atol=1e-15)
+
+
+@pytest.mark.parametrize("theta", [0.0, 0.3, -2.1, math.pi, 5.0])
+def test_heading_frame_3d_is_the_z_rotations_first_two_columns(theta):
+    e3, n3 = heading_frame_3d(theta)
+    R = Rotation.from_euler("z", theta).as_matrix()
+    np.testing.assert_allclose(e3, R[:, 0], atol=1e-15)
+    np.testing.assert_allclose(n3, R[:, 1], atol=1e-15)
+    assert e3[2] == n3[2] == 0.0

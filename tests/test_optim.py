@@ -10,6 +10,7 @@ from plan_checks import check_plan_document
 from psp_opt.cli import main
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.model import time_to_position
+from psp_opt.model.frames import heading_frame
 from psp_opt.optim.collocation import solve_collocation
 from psp_opt.optim.keyframe_nlp import (
     KeyframeNlp,
@@ -21,7 +22,6 @@ from psp_opt.optim.keyframe_nlp import (
     orbit_time,
 )
 from psp_opt.planning import footholds_from_terrain, plan_walk
-from psp_opt.planning.keyframes import heading_unit
 from psp_opt.planning.transition import NextOrbit, find_transition
 from psp_opt.robot import RobotDescription
 from psp_opt.terrain.generators import make_terrain
@@ -41,7 +41,7 @@ def test_nlp_transitions_agree_with_find_transition(kind):
     g = plan.robot.gravity_mps2
     for k in range(9):
         st, nx = plan.steps[k], plan.steps[k + 1]
-        e, n = heading_unit(st.heading_rad)
+        e, n = heading_frame(st.heading_rad)
         # the NLP's closed-form state at the transition position s+
         w = math.sqrt(g / design.apex_height_m[k])
         P, V = apex_orbit_state(
@@ -54,7 +54,7 @@ def test_nlp_transitions_agree_with_find_transition(kind):
             design.transition_after_m[k],
         )
         # the planner's closed-form guard on the same design, from step k's apex state
-        e1, _ = heading_unit(nx.heading_rad)
+        e1, _ = heading_frame(nx.heading_rad)
         orbit = NextOrbit(nx.heading_rad, float(e1 @ nx.foot_W[:2]), nx.omega, nx.orbital_energy)
         arc = _apex_arc(plan, k)
         t = find_transition(arc, orbit, st.heading_rad)
@@ -69,7 +69,7 @@ def _apex_arc(plan, k):
     from psp_opt.planning.arc import SingleSupportArc
 
     st = plan.steps[k]
-    e, n = heading_unit(st.heading_rad)
+    e, n = heading_frame(st.heading_rad)
     p = np.array([*(st.foot_W[:2] + st.lateral_apex_offset_m * n), 0.0])
     p[2] = st.surface.height(p[0], p[1])
     v = np.array([*(st.apex_velocity_mps * e), 0.0])

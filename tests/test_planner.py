@@ -9,6 +9,7 @@ from plan_checks import check_plan_document
 
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError, KeyframeError
 from psp_opt.model import orbital_energy
+from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan
 from psp_opt.planning import (
     Keyframe,
@@ -18,14 +19,13 @@ from psp_opt.planning import (
     turnaround_scenario,
 )
 from psp_opt.planning.automaton import Guard, reset_map
-from psp_opt.planning.keyframes import heading_unit
 from psp_opt.planning.transition import NextOrbit
 from psp_opt.terrain.generators import make_terrain
 
 
 def _sagittal_state(plan, k, i):
     st = plan.steps[k]
-    e, _ = heading_unit(st.heading_rad)
+    e, _ = heading_frame(st.heading_rad)
     p, v = plan.samples.com_W[i], plan.samples.com_velocity_W[i]
     return float(e @ (p[:2] - st.foot_W[:2])), float(e @ v[:2])
 
@@ -150,7 +150,7 @@ def test_guard_and_reset_map_of_the_automaton():
     plan = plan_walk(make_terrain("inclined", 6, 1), 6)
     for k in range(5):
         st, nx = plan.steps[k], plan.steps[k + 1]
-        e, _ = heading_unit(nx.heading_rad)
+        e, _ = heading_frame(nx.heading_rad)
         g = Guard(
             st.foot_W,
             st.heading_rad,
@@ -207,7 +207,7 @@ def test_binding_step_width_limit_is_reported():
     assert any("step_width_max" in w for w in plan.warnings)
     for s in bound:
         prev = plan.steps[s.index - 1]
-        _, nrm = heading_unit(s.heading_rad)
+        _, nrm = heading_frame(s.heading_rad)
         assert abs(abs(nrm @ (s.foot_W[:2] - prev.foot_W[:2])) - 0.24) < 1e-9
 
 

@@ -1,6 +1,12 @@
 """The prismatic inverted pendulum with a flywheel (paper Section II) and its manifolds."""
 
-from psp_opt.model.frames import heading_frame, heading_frames, rotation_2d, rotation_z
+from psp_opt.model.frames import (
+    heading_frame,
+    heading_frame_3d,
+    heading_frames,
+    rotation_2d,
+    rotation_z,
+)
 from psp_opt.model.manifold import (
     lateral_sigma,
     orbital_energy,
@@ -21,6 +27,7 @@ __all__ = [
     "CoMSurface",
     "PendulumState1D",
     "heading_frame",
+    "heading_frame_3d",
     "heading_frames",
     "lateral_sigma",
     "moment_balance_residual",

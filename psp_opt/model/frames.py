@@ -19,6 +19,12 @@ def heading_frame(heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
     return np.array([c, s]), np.array([-s, c])
 
 
+def heading_frame_3d(heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`heading_frame` in 3D: ``(e, n)`` (3,) each, horizontal (z component 0)."""
+    e, n = heading_frame(heading_rad)
+    return np.array([e[0], e[1], 0.0]), np.array([n[0], n[1], 0.0])
+
+
 def heading_frames(headings_rad) -> tuple[np.ndarray, np.ndarray]:
     """:func:`heading_frame` of N headings (rad): ``e`` and ``n``, each (N, 2)."""
     th = np.asarray(headings_rad, dtype=float)

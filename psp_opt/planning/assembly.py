@@ -16,10 +16,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, KeyframeError
+from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan, PlanSamples, PlanStep
 from psp_opt.planning.automaton import Mode, other_foot
 from psp_opt.planning.checks import check_plan_limits
-from psp_opt.planning.keyframes import heading_unit
 from psp_opt.planning.lateral import lateral_apex_offset
 from psp_opt.planning.multicontact import (
     quintic_coefficients,
@@ -57,7 +57,7 @@ def _achieved_apex(
     nan = (math.nan, math.nan, math.nan)
     if d.keyframe.turnaround_offset_m is not None or d.keyframe.is_stop:
         return nan
-    e, _ = heading_unit(d.keyframe.heading_rad)
+    e, _ = heading_frame(d.keyframe.heading_rad)
     s0 = float(e @ (d.arc.p0_W[:2] - d.foot_W[:2]))
     sd0 = float(e @ d.arc.v0_W[:2])
     T = (
@@ -201,7 +201,7 @@ def _plan_step(
         tt, tp, tv = sched.switch_s[k], nxt.p0_W, d.arc.state_at(d.switch_local_s)[1]
     else:
         tt, tp, tv = math.nan, np.full(3, np.nan), np.full(3, np.nan)
-    e, nrm = heading_unit(d.keyframe.heading_rad)
+    e, nrm = heading_frame(d.keyframe.heading_rad)
     s0 = float(e @ (d.arc.p0_W[:2] - d.foot_W[:2]))
     energy = d.keyframe.orbital_energy(d.omega)
     T = time_to_apex(s0, float(e @ d.arc.v0_W[:2]), d.omega, energy)

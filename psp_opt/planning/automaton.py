@@ -14,12 +14,12 @@ the sequence of modes need not be periodic.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from enum import StrEnum
 
 import numpy as np
 
+from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.transition import NextOrbit
 
@@ -81,7 +81,7 @@ class Guard:
 
     def branch_ok(self, p_W: np.ndarray, v_W: np.ndarray) -> bool:
         """Moving away from the current foot and towards the next one."""
-        ek = np.array([math.cos(self.current_heading_rad), math.sin(self.current_heading_rad)])
+        ek, _ = heading_frame(self.current_heading_rad)
         away = float((p_W[:2] - self.current_foot_W[:2]) @ ek) * float(v_W[:2] @ ek) > 0.0
         e = self.next_orbit.axis
         toward = (float(p_W[:2] @ e) - self.next_orbit.foot_sagittal_m) * float(v_W[:2] @ e) < 0.0

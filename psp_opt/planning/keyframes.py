@@ -28,7 +28,6 @@ per step, in step order):
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -242,9 +241,3 @@ def load_keyframes(path: str | Path) -> list[Keyframe]:
         except InvalidParameterError as exc:
             raise FileFormatError(f"keyframe {i}: {exc}") from exc
     return out
-
-
-def heading_unit(theta: float) -> tuple[np.ndarray, np.ndarray]:
-    """Sagittal and lateral (left) horizontal unit vectors of a heading (rad)."""
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([c, s]), np.array([-s, c])

@@ -30,6 +30,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError, KeyframeError
+from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.plan import Plan
 from psp_opt.planning.arc import SingleSupportArc
@@ -40,7 +41,6 @@ from psp_opt.planning.keyframes import (
     FootholdHint,
     Keyframe,
     footholds_from_terrain,
-    heading_unit,
     heuristic_keyframes,
 )
 from psp_opt.planning.options import DEFAULT_PLANNER_OPTIONS, PlannerOptions
@@ -294,7 +294,7 @@ def _first_spec_design(
     first step width (or at ``start_com_W`` (3,), m)."""
     sp0 = specs[0]
     kf0 = sp0.keyframe
-    e0, n0 = heading_unit(kf0.heading_rad)
+    e0, n0 = heading_frame(kf0.heading_rad)
     w0 = sp0.surface.omega(sp0.foot_W, g)
     if len(specs) > 1:
         L0 = float(np.linalg.norm(specs[1].foot_W[:2] - sp0.foot_W[:2]))
@@ -330,7 +330,7 @@ def _next_spec_design(
     kf = sp.keyframe
     foot = np.asarray(sp.foot_W, float).copy()
     block = terrain.blocks[sp.block_index]
-    e, _ = heading_unit(kf.heading_rad)
+    e, _ = heading_frame(kf.heading_rad)
     binding: tuple[str, ...] = ()
     for _it in range(options.max_iterations if lateral_rule else 1):
         w = sp.surface.omega(foot, robot.gravity_mps2)
@@ -422,7 +422,7 @@ def _solve_step(
     use_guess: bool,
 ):
     """Transition, lateral foot and CoM surface of step k, solved together (fixed point)."""
-    e, _ = heading_unit(kf.heading_rad)
+    e, _ = heading_frame(kf.heading_rad)
     hint_xy = np.array([hint.x_m, hint.y_m])
     w = math.sqrt(g / kf.apex_height_m)
     t_guess = None
@@ -477,7 +477,7 @@ def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[StepDes
     for k in range(1, n):
         prev = designs[-1]
         hint, kf = hints[k], kfs[k]
-        e, nrm = heading_unit(kf.heading_rad)
+        e, nrm = heading_frame(kf.heading_rad)
         hint_xy = np.array([hint.x_m, hint.y_m])
         stance = first_stance if k % 2 == 0 else other_foot(first_stance)
         for use_guess in (True, False):

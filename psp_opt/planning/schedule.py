@@ -17,7 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError
-from psp_opt.planning.keyframes import heading_unit
+from psp_opt.model.frames import heading_frame
 from psp_opt.planning.multicontact import split_contact_forces
 from psp_opt.planning.options import PlannerOptions
 from psp_opt.planning.step_design import StepDesign
@@ -140,7 +140,7 @@ def retime_dual_support(
 
 def last_duration(d: StepDesign, opt: PlannerOptions) -> float:
     """Local duration (s) of the final step: to its apex, turning point, or stop distance."""
-    e, _ = heading_unit(d.keyframe.heading_rad)
+    e, _ = heading_frame(d.keyframe.heading_rad)
     s0 = float(e @ (d.arc.p0_W[:2] - d.foot_W[:2]))
     sd0 = float(e @ d.arc.v0_W[:2])
     energy = d.keyframe.orbital_energy(d.omega)

@@ -36,10 +36,11 @@ from dataclasses import replace
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, KeyframeError
+from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.arc import SingleSupportArc
 from psp_opt.planning.automaton import other_foot
-from psp_opt.planning.keyframes import FootholdHint, Keyframe, heading_unit
+from psp_opt.planning.keyframes import FootholdHint, Keyframe
 from psp_opt.planning.lateral import clamp_step_width, lateral_foot
 from psp_opt.planning.multicontact import quintic_coefficients
 from psp_opt.planning.options import PlannerOptions
@@ -51,7 +52,7 @@ from psp_opt.terrain.blocks import Terrain
 
 def surface_through(point_W: np.ndarray, heading: float, slope: float) -> CoMSurface:
     """The plane through ``point_W`` (3,) rising by ``slope`` along ``heading``, level across."""
-    e, _ = heading_unit(heading)
+    e, _ = heading_frame(heading)
     a, b = slope * e[0], slope * e[1]
     return CoMSurface(a, b, float(point_W[2] - a * point_W[0] - b * point_W[1]))
 
@@ -96,7 +97,7 @@ def place_lateral(
     ``foot_xy`` (2,) gives the foot's sagittal coordinate; returns the foot (2,) with its
     lateral coordinate from :func:`lateral_foot`, and the limits that were binding.
     """
-    e, nrm = heading_unit(heading)
+    e, nrm = heading_frame(heading)
     s0 = float(e @ (P[:2] - foot_xy))
     T = time_to_apex(s0, float(e @ V[:2]), omega, energy)
     l_f = lateral_foot(float(nrm @ P[:2]), float(nrm @ V[:2]), omega, T)
@@ -119,7 +120,7 @@ def first_step(
     offset laterally for the quasi-limit cycle, the plane aimed midway to the next apex."""
     g = robot.gravity_mps2
     h0, kf0 = hints[0], kfs[0]
-    e0, n0 = heading_unit(kf0.heading_rad)
+    e0, n0 = heading_frame(kf0.heading_rad)
     w0 = math.sqrt(g / kf0.apex_height_m)
     if len(hints) > 1:
         L0 = float(np.linalg.norm(targets[1, :2] - targets[0, :2]))
@@ -155,7 +156,7 @@ def _check_apex(kf: Keyframe, foot: np.ndarray, P, V, omega: float, robot, k: in
             limit="leg_length_min_m" if h <= lo else "leg_length_max_m",
             constraint="apex_height",
         )
-    e, nrm = heading_unit(kf.heading_rad)
+    e, nrm = heading_frame(kf.heading_rad)
     T = time_to_apex(
         float(e @ (P[:2] - foot[:2])), float(e @ V[:2]), omega, kf.orbital_energy(omega)
     )
@@ -219,7 +220,7 @@ def _height_rows(designs: list[StepDesign], apex_z, half_s: float):
     acc_rows, acc_consts = [], []
     heights = _HeightRows(n)
     for k, d in enumerate(designs):
-        e = heading_unit(d.keyframe.heading_rad)[0]
+        e = heading_frame(d.keyframe.heading_rad)[0]
         t_lo = 0.0 if k == 0 else half_s
         t_hi = d.switch_local_s - half_s if k + 1 < n else t_lo + 2 * half_s
         for t in np.linspace(t_lo, max(t_hi, t_lo), SS_SAMPLES):
@@ -233,7 +234,7 @@ def _height_rows(designs: list[StepDesign], apex_z, half_s: float):
         Pq, Aq = _quintic_rows(T, DS_SAMPLES)
         B = np.zeros((6, 2))
         B[:3, 0] = _sagittal(d.arc, e, ta)
-        B[3:, 1] = _sagittal(d1.arc, heading_unit(d1.keyframe.heading_rad)[0], half_s)
+        B[3:, 1] = _sagittal(d1.arc, heading_frame(d1.keyframe.heading_rad)[0], half_s)
         c = np.array([apex_z[k], 0.0, 0.0, apex_z[k + 1], 0.0, 0.0])
         row = np.zeros((DS_SAMPLES, n))
         row[:, k : k + 2] = Aq @ B
@@ -335,7 +336,7 @@ def design_keyed_steps(
     apex_z = [float(first.foot_W[2] + kfs[0].apex_height_m)]
     for k in range(1, n):
         prev, hint, kf = designs[-1], hints[k], kfs[k]
-        e, _ = heading_unit(kf.heading_rad)
+        e, _ = heading_frame(kf.heading_rad)
         hint_xy = np.array([hint.x_m, hint.y_m])
         stance = first_stance if k % 2 == 0 else other_foot(first_stance)
         w = math.sqrt(g / kf.apex_height_m)
@@ -373,6 +374,6 @@ def _aim(designs: list[StepDesign], apex_z: list[float], k: int) -> float:
     j0, j1 = (k, k + 1) if k + 1 < len(designs) else (k - 1, k)
     if j0 < 0:
         return 0.0
-    e, _ = heading_unit(designs[k].keyframe.heading_rad)
+    e, _ = heading_frame(designs[k].keyframe.heading_rad)
     ds = float(e @ (designs[j1].foot_W[:2] - designs[j0].foot_W[:2]))
     return (apex_z[j1] - apex_z[j0]) / ds if abs(ds) > 1e-6 else 0.0

@@ -27,6 +27,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from psp_opt.errors import InfeasiblePlanError
+from psp_opt.model.frames import heading_frame
 from psp_opt.planning.arc import SingleSupportArc
 
 MAX_STEP_TIME_S = 5.0
@@ -51,7 +52,8 @@ class NextOrbit:
 
     @property
     def axis(self) -> np.ndarray:
-        return np.array([math.cos(self.heading_rad), math.sin(self.heading_rad)])
+        """The next step's sagittal unit vector ``e'`` (2,)."""
+        return heading_frame(self.heading_rad)[0]
 
 
 def guard_value(arc: SingleSupportArc, nxt: NextOrbit, t_local) -> np.ndarray:
@@ -65,7 +67,7 @@ def guard_value(arc: SingleSupportArc, nxt: NextOrbit, t_local) -> np.ndarray:
 
 def _branch_ok(arc: SingleSupportArc, nxt: NextOrbit, heading_rad: float, t: float) -> bool:
     p, v, _ = arc.state_at(t)
-    ek = np.array([math.cos(heading_rad), math.sin(heading_rad)])
+    ek, _ = heading_frame(heading_rad)
     away = float((p[:2] - arc.foot_W[:2]) @ ek) * float(v[:2] @ ek) > 0.0
     e = nxt.axis
     toward = (float(p[:2] @ e) - nxt.foot_sagittal_m) * float(v[:2] @ e) < 0.0

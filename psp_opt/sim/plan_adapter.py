@@ -22,6 +22,7 @@ from dataclasses import replace
 import numpy as np
 
 from psp_opt.errors import InvalidParameterError
+from psp_opt.model.frames import heading_frame_3d
 from psp_opt.sim.reference import ContactInterval, SampledReference
 from psp_opt.sim.simulate import Push, SimulationConfig, simulate
 from psp_opt.validation import finite
@@ -35,10 +36,6 @@ def _normal(plan, step) -> np.ndarray:
     if 0 <= i < len(plan.terrain.blocks):
         return np.asarray(plan.terrain.blocks[i].normal_W, float)
     return plan.terrain.normal_at(float(step.foot_W[0]), float(step.foot_W[1]))
-
-
-def _lateral(heading: float) -> np.ndarray:
-    return np.array([-math.sin(heading), math.cos(heading), 0.0])
 
 
 def _side_sign(foot: str) -> float:
@@ -83,7 +80,7 @@ def reference_from_plan(plan, settle_s: float = 1.0, dt_s: float = 0.005) -> Sam
     initial = {
         first.stance: np.asarray(first.foot_W, float),
         other0: np.asarray(first.foot_W, float)
-        + robot.hip_width_m * _side_sign(other0) * _lateral(first.heading_rad)
+        + robot.hip_width_m * _side_sign(other0) * heading_frame_3d(first.heading_rad)[1]
         + np.array([0.0, 0.0, INITIAL_SWING_LIFT_M]),
     }
     final = _final_support(plan, intervals)
@@ -133,9 +130,10 @@ def _final_support(plan, intervals) -> ContactInterval:
     """The free foot landing beside the last foothold at the plan's end."""
     last = plan.steps[-1]
     free = "left" if last.stance == "right" else "right"
-    final_xy = np.asarray(last.foot_W, float) + plan.robot.hip_width_m * _side_sign(
-        free
-    ) * _lateral(last.heading_rad)
+    final_xy = (
+        np.asarray(last.foot_W, float)
+        + plan.robot.hip_width_m * _side_sign(free) * heading_frame_3d(last.heading_rad)[1]
+    )
     final_foot = np.array([final_xy[0], final_xy[1], 0.0])
     final_foot[2] = _ground_z(plan.terrain, final_xy, float(last.foot_W[2]))
     free_ivs = [iv for iv in intervals if iv.foot == free]
@@ -259,11 +257,8 @@ def parse_push(spec: str, plan) -> Push:
     t_start, t_end = single_support_window(plan, k)
     t0 = max(t_start + phase * (t_end - t_start), 0.0)
     heading = plan.steps[k].heading_rad
-    e = (
-        np.array([math.cos(heading), math.sin(heading), 0.0])
-        if direction == "sagittal"
-        else _lateral(heading)
-    )
+    sagittal, lateral = heading_frame_3d(heading)
+    e = sagittal if direction == "sagittal" else lateral
     return Push(float(t0), force * e, duration, k, phase, direction, force)
 
 

@@ -6,6 +6,7 @@ import numpy as np
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.patches import Patch
 
+from psp_opt.model.frames import heading_frames
 from psp_opt.plan import Plan
 from psp_opt.viz.plan_data import _shade_dual, local_heading_series
 from psp_opt.viz.plan_style import COMPONENT_COLORS, DUAL_COLOR, plan_title, target_figure
@@ -17,8 +18,9 @@ def draw_accelerations(plan: Plan, target):
     t = smp.t_s
     th = local_heading_series(plan)
     a = smp.com_acceleration_W
-    a_s = a[:, 0] * np.cos(th) + a[:, 1] * np.sin(th)
-    a_l = -a[:, 0] * np.sin(th) + a[:, 1] * np.cos(th)
+    e, n = heading_frames(th)
+    a_s = a[:, 0] * e[:, 0] + a[:, 1] * e[:, 1]
+    a_l = a[:, 0] * n[:, 0] + a[:, 1] * n[:, 1]
     for ax, y, name, col in (
         (axes[0], a_s, "sagittal", COMPONENT_COLORS["sagittal"]),
         (axes[1], a_l, "lateral", COMPONENT_COLORS["lateral"]),

@@ -12,9 +12,10 @@ from matplotlib.colors import Normalize
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.lines import Line2D
 
+from psp_opt.model.frames import heading_frame
 from psp_opt.model.manifold import lateral_sigma, sigma_apex
 from psp_opt.plan import Plan
-from psp_opt.viz.plan_data import _axes_of, _masked, step_phase_states
+from psp_opt.viz.plan_data import _masked, step_phase_states
 from psp_opt.viz.plan_style import (
     STEP_CMAP,
     TRANSITION_COLOR,
@@ -72,7 +73,7 @@ def _transition_points(ax_s, ax_l, plan: Plan) -> None:
     for k, p, v in transition_states(plan):
         for j in (k, k + 1):
             st = plan.steps[j]
-            e, nn = _axes_of(st.heading_rad)
+            e, nn = heading_frame(st.heading_rad)
             r = p[:2] - st.foot_W[:2]
             ts.append((r @ e, v[:2] @ e))
             tl.append((r @ nn, v[:2] @ nn))

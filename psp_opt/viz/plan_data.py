@@ -14,13 +14,9 @@ import math
 
 import numpy as np
 
+from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan
 from psp_opt.viz.plan_style import DUAL_COLOR
-
-
-def _axes_of(heading: float) -> tuple[np.ndarray, np.ndarray]:
-    c, s = math.cos(heading), math.sin(heading)
-    return np.array([c, s]), np.array([-s, c])
 
 
 def _contact_mask(plan: Plan, k: int) -> np.ndarray:
@@ -35,7 +31,7 @@ def step_phase_states(plan: Plan, k: int) -> dict[str, np.ndarray]:
     ``dual`` (True where both feet are in contact).
     """
     st = plan.steps[k]
-    e, n = _axes_of(st.heading_rad)
+    e, n = heading_frame(st.heading_rad)
     smp = plan.samples
     idx = np.nonzero(_contact_mask(plan, k))[0]
     rel = smp.com_W[idx, :2] - st.foot_W[:2]
@@ -62,7 +58,7 @@ def leg_forces_local(plan: Plan) -> dict[str, np.ndarray]:
     smp = plan.samples
     n = len(smp)
     out = {side: np.full((n, 3), np.nan) for side in ("left", "right")}
-    frames = [_axes_of(st.heading_rad) for st in plan.steps]
+    frames = [heading_frame(st.heading_rad) for st in plan.steps]
     for i in range(n):
         for k, f in zip(smp.contacts[i], smp.forces_W[i], strict=True):
             e, nn = frames[k]

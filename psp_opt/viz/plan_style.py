@@ -18,6 +18,7 @@ from matplotlib import patheffects
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure, SubFigure
 
+from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan
 
 SIDE_COLORS = {"left": "tab:blue", "right": "tab:red"}
@@ -175,9 +176,9 @@ def _step_numbers(ax, plan: Plan, three_d: bool) -> None:
     for st in plan.steps:
         if st.index % every and st.index != n - 1:
             continue
-        c, s = math.cos(st.heading_rad), math.sin(st.heading_rad)
+        _, lateral = heading_frame(st.heading_rad)
         side = 1.0 if st.stance == "left" else -1.0
-        p = st.foot_W[:2] + side * 0.12 * np.array([-s, c])
+        p = st.foot_W[:2] + side * 0.12 * lateral
         style = {
             "ha": "center",
             "va": "center",

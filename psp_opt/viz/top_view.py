@@ -8,6 +8,7 @@ from matplotlib.collections import PolyCollection
 from matplotlib.figure import Figure, SubFigure
 from matplotlib.tri import Triangulation
 
+from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan
 from psp_opt.viz.plan_style import (
     TERRAIN_CMAP,
@@ -50,11 +51,11 @@ def draw_top_view(plan: Plan, target, colorbar: bool = True):
     (ln,) = ax.plot(com[:, 0], com[:, 1], color="k", lw=1.5, label="CoM", zorder=4)
     ln.set_gid("com-path")
     draw_footholds(ax, plan, three_d=False)
-    c, s = np.cos(plan.steps[0].heading_rad), np.sin(plan.steps[0].heading_rad)
+    sagittal, _ = heading_frame(plan.steps[0].heading_rad)
     ax.annotate(
         "start",
         xy=com[0, :2],
-        xytext=com[0, :2] - 0.35 * np.array([c, s]),
+        xytext=com[0, :2] - 0.35 * sagittal,
         arrowprops={"arrowstyle": "->", "color": "k"},
         ha="center",
         va="center",
