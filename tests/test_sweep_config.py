@@ -142,12 +142,22 @@ def _toml(d: dict) -> str:
     return "\n".join(out) + "\n"
 
 
-def test_drake_refuses_model_errors_it_cannot_apply():
+def test_drake_applies_every_model_error_and_only_drake_a_com_offset():
     d = _with(("campaign", "simulator"), "drake")
-    with pytest.raises(InvalidParameterError, match="mass_fraction cannot be applied"):
-        config_from_dict(d)
-    d["model_error"] = {"terrain_height_noise_m": 0.01}
-    assert config_from_dict(d).simulator == "drake"
+    d["model_error"]["com_offset_m"] = [0.0, 0.02]
+    c = config_from_dict(d)
+    assert c.simulator == "drake" and len(c.model_error) == 7
+    with pytest.raises(InvalidParameterError, match="com_offset_m cannot be applied"):
+        config_from_dict(_with(("model_error", "com_offset_m"), 0.01))
+    # the offset is drawn after everything else: the other draws are those without it
+    a, b = (
+        draw_trials(config_from_dict(_with(("campaign", "simulator"), "drake")))[:3],
+        (draw_trials(c)[:3]),
+    )
+    for x, y in zip(a, b, strict=True):
+        assert x.height_offsets_m == y.height_offsets_m and x.latency_s == y.latency_s
+        assert x.com_offset_m == 0.0 and 0.0 <= y.com_offset_m <= 0.02
+        assert -np.pi <= y.com_offset_direction_rad <= np.pi
 
 
 def test_missing_and_malformed_files(tmp_path, capsys):
@@ -207,13 +217,21 @@ def test_a_trial_that_raises_is_an_error_row_not_an_exception():
     assert r.wall_s > 0.0
 
 
-def test_a_drake_trial_walks_and_lists_the_model_errors_it_cannot_apply():
+def test_a_drake_trial_walks_with_every_model_error_applied():
     pytest.importorskip("pydrake")
     c = config_from_dict(
         {
             "campaign": {"simulator": "drake", "trials": 1, "seed": 2, "steps": 3},
             "terrain": {"kinds": ["flat"]},
-            "model_error": {"terrain_height_noise_m": 0.005},
+            "model_error": {
+                "terrain_height_noise_m": 0.005,
+                "mass_fraction": 0.1,
+                "friction_coefficient": 0.8,
+                "com_position_noise_m": 0.002,
+                "com_velocity_noise_mps": 0.01,
+                "latency_s": 0.004,
+                "com_offset_m": 0.01,
+            },
         }
     )
     (spec,) = draw_trials(c)
@@ -223,11 +241,5 @@ def test_a_drake_trial_walks_and_lists_the_model_errors_it_cannot_apply():
     assert r.steps_completed == 3 and r.constraint is None
     # the plan was made on a floor perceived |offset| off; the feet land on the true one
     assert r.max_touchdown_error_m >= abs(spec.height_offsets_m[0]) - 2e-3
-    assert r.max_touchdown_error_m < 0.05 and 0.0 < r.max_friction_ratio < 1.0
-    assert r.model_errors_not_applied.split(",") == [
-        "mass_fraction",
-        "friction_coefficient",
-        "com_position_noise_m",
-        "com_velocity_noise_mps",
-        "latency_s",
-    ]
+    assert r.max_touchdown_error_m < 0.05 and 0.0 < r.max_friction_ratio < 0.8
+    assert r.model_errors_not_applied == "" and 0.0 <= r.max_stance_slip_m < 0.05

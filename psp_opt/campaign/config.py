@@ -27,11 +27,14 @@ Sections and keys (every other key or section is an error)::
     com_position_noise_m = 0.005   # std of the controller's CoM position estimate (m)
     com_velocity_noise_mps = 0.02  # std of its CoM velocity estimate (m/s)
     latency_s = 0.01               # age of the state the controller is told (s)
+    com_offset_m = [0.0, 0.02]     # Drake only: |offset| of the world's CoM from the model's
+                                   # (m, >= 0), horizontal in the torso frame, direction uniform
 
 A *range* is ``[lo, hi]`` with ``lo <= hi`` (uniform draw; ``lo == hi`` is a fixed value)
 or a single number (fixed). An empty list, one of another length or ``lo > hi`` is an
-error. ``simulator = "drake"`` accepts only ``terrain_height_noise_m`` of the model errors
-(see :mod:`psp_opt.campaign.runner`).
+error. Both simulators apply every model error (:mod:`psp_opt.campaign.runner`), except
+``com_offset_m``, which only ``simulator = "drake"`` accepts (the reduced-order robot is its
+CoM).
 """
 
 from __future__ import annotations
@@ -52,11 +55,12 @@ MODEL_ERRORS = (
     "com_position_noise_m",
     "com_velocity_noise_mps",
     "latency_s",
+    "com_offset_m",
 )
 """Model-error keys, in the order they are drawn."""
-DRAKE_MODEL_ERRORS = ("terrain_height_noise_m",)
-"""Model errors the Drake trials apply (the others need psp_opt.sim to separate the
-controller's plant from the world's)."""
+DRAKE_ONLY_MODEL_ERRORS = ("com_offset_m",)
+"""Model errors only the Drake trials apply (the world's MultibodyPlant differs from the
+controller's, :mod:`psp_opt.sim.world_model`)."""
 _KEYS = {
     "campaign": {"simulator", "trials", "seed", "steps", "planner", "speed_mps"},
     "terrain": {"kinds"},
@@ -257,11 +261,10 @@ def _model_errors(body: dict, simulator: str) -> tuple[tuple[str, Range], ...]:
             r = parse_range(where, body[name])
             if r.lo < 0.0:
                 raise InvalidParameterError(f"{where} must be >= 0 (a noise), got {r.to_list()}")
-        if simulator == "drake" and name not in DRAKE_MODEL_ERRORS:
+        if simulator != "drake" and name in DRAKE_ONLY_MODEL_ERRORS:
             raise InvalidParameterError(
-                f"{where} cannot be applied with simulator = 'drake': psp_opt.sim builds the "
-                f"controller's model from the simulated plant and one friction coefficient "
-                f"(Drake applies only {', '.join(DRAKE_MODEL_ERRORS)})"
+                f"{where} cannot be applied with simulator = {simulator!r}: the reduced-order "
+                f"robot is its CoM (use simulator = 'drake')"
             )
         out.append((name, r))
     return tuple(out)

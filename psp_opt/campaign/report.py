@@ -185,6 +185,8 @@ def model_error_rates(
     ok = c["outcome"] == "walked"
     out = {}
     for name in MODEL_ERRORS:
+        if name not in c:  # a file of an earlier campaign, before that error existed
+            continue
         x = c[name].astype(float)
         if np.all(np.isnan(x)) or np.nanmax(x) <= np.nanmin(x):
             continue

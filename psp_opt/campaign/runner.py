@@ -20,14 +20,15 @@ and delayed state). The push is a velocity impulse of ``push_delta_v_mps`` in th
 direction's axis and sign (:func:`~psp_opt.control.robustness.signed_push`) at
 ``push_phase`` of the push step's single support.
 
-Drake trials run :func:`psp_opt.sim.plan_adapter.simulate_plan` on the true terrain with
-the plan (made on the perceived terrain) as reference; the push is a force pulse of
-``m dv / duration_s`` N (the planned mass) lasting ``push_duration_s``. psp_opt.sim builds
-its controller from the simulated plant and one friction coefficient, and gives the
-controller the simulated terrain, so: perception noise reaches the plan and the reference
-only (not the controller's terrain queries), and mass, friction, estimation noise and
-latency cannot be applied (the config refuses them; the row lists them in
-``model_errors_not_applied``).
+Drake trials run :func:`psp_opt.sim.plan_adapter.simulate_plan` with the plan (made on the
+perceived terrain) and the same :class:`~psp_opt.control.world.WorldErrors`, plus the CoM
+offset: the world's MultibodyPlant carries the payload and the CoM offset and has the true
+friction and terrain, the controller keeps a plant of the nominal robot and the perceived
+terrain, and is told the world's state delayed and noisy (:mod:`psp_opt.sim.world_model`).
+The push is a force pulse of ``m dv / duration_s`` N (the planned mass) lasting
+``push_duration_s``. ``max_stance_slip_m`` is the largest slide of a stance foot (Drake).
+Both simulators apply every model error they accept, so ``model_errors_not_applied`` is
+empty (the column stays for the files of earlier campaigns).
 """
 
 from __future__ import annotations
@@ -39,7 +40,6 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from psp_opt.campaign.config import DRAKE_MODEL_ERRORS, MODEL_ERRORS
 from psp_opt.campaign.trials import TrialSpec
 from psp_opt.errors import InfeasiblePlanError, PspError
 from psp_opt.terrain.blocks import Block, Terrain
@@ -66,9 +66,10 @@ class TrialResult:
         max_flywheel_torque_nm: largest flywheel moment component (reduced; NaN Drake).
         wheel_saturated: a flywheel limit was reached.
         replaced_steps: number of footholds the controller re-placed.
-        model_errors_not_applied: comma-separated model errors the simulator cannot apply.
+        model_errors_not_applied: comma-separated model errors the simulator did not apply.
         wall_s: wall time of the trial (s).
         message: the failure's or error's message, or None.
+        max_stance_slip_m: largest horizontal slide of a stance foot (Drake; NaN reduced).
     """
 
     spec: TrialSpec
@@ -85,6 +86,7 @@ class TrialResult:
     model_errors_not_applied: str = ""
     wall_s: float = 0.0
     message: str | None = None
+    max_stance_slip_m: float = math.nan
 
     def row(self) -> dict:
         """The flat Parquet row (spec columns first)."""
@@ -158,6 +160,11 @@ def _world(spec: TrialSpec, truth: Terrain):
         com_velocity_noise_mps=spec.com_velocity_noise_mps,
         latency_s=spec.latency_s,
         seed=spec.seed,
+        com_offset_m=(
+            spec.com_offset_m * math.cos(spec.com_offset_direction_rad),
+            spec.com_offset_m * math.sin(spec.com_offset_direction_rad),
+            0.0,
+        ),
     )
 
 
@@ -247,13 +254,11 @@ def _run_drake(spec: TrialSpec, plan, truth: Terrain) -> TrialResult:
                 plan,
             )
         )
-    world_plan = replace(plan, terrain=truth) if spec.height_offsets_m else plan
-    res = simulate_plan(world_plan, pushes)
+    res = simulate_plan(plan, pushes, world=_world(spec, truth))
     errors = [float(np.linalg.norm(td.actual_W - td.planned_W)) for td in res.touchdowns]
     touched = {int(td.step) for td in res.touchdowns}
     done = spec.steps if not res.fell else min(spec.steps, 1 + len(touched))
     ratio = np.asarray(res.friction_ratio_loaded, float)
-    not_applied = ",".join(n for n in MODEL_ERRORS if n not in DRAKE_MODEL_ERRORS)
     return TrialResult(
         spec,
         "fell" if res.fell else "walked",
@@ -262,6 +267,6 @@ def _run_drake(spec: TrialSpec, plan, truth: Terrain) -> TrialResult:
         max_friction_ratio=float(np.nanmax(ratio)) if ratio.size else math.nan,
         wheel_saturated=bool(np.any(res.wheel_saturated_fraction > 0.0)),
         replaced_steps=sum(1 for td in res.touchdowns if td.replaced),
-        model_errors_not_applied=not_applied,
         message="fall detected" if res.fell else None,
+        max_stance_slip_m=float(res.stance_slip_m),
     )

@@ -3,7 +3,9 @@
 Trial ``i`` draws everything from its own generator,
 ``numpy.random.default_rng(SeedSequence(campaign_seed, spawn_key=(i,)))``, in a fixed
 order (terrain kind, terrain seed, push direction, delta-v, phase, then the model errors in
-:data:`~psp_opt.campaign.config.MODEL_ERRORS` order, then the perceived block heights).
+:data:`~psp_opt.campaign.config.MODEL_ERRORS` order but the CoM offset, then the perceived
+block heights, then the CoM offset's size and direction if one is configured: a config
+without it draws what it drew before the offset existed).
 A trial is therefore the same whichever trials run, in whichever order, on whichever
 cluster. Its ``seed`` (an unsigned 32-bit integer from the same sequence) seeds the
 estimation noise of the run.
@@ -40,6 +42,8 @@ class TrialSpec:
         terrain_height_noise_m: std of the perceived block heights (m).
         com_position_noise_m, com_velocity_noise_mps: std of the controller's CoM estimate.
         latency_s: age of the state the controller is told (s).
+        com_offset_m: distance of the world's CoM from the model's (m, Drake) ...
+        com_offset_direction_rad: ... towards this angle from the torso's x axis, about z.
         height_offsets_m: perceived minus true height of every block (m).
     """
 
@@ -62,6 +66,8 @@ class TrialSpec:
     com_position_noise_m: float = 0.0
     com_velocity_noise_mps: float = 0.0
     latency_s: float = 0.0
+    com_offset_m: float = 0.0
+    com_offset_direction_rad: float = 0.0
     height_offsets_m: tuple[float, ...] = ()
 
     def columns(self) -> dict:
@@ -102,12 +108,16 @@ def draw_trial(config: CampaignConfig, trial: int) -> TrialSpec:
     else:
         direction = p.directions[int(rng.integers(len(p.directions)))]
         push = (p.step, direction, _draw(rng, p.delta_v_mps), _draw(rng, p.phase), p.duration_s)
-    errors = {name: _draw(rng, r) for name, r in config.model_error}
+    late = dict(config.model_error).get("com_offset_m")  # drawn last: earlier draws unchanged
+    errors = {name: _draw(rng, r) for name, r in config.model_error if name != "com_offset_m"}
     noise = errors.get("terrain_height_noise_m", 0.0)
     offsets: tuple[float, ...] = ()
     if noise > 0.0:
         n_blocks = _n_blocks(kind, config.steps, terrain_seed)
         offsets = tuple(float(x) for x in rng.normal(0.0, noise, n_blocks))
+    if late is not None:
+        errors["com_offset_m"] = _draw(rng, late)
+        errors["com_offset_direction_rad"] = float(rng.uniform(-np.pi, np.pi))
     return TrialSpec(
         trial,
         seed,

@@ -23,7 +23,15 @@ DP policies, all built from :class:`~psp_opt.plan.Plan`) from what the integrato
 * **latency** (``latency_s``): the controller is told the state of ``latency_s`` seconds
   ago (linear interpolation between the run's samples; the initial state before that).
 
+* **CoM offset** (``com_offset_m``, Drake only): the world's whole-body CoM lies
+  ``com_offset_m`` (torso frame, m) from the model's at every pose. The reduced-order loop's
+  robot is its CoM, so it refuses a non-zero offset.
+
 ``WorldErrors()`` (all defaults) is the model itself: the run is the same as without it.
+
+The Drake simulator (:func:`psp_opt.sim.plan_adapter.simulate_plan` ``world=``) applies the
+same errors to its world MultibodyPlant, the controller keeping a plant of the nominal
+robot (:mod:`psp_opt.sim.world_model`).
 """
 
 from __future__ import annotations
@@ -51,6 +59,8 @@ class WorldErrors:
         com_velocity_noise_mps: standard deviation of the CoM velocity estimate (m/s, >= 0).
         latency_s: age of the state the controller is told (s, >= 0).
         seed: seed of the estimation noise (an int >= 0).
+        com_offset_m: (x, y, z) offset of the world's CoM from the model's, torso frame (m);
+            Drake only.
     """
 
     mass_fraction: float = 0.0
@@ -60,8 +70,13 @@ class WorldErrors:
     com_velocity_noise_mps: float = 0.0
     latency_s: float = 0.0
     seed: int = 0
+    com_offset_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self) -> None:
+        offset = self.com_offset_m
+        if isinstance(offset, str) or not hasattr(offset, "__len__") or len(offset) != 3:
+            raise InvalidParameterError(f"com_offset_m must be (x, y, z) in m, got {offset!r}")
+        object.__setattr__(self, "com_offset_m", tuple(finite("com_offset_m", c) for c in offset))
         if finite("mass_fraction", self.mass_fraction) <= -1.0:
             raise InvalidParameterError(f"mass_fraction must be > -1, got {self.mass_fraction}")
         mu = self.friction_coefficient
@@ -85,7 +100,17 @@ class WorldErrors:
             "com_velocity_noise_mps": self.com_velocity_noise_mps,
             "latency_s": self.latency_s,
             "seed": self.seed,
+            "com_offset_m": list(self.com_offset_m),
         }
+
+    @property
+    def estimation_errors(self) -> bool:
+        """True if the controller is told a noisy or delayed state."""
+        return (
+            self.com_position_noise_m > 0.0
+            or self.com_velocity_noise_mps > 0.0
+            or self.latency_s > 0.0
+        )
 
 
 class WorldState:
@@ -94,6 +119,11 @@ class WorldState:
     def __init__(self, world: WorldErrors | None, plan) -> None:
         self.given = world is not None
         self.world = world or WorldErrors()
+        if any(c != 0.0 for c in self.world.com_offset_m):
+            raise InvalidParameterError(
+                "com_offset_m applies to the Drake world only: the reduced-order robot is its "
+                "CoM (use psp_opt.sim.plan_adapter.simulate_plan)"
+            )
         r = plan.robot
         self.mass_kg = r.mass_kg * (1.0 + self.world.mass_fraction)
         mu = self.world.friction_coefficient

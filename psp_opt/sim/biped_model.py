@@ -133,7 +133,9 @@ def _transmission(joint: str) -> str:
 
 
 def biped_urdf(
-    robot: RobotDescription = DEFAULT_ROBOT, budget: BipedMassBudget = DEFAULT_BUDGET
+    robot: RobotDescription = DEFAULT_ROBOT,
+    budget: BipedMassBudget = DEFAULT_BUDGET,
+    com_offset_m=(0.0, 0.0, 0.0),
 ) -> str:
     """URDF text of the biped for ``robot``.
 
@@ -141,12 +143,16 @@ def biped_urdf(
         robot: total mass, leg-length range, hip width, friction, flywheel torque and speed
             limits and the flywheel inertia.
         budget: limb masses and sizes.
+        com_offset_m: (x, y, z) shift of the whole robot's CoM in the torso frame (m), made
+            by moving the torso's CoM by ``com_offset_m mass_kg / torso mass`` (the world of
+            a CoM-offset error, :mod:`psp_opt.sim.world_model`).
 
     Returns:
         The URDF document (str). ``biped_urdf()`` equals the checked-in
         ``models/psp_biped/psp_biped.urdf``.
     """
     m_torso = budget.torso_kg(robot.mass_kg)
+    shift = np.asarray(com_offset_m, float).reshape(3) * robot.mass_kg / m_torso
     mu = robot.friction_coefficient
     out = ['<?xml version="1.0"?>\n']
     out.append(
@@ -160,7 +166,8 @@ def biped_urdf(
     out.append('<robot name="psp_biped">\n')
     sx, sy, sz = TORSO_SIZE_M
     out.append('  <link name="torso">\n')
-    out.append(_inertial(m_torso, (0, 0, TORSO_COM_Z_M), _box_inertia(m_torso, sx, sy, sz)))
+    torso_com = shift + np.array([0.0, 0.0, TORSO_COM_Z_M])
+    out.append(_inertial(m_torso, torso_com, _box_inertia(m_torso, sx, sy, sz)))
     out.append(
         _visual(f'<box size="{sx:g} {sy:g} {sz:g}"/>', (0, 0, TORSO_COM_Z_M), rgba="0.2 0.4 0.8 1")
     )

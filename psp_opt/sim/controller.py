@@ -330,17 +330,48 @@ def loaded_friction_ratio(contact_results, foot_bodies: dict, min_normal_n: floa
     return out
 
 
+def _check_same_layout(plant, model_plant) -> None:
+    """Raise unless ``model_plant`` has ``plant``'s state size, actuators and robot bodies
+    (same names at the same indices)."""
+    sizes = [
+        (p.num_positions(), p.num_velocities(), p.num_actuators()) for p in (plant, model_plant)
+    ]
+    names = ("torso", *WHEELS, *(f"{s}_shin" for s in SIDES))
+    index = [[p.GetBodyByName(n).index() for n in names] for p in (plant, model_plant)]
+    if sizes[0] != sizes[1] or index[0] != index[1]:
+        raise InvalidParameterError(
+            f"the controller's plant (sizes {sizes[1]}, bodies {index[1]}) does not match the "
+            f"simulated plant's (sizes {sizes[0]}, bodies {index[0]})"
+        )
+
+
 class WholeBodyController(LeafSystem):
     """Whole-body QP tracking a :class:`SampledReference` (see module docstring).
 
     Ports: input ``state`` (plant state), input ``contact_results`` (``ContactResults``),
     output ``actuation`` (nu), held between ticks.
+
+    ``plant`` is the simulated plant (its state and contact results arrive on the ports);
+    ``model_plant``, if given, is the controller's own model of the robot (a finalized plant
+    with the same biped, parsed first, so bodies, joints and actuators have the same indices):
+    the QP's dynamics, Jacobians and CoM come from it (:mod:`psp_opt.sim.world_model`).
     """
 
-    def __init__(self, plant, reference: SampledReference, terrain=None, gains=None, robust=None):
+    def __init__(
+        self,
+        plant,
+        reference: SampledReference,
+        terrain=None,
+        gains=None,
+        robust=None,
+        model_plant=None,
+    ):
         super().__init__()
         self._robust = robust
         self._com_target_override = None
+        if model_plant is not None:
+            _check_same_layout(plant, model_plant)
+            plant = model_plant
         self._plant = plant
         self._ctx = plant.CreateDefaultContext()
         self._ref = reference
@@ -927,6 +958,11 @@ class WholeBodyController(LeafSystem):
         return u, True
 
     # ---- accessors ---------------------------------------------------------------------------
+
+    @property
+    def model_plant(self):
+        """The plant the QP's dynamics, Jacobians and CoM come from (the controller's model)."""
+        return self._plant
 
     def memory(self, context) -> ControllerMemory:
         """The controller's memory in (its own sub-)context."""

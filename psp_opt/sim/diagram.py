@@ -3,6 +3,11 @@
 ``MultibodyPlant`` (point contact, SAP, 1 ms) + ``SceneGraph``, the biped and the terrain
 blocks, the :class:`~psp_opt.sim.controller.WholeBodyController`, a :class:`PushSource`
 applying force pulses to the torso, and optionally a ``MeshcatVisualizer``.
+
+The simulated plant is the *world* (the true robot and terrain of a
+:class:`~psp_opt.control.world.WorldErrors`); the controller computes with its own plant of
+the nominal robot, and, with estimation errors, is told the state through a
+:class:`~psp_opt.sim.world_model.StateEstimator` (:mod:`psp_opt.sim.world_model`).
 """
 
 from __future__ import annotations
@@ -21,11 +26,19 @@ from pydrake.multibody.plant import (
 )
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 
+from psp_opt.control.world import WorldErrors
 from psp_opt.robot import RobotDescription
 from psp_opt.sim.biped_model import TORSO_COM_Z_M, biped_urdf
 from psp_opt.sim.controller import ControllerGains, WholeBodyController
 from psp_opt.sim.reference import SampledReference
 from psp_opt.sim.terrain_geometry import register_terrain
+from psp_opt.sim.world_model import (
+    StateEstimator,
+    add_world_biped,
+    controller_plant,
+    world_robot,
+    world_terrain,
+)
 from psp_opt.terrain.blocks import Terrain, box_block
 
 
@@ -97,13 +110,20 @@ def add_biped(plant, robot: RobotDescription | None = None):
 
 @dataclass
 class BuiltDiagram:
-    """Handles into a built simulation diagram."""
+    """Handles into a built simulation diagram.
+
+    ``plant`` is the world's (simulated) plant, ``controller_plant`` the controller's model,
+    ``terrain`` the world's terrain, ``estimator`` the :class:`StateEstimator` or None.
+    """
 
     diagram: object
     plant: object
     scene_graph: object
     controller: WholeBodyController
     visualizer: object | None
+    controller_plant: object = None
+    terrain: Terrain | None = None
+    estimator: StateEstimator | None = None
 
 
 def build_diagram(
@@ -113,27 +133,39 @@ def build_diagram(
     config: SimulationConfig | None = None,
     meshcat=None,
     robust=None,
+    world: WorldErrors | None = None,
 ) -> BuiltDiagram:
     """Plant + scene graph + biped + terrain + controller + pushes (+ meshcat).
 
+    ``terrain`` is the controller's (the plan's, perceived); ``world`` how the simulated
+    world differs from the controller's model (None: not at all): the simulated plant is
+    built from the true robot and terrain, the controller's from ``reference.robot``.
     ``robust``: the :class:`psp_opt.sim.robust.RobustLayer` (the robust controller) of the
     whole-body controller, or None (plan tracking).
     """
     config = config or SimulationConfig()
     robot = reference.robot
     terrain = terrain if terrain is not None else flat_terrain()
+    true_terrain = world_terrain(terrain, world)
     builder = DiagramBuilder()
     plant_config = MultibodyPlantConfig(
         time_step=config.time_step_s, contact_model="point", discrete_contact_approximation="sap"
     )
     plant, scene_graph = AddMultibodyPlant(plant_config, builder)
-    add_biped(plant, robot)
-    register_terrain(plant, terrain, robot)
+    add_world_biped(plant, robot, world)
+    register_terrain(plant, true_terrain, world_robot(robot, world))
     plant.Finalize()
+    model = controller_plant(robot)
     controller = builder.AddSystem(
-        WholeBodyController(plant, reference, terrain, config.gains, robust)
+        WholeBodyController(plant, reference, terrain, config.gains, robust, model_plant=model)
     )
-    builder.Connect(plant.get_state_output_port(), controller.get_input_port(0))
+    state = plant.get_state_output_port()
+    estimator = None
+    if world is not None and world.estimation_errors:
+        estimator = builder.AddSystem(StateEstimator(plant, world, config.time_step_s))
+        builder.Connect(state, estimator.get_input_port(0))
+        state = estimator.get_output_port(0)
+    builder.Connect(state, controller.get_input_port(0))
     builder.Connect(plant.get_contact_results_output_port(), controller.get_input_port(1))
     builder.Connect(controller.get_output_port(0), plant.get_actuation_input_port())
     push = builder.AddSystem(PushSource(plant, pushes))
@@ -144,4 +176,6 @@ def build_diagram(
         params.role = Role.kIllustration
         visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, params)
     diagram = builder.Build()
-    return BuiltDiagram(diagram, plant, scene_graph, controller, visualizer)
+    return BuiltDiagram(
+        diagram, plant, scene_graph, controller, visualizer, model, true_terrain, estimator
+    )

@@ -270,11 +270,13 @@ def simulate_plan(
     record_html=None,
     meshcat=None,
     robust: bool | None = None,
+    world=None,
 ):
     """Execute ``plan`` in Drake under the whole-body QP and the robust layer.
 
     Args:
-        plan: a :class:`psp_opt.plan.Plan` (its terrain is simulated).
+        plan: a :class:`psp_opt.plan.Plan` (its terrain is simulated, unless ``world``
+            gives the true one; the controller always uses the plan's).
         pushes: :class:`~psp_opt.sim.simulate.Push` pulses.
         config: settings (gains ``robust_dp`` / ``lateral_dp`` / ``replacement`` select the
             robust controller's stages).
@@ -282,6 +284,10 @@ def simulate_plan(
         robust: run the robust controller (:class:`psp_opt.sim.robust.RobustLayer` around
             :class:`psp_opt.control.robust_controller.RobustController`, the reduced-order
             loop's); default: if the gains use either stage.
+        world: a :class:`psp_opt.control.world.WorldErrors`: the simulated world's payload,
+            CoM offset, friction and terrain, the state-estimation noise and latency; the
+            controller's plant, the plan and the DP policies stay the nominal robot's
+            (:mod:`psp_opt.sim.world_model`). None: the world is the model.
 
     Returns:
         The :class:`~psp_opt.sim.simulate.SimulationResult`.
@@ -308,4 +314,5 @@ def simulate_plan(
         meshcat=meshcat,
         record_html=record_html,
         robust=layer,
+        world=world,
     )

@@ -19,7 +19,8 @@ psp-sim/1 (JSON)::
      "first_stage": {"t", "step", "sigma", "omega", "tau_y", "tracking", "tau_x"}
                     (lists, 100 Hz),
      "recovery_events": [{"t", "step", "kind", ...}]  (the robust controller's decisions),
-     "fell": bool, "sim_seconds": s, "wall_seconds": s}
+     "fell": bool, "sim_seconds": s, "wall_seconds": s,
+     "stance_slip": m, "world": {...} or null}
 
 ``contact_forces`` are the net forces of the ground on each foot, world frame (N).
 ``friction_ratio`` is, per sample, the largest ``|f_t| / f_n`` over the feet's point contacts
@@ -34,6 +35,9 @@ sample (its speed limit ``speed_max`` held its torque at the bound, see
 ``saturated_fraction`` are over all control ticks.
 ``planned`` of a touchdown is the foothold in force when the foot landed: the plan's, or the
 re-placed one after a step adjustment (see :mod:`psp_opt.sim.controller`).
+``stance_slip`` is the largest horizontal distance a stance foot moved (in the simulated
+world) from where it was at the first log sample of its stance (m). ``world`` is the
+:meth:`~psp_opt.control.world.WorldErrors.to_dict` of the world's errors (null: none given).
 """
 
 from __future__ import annotations
@@ -138,6 +142,10 @@ class SimulationResult:
     """The robust controller's events (dicts ``{"t", "step", "kind", ...}``: ``outside_R``,
     ``recovery``, ``replanned``, ``replaced``, ``no_recovery``, ``fallback``, ``rejoined``,
     ``tracking``), as :meth:`psp_opt.control.robust_controller.ControllerEvent.to_dict`."""
+    stance_slip_m: float = 0.0
+    """Largest horizontal slide of a stance foot over its stance, in the world (m)."""
+    world: dict | None = field(compare=False, default=None)
+    """The world's errors (:meth:`psp_opt.control.world.WorldErrors.to_dict`), or None."""
 
     @property
     def wheel_saturated_fraction(self) -> np.ndarray:
@@ -205,6 +213,8 @@ class SimulationResult:
             "fell": bool(self.fell),
             "sim_seconds": float(self.sim_seconds),
             "wall_seconds": float(self.wall_seconds),
+            "stance_slip": float(self.stance_slip_m),
+            "world": self.world,
         }
 
     def write_json(self, path) -> Path:

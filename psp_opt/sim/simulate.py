@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 from pydrake.systems.analysis import Simulator
 
+from psp_opt.control.world import WorldErrors
 from psp_opt.errors import InvalidParameterError
 from psp_opt.sim.biped_model import SIDES
 from psp_opt.sim.controller import WHEELS, foot_contact_forces_W, loaded_friction_ratio, torso_rpy
@@ -43,6 +44,7 @@ from psp_opt.sim.result import (
     Push,
     SimulationResult,
 )
+from psp_opt.sim.world_model import start_on_true_ground
 from psp_opt.terrain.blocks import Terrain
 
 __all__ = [
@@ -83,6 +85,7 @@ def simulate(
     meshcat=None,
     record_html: str | Path | None = None,
     robust=None,
+    world: WorldErrors | None = None,
 ) -> SimulationResult:
     """Simulate the biped executing ``reference`` on ``terrain``.
 
@@ -96,6 +99,10 @@ def simulate(
         record_html: write a self-contained StaticHtml replay here.
         robust: the :class:`psp_opt.sim.robust.RobustLayer` (the robust controller, shared
             with the reduced-order loop); None = plan tracking with the DCM step adjustment.
+        world: how the simulated world differs from the controller's model (payload, CoM
+            offset, friction, true terrain, state-estimation noise and latency;
+            :mod:`psp_opt.sim.world_model`); None = not at all. ``terrain`` is then the
+            controller's (perceived) terrain, ``world.terrain`` the simulated one.
 
     Returns:
         The :class:`SimulationResult`; the run stops early at a fall.
@@ -103,14 +110,16 @@ def simulate(
     config = config or SimulationConfig()
     if record_html is not None and meshcat is None:
         meshcat = recording_meshcat()  # prints no URL: it dies with the process
-    built = build_diagram(reference, terrain, pushes, config, meshcat, robust)
+    terrain = terrain if terrain is not None else flat_terrain()
+    built = build_diagram(reference, terrain, pushes, config, meshcat, robust, world)
     if meshcat is not None:
         draw_reference(meshcat, reference)
-    plant, controller = built.plant, built.controller
+    plant = built.plant
     simulator = Simulator(built.diagram)
     root = simulator.get_mutable_context()
     plant_ctx = plant.GetMyMutableContextFromRoot(root)
     set_initial_state(plant, plant_ctx, reference, reference.robot)
+    start_on_true_ground(plant, plant_ctx, reference, terrain, built.terrain)
     simulator.set_target_realtime_rate(config.realtime_rate)
     simulator.Initialize()
     duration = _duration(reference, config)
@@ -125,6 +134,13 @@ def simulate(
         if record_html is not None:  # the camera follows the torso; #t=SECONDS opens there
             start_camera(meshcat, log["com"][0])
             write_replay(meshcat, record_html)
+    return _result(built, root, reference, pushes, robust, world, log, fell, wall)
+
+
+def _result(built, root, reference, pushes, robust, world, log, fell, wall) -> SimulationResult:
+    """The :class:`SimulationResult` of a finished run (``log`` from :func:`_run_and_log`)."""
+    plant, controller = built.plant, built.controller
+    plant_ctx = plant.GetMyContextFromRoot(root)
     mem = controller.memory(controller.GetMyContextFromRoot(root))
     stats = controller.stats
     return SimulationResult(
@@ -150,6 +166,8 @@ def simulate(
         wheel_ticks=np.array(stats.wheels, dtype=float).reshape(-1, 7),
         wheel_speed_max_radps=float(reference.robot.flywheel_speed_max_radps),
         recovery_events=tuple(dict(e) for e in robust.events) if robust is not None else (),
+        stance_slip_m=max(log["slip"], default=0.0),
+        world=None if world is None else world.to_dict(),
     )
 
 
@@ -163,12 +181,25 @@ def _duration(reference: SampledReference, config: SimulationConfig) -> float:
     return duration
 
 
+def _stance_slip(stances: dict, mem, plant, plant_ctx, feet_bodies: dict) -> float:
+    """Largest horizontal distance (m) of a stance foot from where it was at the first sample
+    of its stance (``stances`` maps ``(foot, stance start)`` to that point; updated)."""
+    out = 0.0
+    for m in mem.feet:
+        if not m.in_stance:
+            continue
+        p = plant.EvalBodyPoseInWorld(plant_ctx, feet_bodies[m.foot]).translation()
+        p0 = stances.setdefault((m.foot, m.since_s), p.copy())
+        out = max(out, float(np.linalg.norm((p - p0)[:2])))
+    return out
+
+
 def _run_and_log(simulator, built: BuiltDiagram, config: SimulationConfig, duration: float):
     """Advance to ``duration`` logging every ``log_period_s``; stop at a fall.
 
     Returns ``(log, fell)``: ``log`` maps ``t``, ``com``, ``vcom``, ``rpy``, ``left``,
-    ``right`` (contact forces), ``ratio``, ``loaded`` (friction ratios) and ``wheel`` (wheel
-    speeds) to per-sample lists.
+    ``right`` (contact forces), ``ratio``, ``loaded`` (friction ratios), ``wheel`` (wheel
+    speeds) and ``slip`` (stance feet's slide, :func:`_stance_slip`) to per-sample lists.
     """
     plant, controller = built.plant, built.controller
     root = simulator.get_mutable_context()
@@ -178,7 +209,8 @@ def _run_and_log(simulator, built: BuiltDiagram, config: SimulationConfig, durat
     wheel_v = [plant.GetJointByName(n).velocity_start() for n in WHEELS]
     loaded_n = LOADED_CONTACT_FRACTION * float(plant.CalcTotalMass(plant_ctx)) * 9.81
     controller.stats.loaded_normal_n = loaded_n
-    log = {k: [] for k in ("t", "com", "vcom", "rpy", *SIDES, "ratio", "loaded", "wheel")}
+    log = {k: [] for k in ("t", "com", "vcom", "rpy", *SIDES, "ratio", "loaded", "wheel", "slip")}
+    stances: dict = {}
     n_log = int(math.floor(duration / config.log_period_s + 1e-9))
     for k in range(n_log + 1):
         t = k * config.log_period_s
@@ -198,6 +230,7 @@ def _run_and_log(simulator, built: BuiltDiagram, config: SimulationConfig, durat
         for f in SIDES:
             log[f].append(forces[f])
         mem = controller.memory(ctrl_ctx)
+        log["slip"].append(_stance_slip(stances, mem, plant, plant_ctx, feet_bodies))
         ground = min(
             (m.contact_W[2] for m in mem.feet if m.in_stance and m.contact_W is not None),
             default=min(
