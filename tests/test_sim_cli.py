@@ -20,7 +20,7 @@ def _run(argv):
     return args.func(args)
 
 
-def test_simulate_writes_psp_sim_with_weight_on_the_feet(tmp_path):
+def test_simulate_writes_psp_sim_with_weight_on_the_feet(tmp_path, capsys):
     plan = plan_walk(make_terrain("flat", 3, 0), 3)
     plan.to_json(tmp_path / "plan.json")
     out = tmp_path / "sim.json"
@@ -29,6 +29,12 @@ def test_simulate_writes_psp_sim_with_weight_on_the_feet(tmp_path):
     assert d["format"] == "psp-sim/1" and d["fell"] is False
     assert d["mass"] == pytest.approx(plan.robot.mass_kg)
     assert [td["step"] for td in d["touchdowns"]] == [1, 2, 3]
+    # the touchdown after the plan's end is the closing touchdown, not step 3 of 3
+    assert d["plan_steps"] == 3
+    assert [td["closing"] for td in d["touchdowns"]] == [False, False, True]
+    text = capsys.readouterr().out
+    assert text.startswith("ok: 2 touchdowns (plan steps 1-2) and the closing touchdown, ")
+    assert "re-placed steps: none" in text and "closing touchdown (index 3, the " in text
     fz = [a[2] + b[2] for a, b in zip(*d["samples"]["contact_forces"].values(), strict=True)]
     # Averaged over the run, the ground carries the weight (vertical CoM motion is small).
     assert sum(fz) / len(fz) == pytest.approx(d["mass"] * 9.81, rel=0.05)

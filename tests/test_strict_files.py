@@ -274,7 +274,7 @@ CAMPAIGN = (
             "push.phas",
         ),
         ("[model_error]\nlatency = 0.01\n", "model_error.latency"),
-        ("[robot]\nmass_kg = 30\n", "unknown section [robot]"),
+        ("[robots]\nmass_kg = 30\n", "unknown section [robots]"),
     ],
 )
 def test_misspelt_campaign_and_push_keys(work, extra, needle):

@@ -9,6 +9,11 @@ Sections and keys (every other key or section is an error)::
     steps = 8                      # steps per walk, >= 2
     planner = "heuristic"          # or "optimized" (CasADi keyframe NLP); default heuristic
     speed_mps = 0.6                # average apex speed of the plan (m/s); default 0.6
+    robot = "robot.toml"           # optional: a robot file (psp_opt.robot.load_robot), its
+                                   # path relative to this config's folder; default: built-in
+
+    [robot]                        # optional, instead of campaign.robot: the robot's fields
+    leg_length_max_m = 1.4         # (RobotDescription's names; the others keep their values)
 
     [terrain]
     kinds = ["flat", "convex"]     # drawn uniformly per trial; the terrain seed too
@@ -35,16 +40,25 @@ or a single number (fixed). An empty list, one of another length or ``lo > hi`` 
 error. Both simulators apply every model error (:mod:`psp_opt.campaign.runner`), except
 ``com_offset_m``, which only ``simulator = "drake"`` accepts (the reduced-order robot is its
 CoM).
+
+The robot is the built-in one unless ``campaign.robot`` names a robot file or a ``[robot]``
+section gives its fields (not both); ``psp sweep --robot FILE`` replaces either. Every trial
+plans for it and the Drake trials build the biped from it. The canonical form (and the
+results' metadata) holds it as a ``[robot]`` section of the fields that differ from the
+built-in robot, so a campaign with another robot is another campaign (its rows are not
+mixed with this one's), and one with the built-in robot has the key it had before robots
+could be given.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from psp_opt.control.robustness import PUSH_DIRECTIONS
 from psp_opt.errors import InvalidParameterError
+from psp_opt.robot import DEFAULT_ROBOT, ROBOT_FIELDS, RobotDescription
 
 SIMULATORS = ("reduced", "drake")
 PLANNERS = ("heuristic", "optimized")
@@ -62,7 +76,8 @@ DRAKE_ONLY_MODEL_ERRORS = ("com_offset_m",)
 """Model errors only the Drake trials apply (the world's MultibodyPlant differs from the
 controller's, :mod:`psp_opt.sim.world_model`)."""
 _KEYS = {
-    "campaign": {"simulator", "trials", "seed", "steps", "planner", "speed_mps"},
+    "campaign": {"simulator", "trials", "seed", "steps", "planner", "speed_mps", "robot"},
+    "robot": set(ROBOT_FIELDS),
     "terrain": {"kinds"},
     "push": {"step", "directions", "delta_v_mps", "phase", "duration_s"},
     "model_error": set(MODEL_ERRORS),
@@ -117,6 +132,8 @@ class CampaignConfig:
         terrain_kinds: terrain kinds drawn uniformly.
         push: the push, or None.
         model_error: ``name -> Range`` of the configured model errors (units in the names).
+        robot: ``(field, value)`` of the robot's fields that differ from the built-in robot
+            (:func:`robot_overrides`); empty: the built-in robot.
     """
 
     simulator: str
@@ -128,10 +145,19 @@ class CampaignConfig:
     model_error: tuple[tuple[str, Range], ...] = ()
     planner: str = "heuristic"
     speed_mps: float = 0.6
+    robot: tuple[tuple[str, float], ...] = ()
 
     def model_errors(self) -> dict[str, Range]:
         """The configured model errors as a dict."""
         return dict(self.model_error)
+
+    def robot_description(self) -> RobotDescription:
+        """The robot every trial plans for (the built-in one with :attr:`robot` applied)."""
+        return robot_with(self.robot)
+
+    def with_robot(self, robot: RobotDescription) -> CampaignConfig:
+        """This campaign for ``robot`` (``psp sweep --robot``)."""
+        return replace(self, robot=robot_overrides(robot))
 
     def to_dict(self) -> dict:
         """Canonical nested dict (the TOML's sections, ranges as ``[lo, hi]``)."""
@@ -154,6 +180,8 @@ class CampaignConfig:
             out["push"] = p
         if self.model_error:
             out["model_error"] = {k: r.to_list() for k, r in self.model_error}
+        if self.robot:
+            out["robot"] = dict(self.robot)
         return out
 
     def campaign_key(self) -> dict:
@@ -161,6 +189,43 @@ class CampaignConfig:
         d = self.to_dict()
         del d["campaign"]["trials"]
         return d
+
+
+def robot_overrides(robot: RobotDescription) -> tuple[tuple[str, float], ...]:
+    """``(field, value)`` of every field of ``robot`` that differs from the built-in robot's."""
+    return tuple(
+        (name, getattr(robot, name))
+        for name in ROBOT_FIELDS
+        if getattr(robot, name) != getattr(DEFAULT_ROBOT, name)
+    )
+
+
+def robot_with(overrides) -> RobotDescription:
+    """The built-in robot with ``overrides`` (``(field, value)`` pairs) applied."""
+    if not overrides:
+        return DEFAULT_ROBOT
+    from psp_opt.robot import robot_from_dict
+
+    return robot_from_dict(dict(overrides), "campaign robot")
+
+
+def _robot(data: dict, base_dir: Path | None) -> tuple[tuple[str, float], ...]:
+    """The campaign's robot overrides from ``campaign.robot`` (a file) or ``[robot]``."""
+    from psp_opt.robot import load_robot, robot_from_dict
+
+    name = data["campaign"].get("robot")
+    if name is not None and "robot" in data:
+        raise InvalidParameterError(
+            "give the robot once: campaign.robot names a file and a [robot] section is present"
+        )
+    if name is not None:
+        if not isinstance(name, str) or not name.strip():
+            raise InvalidParameterError(f"campaign.robot must be a file name, got {name!r}")
+        path = Path(name) if base_dir is None else Path(base_dir) / name
+        return robot_overrides(load_robot(path))
+    if "robot" in data:
+        return robot_overrides(robot_from_dict(data["robot"], "[robot]"))
+    return ()
 
 
 def _int(where: str, value, lo: int) -> int:
@@ -213,6 +278,8 @@ def _check_keys(data: dict) -> None:
             )
         if not isinstance(body, dict):
             raise InvalidParameterError(f"[{section}] must be a table")
+        if section == "robot":  # its keys are checked by robot_from_dict (did you mean ...?)
+            continue
         for key in body:
             if key not in _KEYS[section]:
                 known = ", ".join(sorted(_KEYS[section]))
@@ -270,10 +337,13 @@ def _model_errors(body: dict, simulator: str) -> tuple[tuple[str, Range], ...]:
     return tuple(out)
 
 
-def config_from_dict(data: dict) -> CampaignConfig:
-    """Validate a parsed TOML document into a :class:`CampaignConfig`.
+def config_from_dict(data: dict, base_dir: str | Path | None = None) -> CampaignConfig:
+    """Validate a parsed TOML document into a :class:`CampaignConfig`; ``campaign.robot``
+    is read relative to ``base_dir`` (default: the working directory).
 
     Raises:
+        FileFormatError: the robot file or ``[robot]`` section is unreadable, has an unknown
+            key or a value that is not a number (:func:`psp_opt.robot.load_robot`).
         InvalidParameterError: unknown sections or keys, missing keys, wrong types, empty
             or inverted ranges, negative noise, unknown simulators, planners, kinds or
             directions.
@@ -308,6 +378,7 @@ def config_from_dict(data: dict) -> CampaignConfig:
         model_error=_model_errors(data.get("model_error", {}), simulator),
         planner=planner,
         speed_mps=speed,
+        robot=_robot(data, None if base_dir is None else Path(base_dir)),
     )
 
 
@@ -323,6 +394,6 @@ def load_config(path: str | Path) -> CampaignConfig:
 
     data = read_input(path, "campaign config")
     try:
-        return config_from_dict(data)
+        return config_from_dict(data, Path(path).parent)
     except InvalidParameterError as exc:
         raise InvalidParameterError(f"{path}: {exc}") from exc

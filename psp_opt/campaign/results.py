@@ -42,7 +42,7 @@ def schema():
     cols = []
     for cls in (TrialSpec, TrialResult):
         for f in fields(cls):
-            if f.name in ("spec", "height_offsets_m"):
+            if f.name in ("spec", "height_offsets_m", "robot"):
                 continue
             kind = "bool" if f.type == "bool" else _ARROW_TYPES[str(f.type)]
             cols.append(pa.field(f.name, pa.bool_() if kind == "bool" else pa.type_for_alias(kind)))

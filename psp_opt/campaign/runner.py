@@ -109,14 +109,18 @@ def perceived_terrain(terrain: Terrain, offsets_m) -> Terrain:
 
 
 def make_plan(spec: TrialSpec, terrain: Terrain):
-    """The trial's plan over ``terrain`` (heuristic keyframes or the CasADi optimiser)."""
+    """The trial's plan over ``terrain`` (heuristic keyframes or the CasADi optimiser), for
+    the campaign's robot (``spec.robot``)."""
+    from psp_opt.campaign.config import robot_with
+
+    robot = robot_with(spec.robot)
     if spec.planner == "optimized":
         from psp_opt.optim.keyframe_nlp import optimize_plan
 
-        return optimize_plan(terrain, spec.steps, speed_mps=spec.speed_mps)
+        return optimize_plan(terrain, spec.steps, speed_mps=spec.speed_mps, robot=robot)
     from psp_opt.planning import plan_walk
 
-    return plan_walk(terrain, spec.steps, speed_mps=spec.speed_mps)
+    return plan_walk(terrain, spec.steps, speed_mps=spec.speed_mps, robot=robot)
 
 
 def run_trial(spec: TrialSpec) -> TrialResult:

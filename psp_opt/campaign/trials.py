@@ -45,6 +45,9 @@ class TrialSpec:
         com_offset_m: distance of the world's CoM from the model's (m, Drake) ...
         com_offset_direction_rad: ... towards this angle from the torso's x axis, about z.
         height_offsets_m: perceived minus true height of every block (m).
+        robot: the campaign's robot, as ``(field, value)`` overrides of the built-in robot
+            (:attr:`~psp_opt.campaign.config.CampaignConfig.robot`; not a column: the robot
+            is in the results' metadata).
     """
 
     trial: int
@@ -69,11 +72,12 @@ class TrialSpec:
     com_offset_m: float = 0.0
     com_offset_direction_rad: float = 0.0
     height_offsets_m: tuple[float, ...] = ()
+    robot: tuple[tuple[str, float], ...] = ()
 
     def columns(self) -> dict:
-        """The spec's columns of a result row (without ``height_offsets_m``)."""
+        """The spec's columns of a result row (without ``height_offsets_m`` and ``robot``)."""
         d = asdict(self)
-        del d["height_offsets_m"]
+        del d["height_offsets_m"], d["robot"]
         return d
 
 
@@ -130,6 +134,7 @@ def draw_trial(config: CampaignConfig, trial: int) -> TrialSpec:
         *push,
         **errors,
         height_offsets_m=offsets,
+        robot=config.robot,
     )
 
 

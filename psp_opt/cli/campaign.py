@@ -1,8 +1,10 @@
 """``psp sweep`` and ``psp sweep-report``: robustness campaigns on Dask.
 
 ``psp sweep CONFIG.toml --out DIR [--workers N] [--scheduler ADDRESS] [--limit N]
-[--no-progress]``
-    Run the campaign of CONFIG (:mod:`psp_opt.campaign.config`) on Dask: a LocalCluster
+[--no-progress] [--robot robot.toml]``
+    Run the campaign of CONFIG (:mod:`psp_opt.campaign.config`) for its robot (the config's
+    ``campaign.robot`` file or ``[robot]`` section, replaced by ``--robot``; default the
+    built-in robot) on Dask: a LocalCluster
     of N worker processes on 127.0.0.1 (default: the number of cores) or the existing
     scheduler at ADDRESS (``tcp://host:port``; Dask's TLS configuration applies). Trials
     already in DIR are skipped; ``--limit`` runs at most N of the missing ones. Writes
@@ -20,7 +22,7 @@ from __future__ import annotations
 
 import argparse
 
-from psp_opt.cli.args import positive_int
+from psp_opt.cli.args import add_robot, positive_int, robot_from_args
 from psp_opt.errors import InvalidParameterError
 
 
@@ -32,6 +34,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     check_output_dir(args.out, "--out", ("trials.parquet",))
     config = load_config(args.config)
+    if args.robot:  # replaces the config's robot, if it names one
+        config = config.with_robot(robot_from_args(args))
     require_dask()
     if args.scheduler is not None and not args.scheduler.strip():
         raise InvalidParameterError("--scheduler needs an address, e.g. tcp://host:8786")
@@ -88,6 +92,7 @@ def add_commands(subparsers) -> None:
     )
     s.add_argument("--limit", type=positive_int, metavar="N", help="run at most N missing trials")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_robot(s)
     s.set_defaults(func=cmd_sweep)
 
     r = subparsers.add_parser("sweep-report", help="fragility plots and a summary of a campaign")

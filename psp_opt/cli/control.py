@@ -1,21 +1,27 @@
 """``psp policy``, ``psp recover`` and ``psp push``: the recovery controller's commands.
 
-``psp policy [--config F.toml] --out policy.npz``
+``psp policy [--config F.toml] [--robot robot.toml] --out policy.npz``
     Build the sagittal DP policy (Table I defaults, overridden by
     :meth:`~psp_opt.control.dp.DPParameters.from_file`) and write it; prints the build time
-    and the table size.
+    and the table size. With ``--robot``, the flywheel side (mass, gravity, torque range)
+    is the robot's (:func:`dp_parameters_for_robot`).
 
-``psp recover --initial X XDOT [--policy policy.npz] --out rec.json [--plot rec.png]``
+``psp recover --initial X XDOT [--policy policy.npz] [--robot robot.toml] --out rec.json
+[--plot rec.png]``
     Closed-loop recovery of one step from (X m, XDOT m/s) with the policy (built with
-    Table I defaults if none is given), written as psp-recovery/1
-    (:func:`psp_opt.control.closed_loop_1d.recovery_document`).
+    Table I defaults, for ``--robot`` if given, when none is given), written as
+    psp-recovery/1 (:func:`psp_opt.control.closed_loop_1d.recovery_document`). With both
+    ``--policy`` and ``--robot``, the policy must have been built for that robot.
 
 ``psp push --terrain KIND --steps N [--seed S] --push-step K [--phase P] (--delta-v DV |
 --force F --duration D) --direction {sagittal,lateral} [--robot robot.toml] --out push.json
 [--plot push.png]``
     Plan a walk, push the robot at the fraction P of step K's single support by a velocity
     impulse of DV m/s or a force pulse of F N lasting D s, and run the robust controller in
-    closed loop (:func:`psp_opt.control.closed_loop.simulate_plan_closed_loop`); writes the
+    closed loop (:func:`psp_opt.control.closed_loop.simulate_plan_closed_loop`); prints
+    every re-placed foothold (``re-placed steps:``, plan step indices with the sagittal and
+    lateral move from ``nominal_footholds``; :mod:`psp_opt.sim.replacements`) and the run's
+    warnings (``warning: step K: limit step_width_min was binding ...``); writes the
     run as psp-plan/1 with ``disturbances`` (and ``recovery``, ``controls``,
     ``nominal_footholds``; a force pulse adds ``samples.external_force``). A push that no
     recovery within the limits absorbs is a result, not an error: one line naming the
@@ -58,6 +64,38 @@ MAX_RECOVER_SPEED_MPS = 50.0
 """Largest ``--initial XDOT`` magnitude (m/s)."""
 
 
+def dp_parameters_for_robot(params, args: argparse.Namespace):
+    """``params`` for the robot of ``--robot``: its flywheel side (mass, gravity, torque range
+    and weight) rescaled by :func:`psp_opt.control.dp.scaled_to_robot`; unchanged without
+    ``--robot`` (Table I's 1 kg pendulum, or the ``--config`` file's values)."""
+    if not getattr(args, "robot", None):
+        return params
+    from psp_opt.control.dp import scaled_to_robot
+
+    return scaled_to_robot(params, robot_from_args(args))
+
+
+def check_policy_robot(policy, args: argparse.Namespace) -> None:
+    """With ``--robot``, refuse a ``--policy`` built for another robot: one line naming the
+    first of mass (kg), gravity (m/s^2) and flywheel torque range (N m) that differs."""
+    if not getattr(args, "robot", None):
+        return
+    robot, p = robot_from_args(args), policy.parameters
+    lim = robot.flywheel_torque_max_nm
+    checks = (
+        ("mass_kg", p.mass_kg, robot.mass_kg, p.mass_kg == robot.mass_kg),
+        ("gravity_mps2", p.gravity_mps2, robot.gravity_mps2, p.gravity_mps2 == robot.gravity_mps2),
+        ("tau_range", list(p.tau_range), f"within +-{lim:g}", max(map(abs, p.tau_range)) <= lim),
+    )
+    for name, theirs, mine, ok in checks:
+        if not ok:
+            raise InvalidParameterError(
+                f"--policy {args.policy!r} was built for another robot: its {name} is "
+                f"{theirs!r}, --robot {args.robot!r} needs {mine!r} (build it with psp policy "
+                f"--robot, or leave --robot out)"
+            )
+
+
 def cmd_policy(args: argparse.Namespace) -> int:
     """``psp policy``: build a DP policy and write it as ``.npz``."""
     from psp_opt.control.dp import DPParameters
@@ -65,6 +103,7 @@ def cmd_policy(args: argparse.Namespace) -> int:
 
     check_outputs(args, ("--out", "out", False))
     params = DPParameters.from_file(args.config) if args.config else DPParameters()
+    params = dp_parameters_for_robot(params, args)
     t0 = time.perf_counter()
     policy = build_policy(params, allow_large=args.allow_large, announce=announce, progress=True)
     dt = time.perf_counter() - t0
@@ -93,10 +132,11 @@ def cmd_recover(args: argparse.Namespace) -> int:
         )
     if args.policy:
         policy = load_policy(args.policy)
+        check_policy_robot(policy, args)
         build_s = float(policy.build_seconds)
     else:
         t0 = time.perf_counter()
-        policy = build_policy(DPParameters())
+        policy = build_policy(dp_parameters_for_robot(DPParameters(), args))
         build_s = time.perf_counter() - t0
     result = simulate_closed_loop(policy, x0, xd0)
     doc = recovery_document(policy, result, (x0, xd0), build_s)
@@ -182,13 +222,30 @@ def cmd_push(args: argparse.Namespace) -> int:
 
         with atomic_path(args.plot) as tmp:
             plot_push(result, path=tmp)
-    moved = ", ".join(str(i) for i in result.replaced_steps) or "none"
     print(
         f"recovered from a {what} {args.direction} push at step {args.push_step} in {dt:.2f} s; "
-        f"re-placed steps: {moved}; max flywheel moment {result.max_flywheel_torque_nm:.1f} N m; "
-        f"wrote {args.out}"
+        f"max flywheel moment {result.max_flywheel_torque_nm:.1f} N m; wrote {args.out}"
     )
+    print_closed_loop_replacements(result)
     return 0
+
+
+def print_closed_loop_replacements(result) -> None:
+    """Print every re-placed foothold of a closed-loop run (``re-placed steps: ...``: plan
+    step indices, sagittal and lateral moves from ``nominal_footholds``, the cause), then
+    the run's warnings (binding limits among them)."""
+    from psp_opt.sim.replacements import binding_warnings, format_moves, moves_from_feet
+
+    run, nominal = result.plan, result.nominal
+    moves = moves_from_feet(
+        [s.foot_W for s in run.steps],
+        [s.foot_W for s in nominal.steps],
+        [s.heading_rad for s in nominal.steps],
+        result.events,
+    )
+    print(f"re-placed steps: {format_moves(moves)}")
+    for w in (*run.warnings, *binding_warnings(moves, run.warnings)):
+        print(f"warning: {w}")
 
 
 def add_commands(subparsers) -> None:
@@ -196,6 +253,7 @@ def add_commands(subparsers) -> None:
     p = subparsers.add_parser("policy", help="build a DP recovery policy (Eq. 13) to .npz")
     p.add_argument("--config", metavar="F", help="TOML or JSON file with DPParameters fields")
     p.add_argument("--out", required=True, metavar="policy.npz", help="output file")
+    add_robot(p)
     add_allow_large(p)
     p.set_defaults(func=cmd_policy)
 
@@ -211,6 +269,7 @@ def add_commands(subparsers) -> None:
     r.add_argument("--policy", metavar="policy.npz", help="policy file (default: Table I)")
     r.add_argument("--out", required=True, metavar="rec.json", help="output JSON")
     r.add_argument("--plot", metavar="rec.png", help="optional figure")
+    add_robot(r)
     r.set_defaults(func=cmd_recover)
 
     u = subparsers.add_parser(

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from psp_opt.cli.args import number, seed_int
+from psp_opt.cli.args import add_robot, number, robot_from_args, seed_int
 from psp_opt.cli.optimize import MAX_ROBUSTNESS_WEIGHT
 
 DEMO_OUTPUTS = (
@@ -20,13 +20,20 @@ DEMO_OUTPUTS = (
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
-    """``psp demo``: plan, optimise, push and simulate 25 steps, one line per stage."""
+    """``psp demo``: plan, optimise, push and simulate 25 steps, one line per stage with its
+    wall time, and a progress bar on stderr for the stages that take more than a second."""
     from psp_opt.demo import run_demo
     from psp_opt.files import check_output_dir
 
     check_output_dir(args.out_dir, "--out-dir", DEMO_OUTPUTS)
-    run_demo(args.out_dir, args.seed, args.robustness_weight, report=print)
+    robot = robot_from_args(args)
+    run_demo(args.out_dir, args.seed, args.robustness_weight, _report, robot=robot, progress=True)
     return 0
+
+
+def _report(line: str) -> None:
+    """One stage's line on stdout, flushed (it comes between the stages' bars on stderr)."""
+    print(line, flush=True)
 
 
 def add_commands(subparsers) -> None:
@@ -42,4 +49,5 @@ def add_commands(subparsers) -> None:
         default=None,
         help="weight of the recoverable-push margin in the optimiser (default: psp optimize's)",
     )
+    add_robot(d)
     d.set_defaults(func=cmd_demo)

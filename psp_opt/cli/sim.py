@@ -7,8 +7,12 @@ Drake is imported only when a command runs.
 [--plot sim.png]``
     Plan a walk (or read ``--plan``) and execute it in Drake
     (:func:`psp_opt.sim.plan_adapter.simulate_plan`); writes psp-sim/1. Exit code 1 if the
-    robot fell. The Drake biped is built from the plan's robot (``--robot``, or the
-    built-in one); with ``--plan``, ``--robot`` must be the robot the plan was made for.
+    robot fell. Prints the touchdowns of plan steps apart from the closing touchdown the
+    simulator adds after the plan's end (index ``len(plan.steps)``, ``"closing": true`` in
+    psp-sim/1), every re-placed foothold (``re-placed steps:``, plan step indices with the
+    sagittal and lateral move; :mod:`psp_opt.sim.replacements`) and the warnings. The Drake
+    biped is built from the plan's robot (``--robot``, or the built-in one); with ``--plan``,
+    ``--robot`` must be the robot the plan was made for.
 
 ``psp playback plan.json [--record plan.html] [--robot robot.toml]``
     Kinematic replay of a plan (IK from CoM and feet, no dynamics) in meshcat, on the
@@ -71,6 +75,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         html = stack.enter_context(atomic_path(args.record)) if args.record else None
         result = simulate_plan(plan, pushes, config, record_html=html)
+    result = with_plan_steps(result, plan)
     result.write_json(args.out)
     if args.plot:
         from psp_opt.sim.plots import plot_simulation
@@ -80,14 +85,57 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     ticks = result.qp_tick_wall_s
     wheels = result.to_dict()["wheels"]
     print(
-        f"{'FELL' if result.fell else 'ok'}: {len(result.touchdowns)} touchdowns, "
+        f"{'FELL' if result.fell else 'ok'}: {touchdown_summary(result)}, "
         f"{result.sim_seconds:.2f} s simulated in {result.wall_seconds:.2f} s "
         f"(real-time factor {result.real_time_factor:.2f}, "
         f"QP tick {1e3 * (ticks.mean() if ticks.size else 0):.2f} ms), wheels up to "
         f"{max(wheels['max_abs_speed']):.0f} of {wheels['speed_max']:.0f} rad/s, saturated "
         f"{100 * max(wheels['saturated_fraction']):.1f} % of ticks -> {args.out}"
     )
+    print_sim_replacements(result, plan)
     return 1 if result.fell else 0
+
+
+def with_plan_steps(result, plan):
+    """``result`` knowing the plan's number of steps, so that its closing touchdown (index
+    ``len(plan.steps)``) is labelled as such (:attr:`SimulationResult.plan_steps`)."""
+    from dataclasses import replace
+
+    return replace(result, plan_steps=len(plan.steps))
+
+
+def touchdown_summary(result) -> str:
+    """``5 touchdowns (plan steps 1-5) and the closing touchdown``: the touchdowns of plan
+    steps counted apart from the closing one the simulator adds after the plan's end."""
+    steps = sorted({int(td.step) for td in result.plan_touchdowns})
+    span = "" if not steps else f" (plan steps {steps[0]}-{steps[-1]})"
+    if steps and len(steps) == 1:
+        span = f" (plan step {steps[0]})"
+    closing = "the closing touchdown" if result.closing_touchdown else "no closing touchdown"
+    return f"{len(result.plan_touchdowns)} touchdowns{span} and {closing}"
+
+
+def print_sim_replacements(result, plan) -> None:
+    """Print every re-placed foothold of a Drake run (``re-placed steps: ...``: plan step
+    indices, sagittal and lateral moves of the foothold in force from the plan's), where the
+    closing touchdown landed, then the plan's warnings and any binding limit."""
+    import numpy as np
+
+    from psp_opt.sim.replacements import binding_warnings, format_moves, moves_from_touchdowns
+
+    moves = moves_from_touchdowns(
+        result.touchdowns, [s.heading_rad for s in plan.steps], result.recovery_events
+    )
+    print(f"re-placed steps: {format_moves(moves)}")
+    td = result.closing_touchdown
+    if td is not None:
+        miss = float(np.linalg.norm(np.asarray(td.actual_W) - np.asarray(td.planned_W)))
+        print(
+            f"closing touchdown (index {td.step}, the {td.foot} foot beside step "
+            f"{td.step - 1}'s after the plan's end): {100 * miss:.1f} cm from its target"
+        )
+    for w in (*plan.warnings, *binding_warnings(moves, plan.warnings)):
+        print(f"warning: {w}")
 
 
 def cmd_playback(args: argparse.Namespace) -> int:

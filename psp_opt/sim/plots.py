@@ -84,7 +84,8 @@ def _title(result, plan) -> str:
         what = f"Drake run of the {title[0].lower()}{title[1:]}"
     outcome = "FELL" if result.fell else "walked"
     end = float(result.t_s[-1]) if len(result.t_s) else 0.0
-    details = [f"{outcome}: {len(result.touchdowns)} touchdowns in {end:.2f} s"]
+    closing = " + the closing touchdown" if result.closing_touchdown is not None else ""
+    details = [f"{outcome}: {len(result.plan_touchdowns)} touchdowns{closing} in {end:.2f} s"]
     details += [_push_text(p) for p in result.pushes]
     details.append("black dotted line: end of the plan; grey: touchdowns; red: pushes")
     return f"{what}\n" + "; ".join(details)

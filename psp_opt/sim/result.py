@@ -12,8 +12,9 @@ psp-sim/1 (JSON)::
                  "wheel_speed": [[w_pitch, w_roll]], "wheel_saturated": [bool]},
      "wheels": {"speed_max": rad/s, "max_abs_speed": [p, r], "saturated_fraction": [p, r],
                 "saturated": bool},
+     "plan_steps": N or null,
      "touchdowns": [{"step", "foot", "t", "planned": [x,y,z], "actual": [x,y,z],
-                     "plan_foothold": [x,y,z], "replaced": bool}],
+                     "plan_foothold": [x,y,z], "replaced": bool, "closing": bool or null}],
      "pushes": [{"t", "force": [fx,fy,fz], "duration", "step", "phase", "direction",
                  "force_n"}],
      "first_stage": {"t", "step", "sigma", "omega", "tau_y", "tracking", "tau_x"}
@@ -35,6 +36,12 @@ sample (its speed limit ``speed_max`` held its torque at the bound, see
 ``saturated_fraction`` are over all control ticks.
 ``planned`` of a touchdown is the foothold in force when the foot landed: the plan's, or the
 re-placed one after a step adjustment (see :mod:`psp_opt.sim.controller`).
+A touchdown's ``step`` is the index of the plan step whose stance it begins (the robot
+starts on step 0's foot, so an N-step plan's touchdowns are steps 1..N-1), except the
+**closing touchdown**: after the plan's end the simulator lands the free foot beside the last
+foothold, with index ``N = plan_steps`` (one past the plan's last step, no plan step) and
+``"closing": true``. ``closing`` is null when ``plan_steps`` is not known (a result made
+without it); :meth:`SimulationResult.is_closing` tells the same in Python.
 ``stance_slip`` is the largest horizontal distance a stance foot moved (in the simulated
 world) from where it was at the first log sample of its stance (m). ``world`` is the
 :meth:`~psp_opt.control.world.WorldErrors.to_dict` of the world's errors (null: none given).
@@ -146,6 +153,24 @@ class SimulationResult:
     """Largest horizontal slide of a stance foot over its stance, in the world (m)."""
     world: dict | None = field(compare=False, default=None)
     """The world's errors (:meth:`psp_opt.control.world.WorldErrors.to_dict`), or None."""
+    plan_steps: int | None = None
+    """Number of steps of the executed plan (the closing touchdown's index), or None."""
+
+    def is_closing(self, td) -> bool | None:
+        """Whether touchdown ``td`` is the closing touchdown (its ``step`` is
+        :attr:`plan_steps`, one past the plan's last step); None if ``plan_steps`` is not
+        known."""
+        return None if self.plan_steps is None else int(td.step) >= self.plan_steps
+
+    @property
+    def plan_touchdowns(self) -> tuple:
+        """The touchdowns of plan steps (all but the closing touchdown)."""
+        return tuple(td for td in self.touchdowns if not self.is_closing(td))
+
+    @property
+    def closing_touchdown(self):
+        """The closing touchdown, or None (not reached, or :attr:`plan_steps` not known)."""
+        return next((td for td in self.touchdowns if self.is_closing(td)), None)
 
     @property
     def wheel_saturated_fraction(self) -> np.ndarray:
@@ -190,6 +215,7 @@ class SimulationResult:
                 "wheel_saturated": self.wheel_saturated.tolist(),
             },
             "wheels": self._wheels_dict(),
+            "plan_steps": self.plan_steps,
             "touchdowns": [
                 {
                     "step": int(td.step),
@@ -199,6 +225,7 @@ class SimulationResult:
                     "actual": np.asarray(td.actual_W).tolist(),
                     "plan_foothold": None if td.plan_W is None else np.asarray(td.plan_W).tolist(),
                     "replaced": bool(td.replaced),
+                    "closing": self.is_closing(td),
                 }
                 for td in self.touchdowns
             ],
