@@ -125,13 +125,14 @@ def add_allow_large(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def add_robot(parser: argparse.ArgumentParser) -> None:
-    """Add ``--robot FILE``: a robot description (:func:`psp_opt.robot.load_robot`)."""
+def add_robot(parser: argparse.ArgumentParser, default: str = "the built-in robot") -> None:
+    """Add ``--robot FILE``: a robot description (:func:`psp_opt.robot.load_robot`);
+    ``default`` says what the command uses without it."""
     parser.add_argument(
         "--robot",
         metavar="FILE",
         help="robot description (TOML or JSON with the field names of RobotDescription; "
-        "default: the built-in robot)",
+        f"default: {default})",
     )
 
 

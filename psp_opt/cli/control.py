@@ -64,6 +64,12 @@ MAX_RECOVER_SPEED_MPS = 50.0
 """Largest ``--initial XDOT`` magnitude (m/s)."""
 
 
+TABLE_ONE_DEFAULT = (
+    "Table I's 1 kg pendulum; with a file, the DP's mass, gravity and torque range are the robot's"
+)
+"""What ``policy`` and ``recover`` use without ``--robot`` (their help text)."""
+
+
 def dp_parameters_for_robot(params, args: argparse.Namespace):
     """``params`` for the robot of ``--robot``: its flywheel side (mass, gravity, torque range
     and weight) rescaled by :func:`psp_opt.control.dp.scaled_to_robot`; unchanged without
@@ -253,7 +259,7 @@ def add_commands(subparsers) -> None:
     p = subparsers.add_parser("policy", help="build a DP recovery policy (Eq. 13) to .npz")
     p.add_argument("--config", metavar="F", help="TOML or JSON file with DPParameters fields")
     p.add_argument("--out", required=True, metavar="policy.npz", help="output file")
-    add_robot(p)
+    add_robot(p, TABLE_ONE_DEFAULT)
     add_allow_large(p)
     p.set_defaults(func=cmd_policy)
 
@@ -269,7 +275,7 @@ def add_commands(subparsers) -> None:
     r.add_argument("--policy", metavar="policy.npz", help="policy file (default: Table I)")
     r.add_argument("--out", required=True, metavar="rec.json", help="output JSON")
     r.add_argument("--plot", metavar="rec.png", help="optional figure")
-    add_robot(r)
+    add_robot(r, TABLE_ONE_DEFAULT)
     r.set_defaults(func=cmd_recover)
 
     u = subparsers.add_parser(
