@@ -188,3 +188,31 @@ def test_the_controller_is_told_a_delayed_noisy_state():
     # no latency: the current state (noise-free without noise)
     _, now = _estimates(WorldErrors(latency_s=0.0), times[:5])
     np.testing.assert_allclose(now, np.repeat(times[:5, None], x.shape[1], axis=1), atol=1e-12)
+
+
+def test_psp_simulate_takes_a_world_file(tmp_path, capsys):
+    import json
+
+    from psp_opt.cli import main
+
+    world = tmp_path / "world.toml"
+    world.write_text(
+        "mass_fraction = 0.2\nfriction_coefficient = 0.5\ncom_offset_m = [0.01, 0, 0]\n"
+    )
+    out = tmp_path / "sim.json"
+    argv = ["simulate", "--terrain", "flat", "--steps", "2", "--out", str(out)]
+    assert main([*argv, "--world", str(world)]) == 0, capsys.readouterr().err
+    doc = json.loads(out.read_text())
+    assert doc["mass"] == pytest.approx(36.0, abs=1e-9)
+    assert doc["world"]["friction_coefficient"] == 0.5
+    assert doc["world"]["com_offset_m"] == [0.01, 0.0, 0.0]
+    assert np.asarray(doc["samples"]["friction_ratio_loaded"]).max() <= 0.5 + 1e-6
+    capsys.readouterr()
+    bad = tmp_path / "bad.toml"
+    bad.write_text("payload = 0.2\n")
+    assert main([*argv, "--world", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "unknown key 'payload' in the world file" in err and "\n" not in err
+    bad.write_text("latency_s = -0.1\n")
+    assert main([*argv, "--world", str(bad)]) == 2
+    assert "latency_s must be >= 0" in capsys.readouterr().err

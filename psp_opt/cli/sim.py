@@ -3,8 +3,8 @@
 Drake is imported only when a command runs.
 
 ``psp simulate --terrain KIND --steps N --seed S [--plan plan.json] [--push SPEC ...]
-[--record sim.html] [--controller robust|track] [--robot robot.toml] --out sim.json
-[--plot sim.png]``
+[--record sim.html] [--controller robust|track] [--robot robot.toml] [--world world.toml]
+--out sim.json [--plot sim.png]``
     Plan a walk (or read ``--plan``) and execute it in Drake
     (:func:`psp_opt.sim.plan_adapter.simulate_plan`); writes psp-sim/1. Exit code 1 if the
     robot fell. Prints the touchdowns of plan steps apart from the closing touchdown the
@@ -12,7 +12,8 @@ Drake is imported only when a command runs.
     psp-sim/1), every re-placed foothold (``re-placed steps:``, plan step indices with the
     sagittal and lateral move; :mod:`psp_opt.sim.replacements`) and the warnings. The Drake
     biped is built from the plan's robot (``--robot``, or the built-in one); with ``--plan``,
-    ``--robot`` must be the robot the plan was made for.
+    ``--robot`` must be the robot the plan was made for. ``--world`` makes the simulated
+    world differ from the controller's model (:func:`psp_opt.control.world.load_world`).
 
 ``psp playback plan.json [--record plan.html] [--robot robot.toml]``
     Kinematic replay of a plan (IK from CoM and feet, no dynamics) in meshcat, on the
@@ -62,6 +63,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     )
     require_drake("simulate")
     plan = _load_or_plan(args)  # before Drake's slow imports: bad plans fail fast
+    from psp_opt.control.world import load_world
+
+    world = load_world(args.world) if args.world else None
     from psp_opt.files import atomic_path
     from psp_opt.sim.controller import ControllerGains
     from psp_opt.sim.plan_adapter import parse_push, simulate_plan
@@ -74,7 +78,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     config = SimulationConfig(gains=gains)
     with contextlib.ExitStack() as stack:
         html = stack.enter_context(atomic_path(args.record)) if args.record else None
-        result = simulate_plan(plan, pushes, config, record_html=html)
+        result = simulate_plan(plan, pushes, config, record_html=html, world=world)
     result = with_plan_steps(result, plan)
     result.write_json(args.out)
     if args.plot:
@@ -189,6 +193,13 @@ def add_commands(subparsers) -> None:
     sim.add_argument("--out", required=True, help="psp-sim/1 JSON output")
     sim.add_argument("--plot", help="write a figure of the run (PNG)")
     add_robot(sim)
+    sim.add_argument(
+        "--world",
+        metavar="FILE",
+        help="TOML/JSON of the world's errors the controller does not model: mass_fraction "
+        "(payload), friction_coefficient (floor), com_offset_m [x, y, z], com_position_noise_m, "
+        "com_velocity_noise_mps, latency_s, seed",
+    )
     add_allow_large(sim)
     sim.add_argument(
         "--controller",

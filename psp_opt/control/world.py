@@ -177,3 +177,47 @@ class WorldState:
         t0, t1 = ts[i - 1], ts[i]
         a = 0.0 if t1 <= t0 or not math.isfinite(t1 - t0) else (t - t0) / (t1 - t0)
         return (1.0 - a) * self.hist_x[i - 1] + a * self.hist_x[i]
+
+
+WORLD_FILE_KEYS = (
+    "mass_fraction",
+    "friction_coefficient",
+    "com_position_noise_m",
+    "com_velocity_noise_mps",
+    "latency_s",
+    "seed",
+    "com_offset_m",
+)
+"""The keys of a world file (:func:`load_world`): the :class:`WorldErrors` fields but the
+terrain."""
+
+
+def load_world(path) -> WorldErrors:
+    """A :class:`WorldErrors` from a TOML (``.toml``) or JSON (``.json``) file of
+    :data:`WORLD_FILE_KEYS` (``psp simulate --world``), e.g.::
+
+        mass_fraction = 0.2          # a 20 % payload
+        friction_coefficient = 0.5   # the true floor
+        com_offset_m = [0.02, 0.0, 0.0]
+        latency_s = 0.01
+
+    Raises:
+        FileFormatError: the file is missing or malformed.
+        InvalidParameterError: an unknown key or a value out of its domain (the message
+            names the file).
+    """
+    from psp_opt.files import read_input
+
+    data = read_input(path, "world file")
+    if not isinstance(data, dict):
+        raise InvalidParameterError(f"{path}: a world file must be a table of keys")
+    unknown = sorted(set(data) - set(WORLD_FILE_KEYS))
+    if unknown:
+        raise InvalidParameterError(
+            f"{path}: unknown key {unknown[0]!r} in the world file "
+            f"(known: {', '.join(WORLD_FILE_KEYS)})"
+        )
+    try:
+        return WorldErrors(**data)
+    except InvalidParameterError as exc:
+        raise InvalidParameterError(f"{path}: {exc}") from exc
