@@ -425,7 +425,6 @@ def test_fast_forward_push_down_steps_keeps_every_contact_in_its_friction_cone()
         check_plan_document(piece, nominal=False)
 
 
-
 def test_a_failed_re_solve_keeps_the_horizon_it_had(monkeypatch):
     """When a re-solve within the recovery stance finds nothing admissible (here: the solver's
     answer to the first re-solve is marked infeasible), the controller logs ``replan_failed``
@@ -448,7 +447,9 @@ def test_a_failed_re_solve_keeps_the_horizon_it_had(monkeypatch):
 
     monkeypatch.setattr(rc, "solve_recovery", failing_first_re_solve)
     plan = _plan("flat")
-    r = simulate_plan_closed_loop(plan, [Disturbance(0.4, "sagittal", step=2)])
+    # a second, small push moves the state off the horizon within its stance: a re-solve
+    pushes = [Disturbance(0.4, "sagittal", step=2), Disturbance(0.025, "sagittal", t_s=1.5)]
+    r = simulate_plan_closed_loop(plan, pushes)
     kinds = [e["kind"] for e in r.events]
     assert kinds.index("recovery") < kinds.index("replan_failed")
     assert "fallback" not in kinds and "no_recovery" not in kinds
@@ -457,3 +458,23 @@ def test_a_failed_re_solve_keeps_the_horizon_it_had(monkeypatch):
     assert {3, 4, 5} <= set(r.replaced_steps)
     for piece in split_at_disturbances(r.to_dict()):
         check_plan_document(piece, nominal=False)
+
+
+def test_a_backward_push_that_stalls_the_com_is_caught_by_a_step_back():
+    """1.6 m/s backward at mid-stance on flat ground turns the CoM back before its transition
+    (0.6 m/s forward becomes 1.0 m/s backward): no forward step can catch it. The horizon's
+    first switch is then made backwards: the swing foot lands behind the stance foot, the CoM
+    turns over it and the walk goes on forward. The run passes the independent checks and ends
+    on the plan's last foothold."""
+    plan = _plan("flat")
+    r = simulate_plan_closed_loop(plan, [Disturbance(-1.6, "sagittal", step=2)])
+    rec = next(e for e in r.events if e["kind"] == "recovery")
+    assert rec["approach"][0] == -1.0 and rec["approach"][-1] == 1.0
+    e = np.array([math.cos(plan.steps[2].heading_rad), math.sin(plan.steps[2].heading_rad)])
+    step_back = np.asarray(rec["footholds"][0])[:2]
+    assert float(e @ (step_back - plan.steps[2].foot_W[:2])) < -0.2  # behind the stance foot
+    assert 3 in r.replaced_steps
+    for piece in split_at_disturbances(r.to_dict()):
+        check_plan_document(piece, nominal=False)
+    last = r.plan.steps[-1].foot_W
+    assert np.linalg.norm(last[:2] - plan.steps[-1].foot_W[:2]) < 0.05

@@ -17,6 +17,7 @@ from psp_opt.model import (
     propagate_1d,
     sigma_apex,
     sigma_general,
+    time_to_crossing,
     time_to_position,
 )
 
@@ -136,6 +137,41 @@ def test_time_to_position_matches_integration(x0, xd0, x1):
     # the first time the integrated x'' = w^2 (x - x_f) reaches x1
     t_ivp = _ivp_first_time(x0, xd0, x1, foot, w)
     assert t_ivp is not None and t == pytest.approx(t_ivp, abs=1e-9)
+
+
+@pytest.mark.parametrize(
+    ("x0", "xd0", "x1", "direction"),
+    [(1.5, -0.8, 1.45, -1.0), (1.5, -0.8, 1.45, 1.0), (1.5, -0.8, 1.6, 1.0), (1.0, 0.8, 1.3, 1.0)],
+)
+def test_time_to_crossing_counts_only_its_direction(x0, xd0, x1, direction):
+    """An orbit that turns back (1.5 m, -0.8 m/s about a foot at 1.2 m turns at 1.34 m) passes
+    1.45 m twice: the crossing time in each direction is the integrated one, and the velocity
+    there has the asked sign."""
+    w, foot = 3.0, 1.2
+    t = time_to_crossing(x0, xd0, x1, foot, w, direction)
+    assert math.isfinite(t)
+
+    def crossing(_t, y):
+        return y[0] - x1
+
+    crossing.direction = direction
+    crossing.terminal = True
+    sol = solve_ivp(
+        lambda _t, y: [y[1], w * w * (y[0] - foot)],
+        (0.0, 5.0),
+        [x0, xd0],
+        events=[crossing],
+        rtol=1e-12,
+        atol=1e-14,
+    )
+    assert t == pytest.approx(float(sol.t_events[0][0]), abs=1e-9)
+    assert direction * float(propagate_1d(x0, xd0, foot, w, t).velocity) > 0.0
+
+
+def test_time_to_crossing_of_a_point_the_orbit_never_passes_that_way_is_inf():
+    # the orbit turns back at 1.34 m: it never passes 1.3 m, nor 1.6 m moving backwards
+    assert math.isinf(time_to_crossing(1.5, -0.8, 1.3, 1.2, 3.0, -1.0))
+    assert math.isinf(time_to_crossing(1.5, -0.8, 1.6, 1.2, 3.0, -1.0))
 
 
 def test_time_to_unreachable_position_is_inf():

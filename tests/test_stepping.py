@@ -82,7 +82,9 @@ def _lip(P, V, piv, w, d):
 
 
 def _replay(problem, plan_, robot):
-    """Switch states (P, V) (N, 2) of a horizon by numerical integration (independent)."""
+    """Switch states (P, V) (N, 2) of a horizon by numerical integration (independent): each
+    stance is the pendulum about its foot, about the foot shifted by the horizon's pivot shift
+    from the end of the dual support after its switch to the start of the next one."""
     g = robot.gravity_mps2
     u = problem.stance_foot_W
     h0 = problem.stance_surface[0] * u[0] + problem.stance_surface[1] * u[1]
@@ -96,7 +98,10 @@ def _replay(problem, plan_, robot):
     n_steps = len(problem.steps)
     for j, T in enumerate(plan_.switch_times_s):
         piv = u[:2] + R[j, 0] * e + R[j, 1] * n
-        P, V = _lip(P, V, piv, w, T - problem.half_ds_s - t)
+        # unforced first: the dual support after a switch, or up to the swing's lift-off
+        free = max(problem.swing_liftoff_s - t, 0.0) if j == 0 else problem.half_ds_s
+        P, V = _lip(P, V, u[:2], w, free)
+        P, V = _lip(P, V, piv, w, T - problem.half_ds_s - t - free)
         P, V = _lip(P, V, u[:2], w, problem.half_ds_s)
         out.append((P.copy(), V.copy()))
         st = problem.steps[j]

@@ -117,7 +117,7 @@ from psp_opt.control.world import WorldErrors, WorldState
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.limits import step_normal
 from psp_opt.model.frames import heading_frame
-from psp_opt.model.pendulum import propagate_1d, time_to_position
+from psp_opt.model.pendulum import propagate_1d, time_to_crossing, time_to_position
 from psp_opt.plan import Plan, PlanSamples
 from psp_opt.planning.arc import SingleSupportArc
 from psp_opt.planning.multicontact import (
@@ -443,7 +443,10 @@ class _Runner:
             dt = self.opt.control_period_s
             ev = None
             if not final:
-                tt = 0.0 if s >= st.s_ds else time_to_position(s, sd, st.s_ds, piv_s, Ws)
+                if st.approach > 0.0:
+                    tt = 0.0 if s >= st.s_ds else time_to_position(s, sd, st.s_ds, piv_s, Ws)
+                else:  # a step back: the CoM passes the DS start moving backwards
+                    tt = time_to_crossing(s, sd, st.s_ds, piv_s, Ws, -1.0)
                 # the swing foot lands when the CoM is there, but not before its minimum swing
                 tt = max(tt, lift + self.robot.min_swing_time_s - t)
                 if tt <= dt:
@@ -548,6 +551,8 @@ class _Runner:
             vals = [cost(d0 + c * half) for c in cands]
             return cands[int(np.argmin(vals))]
 
+        if top is not None and cost(d0) <= self.robot.flywheel_torque_max_nm:
+            return d0  # the horizon's own timing, while its moment and forces are admissible
         c0 = best(DS_STRETCH_CANDIDATES)
         step = float(DS_STRETCH_CANDIDATES[1] - DS_STRETCH_CANDIDATES[0])
         c1 = best(c0 + np.linspace(-step, step, 11))
@@ -559,7 +564,11 @@ class _Runner:
         s, sd, l, ld = self.ctl.frame_state(cur, pa, va)
         w = cur.omega
         # a landing held back by the swing time may come after the transition point
-        tau_g = 0.0 if s >= cur.s_trans else time_to_position(s, sd, cur.s_trans, cur.s_f, w)
+        if cur.approach > 0.0:
+            tau_g = 0.0 if s >= cur.s_trans else time_to_position(s, sd, cur.s_trans, cur.s_f, w)
+        else:
+            back = time_to_crossing(s, sd, cur.s_trans, cur.s_f, w, -1.0)
+            tau_g = 0.0 if s <= cur.s_trans else back
         if not math.isfinite(tau_g):
             raise InfeasiblePlanError(
                 f"the CoM turns back before the transition of step {k}",

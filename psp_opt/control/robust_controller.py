@@ -205,6 +205,7 @@ class _Recovery:
     com_W: np.ndarray
     com_velocity_W: np.ndarray
     plan: RecoveryPlan
+    t_shift_s: float = -math.inf  # the pivot shift acts from here (the swing's lift-off)
 
 
 @dataclass
@@ -235,6 +236,7 @@ class _Step:
     recovery_block: int | None = None
     recovery_dp: bool = True  # the DP first stage may act (off on non-terminal recovery steps)
     recovery_timing: bool = False  # the dual support after this step keeps the horizon's timing
+    approach: float = 1.0  # direction of the CoM along e at the next switch (-1: a step back)
 
     @property
     def apex_velocity_mps(self) -> float:
@@ -756,7 +758,12 @@ class RobustController:
         s, sd, l, ld = self.frame_state(st, p, v)
         ws, ts, tl = st.omega, 0.0, 0.0
         rec = self.recovery
-        if rec is not None and rec.stance == k and rec.plan.pivot_shifts_m is not None:
+        if (
+            rec is not None
+            and rec.stance == k
+            and rec.plan.pivot_shifts_m is not None
+            and state.t_s >= rec.t_shift_s - 1e-9
+        ):
             r_s, r_l = rec.plan.pivot_shifts_m[0]
             ts, tl = self.m * self.g * r_s, -self.m * self.g * r_l
         if self._bl_s is not None and st.recovery_dp:
@@ -832,8 +839,10 @@ class RobustController:
             return
         st = self.steps[k]
         sag = self._bl_s.policy if self._bl_s is not None else None
-        outside = False
-        if sag is not None and abs(self.sigma_sag(st, s, sd)) > self.eps:
+        # moving backwards the CoM never reaches the transition (sigma, an energy, does not
+        # see the direction: a reversed apex speed is on the same orbit)
+        outside = sd <= 0.0 and st.apex_velocity_mps > 0.0
+        if not outside and sag is not None and abs(self.sigma_sag(st, s, sd)) > self.eps:
             ok, v_ds = self.predict(sag, s, sd)
             outside = not ok or abs(self.sigma_sag(st, sag.stages_m[-1], v_ds)) > self.eps
             if outside and ok and self.opt.sagittal_recovery_mps > 0.0:
@@ -860,14 +869,20 @@ class RobustController:
         st = self.steps[k]
         w, u = st.omega, st.foot[:2]
         shift = np.zeros(2)
-        t_ds = math.inf
+        t_ds, t_on = math.inf, t0
         rec = self.recovery
         if rec is not None and rec.stance == k and rec.plan.pivot_shifts_m is not None:
             r_s, r_l = rec.plan.pivot_shifts_m[0]
             shift = r_s * st.e + r_l * st.n
             t_ds = float(rec.plan.switch_times_s[0]) - self.half[k]
+            t_on = min(max(t0, rec.t_shift_s), t_ds)
         P, V = np.asarray(p[:2], float), np.asarray(v[:2], float)
-        for piv, d in ((u + shift, min(t, t_ds) - t0), (u, t - max(t0, t_ds))):
+        segments = (
+            (u, min(t, t_on) - t0),
+            (u + shift, min(t, t_ds) - max(t0, t_on)),
+            (u, t - max(t0, t_ds)),
+        )
+        for piv, d in segments:
             if d <= 0.0:
                 continue
             x = P - piv
@@ -988,9 +1003,11 @@ class RobustController:
             )
             self.recovery = None
             self.steps[k].recovery_dp = True
+            self.steps[k].approach = 1.0
             self._fallback(state, k, p, v)
             return False
-        self.recovery = _Recovery(k, end, state.t_s, p.copy(), v.copy(), sol)
+        lift = state.swing_liftoff_s if math.isfinite(state.swing_liftoff_s) else state.t_s
+        self.recovery = _Recovery(k, end, state.t_s, p.copy(), v.copy(), sol, lift)
         self._event(
             state.t_s,
             k + 1,
@@ -999,6 +1016,7 @@ class RobustController:
             switch_times=sol.switch_times_s.tolist(),
             blocks=list(sol.blocks),
             terminal_step=end,
+            approach=[float(a) for a in (sol.approach or ())],
         )
         st = self.steps[k]
         st.recovery_dp = False
@@ -1032,8 +1050,10 @@ class RobustController:
     def _set_switch_time(self, k: int, t: float, p, v, T: float) -> None:
         """Transition and dual-support start positions of step k for a switch at time T."""
         st = self.steps[k]
-        st.s_trans = float(st.e @ self._predict(k, t, p, v, max(T, t))[0])
+        P_T, V_T = self._predict(k, t, p, v, max(T, t))
+        st.s_trans = float(st.e @ P_T)
         st.s_ds = float(st.e @ self._predict(k, t, p, v, max(T - self.half[k], t))[0])
+        st.approach = 1.0 if float(st.e @ V_T) >= 0.0 else -1.0
 
     def _apex_omega(self, k1: int) -> float:
         """Omega (1/s) of step k1 on its foot; its apex height must be a leg length."""

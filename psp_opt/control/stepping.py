@@ -12,8 +12,10 @@ The chain model (world frame, horizontal plane; exact, no integration)
 Stance j on foot ``u_j`` (m) with ``w_j = sqrt(g / h_j)``, ``h_j`` the height of step j's planned
 CoM surface above the foot (the foot's height from its block's top plane), moves as the linear
 inverted pendulum ``P'' = w_j^2 (P - u_j - r_j)`` in closed form, ``r_j`` the flywheel's pivot
-shift (a decision, ``|r| <= tau_max / (m g)`` per heading axis) up to the dual support's start;
-from there to the switch it is the unforced pendulum (the closed loop's virtual continuation).
+shift (a decision, ``|r| <= tau_max / (m g)`` per heading axis) from the end of the dual support
+after its switch (for stance 0: from the decision time, or the swing foot's lift-off if that is
+later) up to the next dual support's start; before and after that it is the unforced pendulum
+(the closed loop's dual supports follow the unforced continuation).
 Stance 0 is the current one, from
 the state at the decision time ``t0``; stance j >= 1 starts at switch time ``T_j`` (the guard
 crossing at the centre of the dual-support phase, whose half duration is ``half_ds_s``).
@@ -44,8 +46,11 @@ Constraints (those of the planner and of the closed loop):
   support's peak acceleration (``contact_cones.TRANSFER_PEAK`` times the mean), from the one
   stance's surface slope and speed to the next's, inside the cone (``mu (g + a_z) >=
   |a_xy|``);
-* the CoM keeps moving forward along each heading at the switches (the reduced-order loop
-  switches by position), and no stance lasts more than ``MAX_STANCE_S``;
+* the CoM keeps moving along each heading at the switches, forward or, for a step back,
+  backward (``approach``; the reduced-order loop switches by position, crossed in that
+  direction), and no stance lasts more than ``MAX_STANCE_S``. A push that stalls the CoM
+  before its transition cannot be caught by a forward step: when no all-forward horizon is
+  feasible, the first switches are made backwards (:func:`approach_patterns`);
 * terminal: ``(e_N . V)^2 - w_N^2 (e_N . (P - u_N))^2 = v_N^2`` at ``T_N`` (hard) with the CoM
   behind foot N (for a final stop, ``v_N = 0`` and the orbit comes to rest 3 cm before the
   foot); the lateral offset from foot N at the terminal orbit's sagittal apex near the plan's
@@ -69,6 +74,7 @@ import numpy as np
 from psp_opt.control.contact_cones import leg_cone, transfer_cone
 from psp_opt.errors import InvalidParameterError
 from psp_opt.model.frames import heading_frame
+from psp_opt.model.pendulum import time_to_crossing
 from psp_opt.robot import RobotDescription
 
 _FAR_M = 1e3
@@ -76,7 +82,9 @@ _FAR_M = 1e3
 _LEG_MARGIN_M = 0.01
 """Leg-length margin inside the robot's range (m)."""
 _MIN_FORWARD_MPS = 0.05
-"""Least forward CoM speed at a switch (m/s)."""
+"""Least CoM speed along the heading at a switch, in its direction (m/s)."""
+_BACK_GUESS_M = 0.25
+"""A step back's initial guess: this far behind the CoM per step (m)."""
 CONSTRAINT_NAMES = {
     "swing": "min_swing_time",
     "width": "step_width",
@@ -213,6 +221,8 @@ class RecoveryPlan:
         pivot_shifts_m: (N, 2) flywheel pivot shift of the stance before each switch (m),
             along its heading and its left normal: ``tau_y = m g r_s``, ``tau_x = -m g r_l``.
         surfaces: (N, 3) CoM surfaces ``(a, b, c)`` of the horizon's steps.
+        approach: (N,) direction of the CoM along the stance's heading at each switch (+1
+            forward, -1 backward: a step back).
     """
 
     switch_times_s: np.ndarray
@@ -224,6 +234,7 @@ class RecoveryPlan:
     status: str = ""
     pivot_shifts_m: np.ndarray | None = None
     surfaces: np.ndarray | None = None
+    approach: tuple[float, ...] | None = None
 
     @property
     def worst_constraint(self) -> str:
@@ -314,7 +325,11 @@ def _chain(lib, T, U, R, prm):
         c["flywheel"] += [prm["rmax"] - R[j][0], prm["rmax"] + R[j][0]]
         c["flywheel"] += [prm["rmax"] - R[j][1], prm["rmax"] + R[j][1]]
         cost = cost + prm["wfly"] * (R[j][0] ** 2 + R[j][1] ** 2)
-        Pa, Va = _pendulum(lib, P, V, piv, w_prev, T[j] - half - t_prev)
+        # the stance starts unforced: the dual support after the switch (or, for the current
+        # one, up to the swing foot's lift-off)
+        d_free = prm["t_free0"] - t_prev if j == 0 else half
+        P1, V1 = _pendulum(lib, P, V, u_prev, w_prev, d_free)
+        Pa, Va = _pendulum(lib, P1, V1, piv, w_prev, T[j] - half - t_prev - d_free)
         # in the dual support the switch is the guard of the stance's unforced continuation
         Pb, Vb = _pendulum(lib, Pa, Va, u_prev, w_prev, half)
         lift = prm["t_lo"] if j == 0 else t_prev + prm["ds_after"]
@@ -329,7 +344,8 @@ def _chain(lib, T, U, R, prm):
             a = st["inward"][i]
             c["block"].append(a[0] * u[0] + a[1] * u[1] - st["offset"][i])
         for Pv in (Va, Vb):
-            c["forward"].append(e_prev[0] * Pv[0] + e_prev[1] * Pv[1] - _MIN_FORWARD_MPS)
+            along = e_prev[0] * Pv[0] + e_prev[1] * Pv[1]
+            c["forward"].append(st["approach"] * along - _MIN_FORWARD_MPS)
         # step j's CoM surface: its planned slopes through the switch point (height
         # continuity), the terminal one's through it and the plan's next transition point
         z_sw = surf_prev[0] * Pb[0] + surf_prev[1] * Pb[1] + surf_prev[2]
@@ -407,8 +423,12 @@ def _block_geometry(terrain, index: int | None, margin_m: float):
     return b.plane, inward, offset + margin_m
 
 
-def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, blocks, margin_m):
-    """The numbers of :func:`_chain` for the given block of each step (None: free)."""
+def _parameters(
+    problem: RecoveryProblem, robot: RobotDescription, terrain, blocks, margin_m, approach=None
+):
+    """The numbers of :func:`_chain` for the given block of each step (None: free) and the
+    direction of the CoM along the heading at each switch (``approach``, (N,) of +-1; default
+    all forward)."""
     p0, v0, u0 = problem.com_W, problem.com_velocity_W, problem.stance_foot_W
     h0 = float(np.dot(problem.stance_surface[:2], u0[:2]) + problem.stance_surface[2] - u0[2])
     N = len(problem.steps)
@@ -429,6 +449,7 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
                 "u_plan": st.planned_foot_W[:2],
                 "dur": st.planned_duration_s if math.isfinite(st.planned_duration_s) else 0.0,
                 "wfoot": float(weights[j]),
+                "approach": 1.0 if approach is None else float(approach[j]),
             }
         )
     th0 = problem.stance_heading_rad
@@ -450,6 +471,7 @@ def _parameters(problem: RecoveryProblem, robot: RobotDescription, terrain, bloc
         "e0": heading_frame(th0)[0],
         "t0": problem.t0_s,
         "t_lo": problem.swing_liftoff_s,
+        "t_free0": max(problem.t0_s, problem.swing_liftoff_s),
         "t_swing": robot.min_swing_time_s,
         "t_first": problem.earliest_switch_s,
         "lmin": robot.leg_length_min_m + _LEG_MARGIN_M,
@@ -567,13 +589,38 @@ class _Solver:
 _SOLVERS: dict[int, _Solver] = {}
 
 
-def _initial_guess(problem: RecoveryProblem):
+def _initial_guess(problem: RecoveryProblem, approach=None, g: float = 9.81, midway=True):
+    """Switch times and footholds to start from: the plan's feet, or for switches the CoM makes
+    backwards (``approach`` -1), feet behind the CoM on the plan's lateral lines. The first
+    switch is soon after the decision (``midway`` False) or, if later, where the unforced
+    stance passes the middle between its foot and the next planned one."""
     T0 = np.empty(len(problem.steps))
     t = max(problem.earliest_switch_s, problem.swing_liftoff_s + 0.3, problem.t0_s + 0.15)
+    if midway and (approach is None or approach[0] > 0.0):
+        # where the unforced stance reaches the middle between its foot and the next planned
+        e0 = heading_frame(problem.stance_heading_rad)[0]
+        u0, u1 = problem.stance_foot_W, problem.steps[0].planned_foot_W
+        h0 = float(np.dot(problem.stance_surface[:2], u0[:2]) + problem.stance_surface[2] - u0[2])
+        tau = time_to_crossing(
+            float(e0 @ problem.com_W[:2]),
+            float(e0 @ problem.com_velocity_W[:2]),
+            float(e0 @ (0.5 * (u0[:2] + u1[:2]))),
+            float(e0 @ u0[:2]),
+            math.sqrt(g / max(h0, 0.1)),
+            1.0,
+        )
+        if math.isfinite(tau):
+            t = max(t, problem.t0_s + tau)
     for j, st in enumerate(problem.steps):
         T0[j] = t
         t += max(st.planned_duration_s, 0.45) if math.isfinite(st.planned_duration_s) else 0.5
     U0 = np.array([st.planned_foot_W[:2] for st in problem.steps])
+    if approach is not None:
+        e0 = heading_frame(problem.stance_heading_rad)[0]
+        for j, a in enumerate(approach):
+            if a < 0.0:
+                back = float(e0 @ (U0[j] - problem.com_W[:2])) + _BACK_GUESS_M * (j + 1)
+                U0[j] = U0[j] - back * e0
     return T0, U0
 
 
@@ -586,11 +633,11 @@ def _block_of(terrain, xy, planned: int) -> int:
     return best if margins[best] > -0.3 else planned
 
 
-def _candidates(problem, robot, terrain, margin_m, solver, guess):
+def _candidates(problem, robot, terrain, margin_m, solver, guess, approach):
     """Solves on the planned blocks and on the blocks a free solve snaps to, from ``guess``."""
     n = len(problem.steps)
     planned = tuple(st.block_index for st in problem.steps)
-    prm_free = _parameters(problem, robot, terrain, (None,) * n, margin_m)
+    prm_free = _parameters(problem, robot, terrain, (None,) * n, margin_m, approach)
     Tf, Uf, _, _, _ = solver.solve(prm_free, *guess)
     snapped = tuple(_block_of(terrain, Uf[j], planned[j]) for j in range(n))
     tries = [(planned, guess)]
@@ -598,11 +645,18 @@ def _candidates(problem, robot, terrain, margin_m, solver, guess):
         tries.append((snapped, (Tf, Uf)))
     out = []
     for blocks, g in tries:
-        prm = _parameters(problem, robot, terrain, blocks, margin_m)
+        prm = _parameters(problem, robot, terrain, blocks, margin_m, approach)
         T, U, R, cost, status = solver.solve(prm, *g)
         viol = _violations(T, U, R, prm)
-        out.append((not viol, cost, T, U, R, blocks, viol, status))
+        out.append((not viol, cost, T, U, R, blocks, viol, status, approach))
     return out
+
+
+def approach_patterns(n: int) -> list[tuple[float, ...]]:
+    """Directions of the CoM at the N switches that :func:`solve_recovery` tries, in order:
+    all forward, then the first 1 .. N-1 switches made backwards (a push that stalls the CoM
+    before its transition is caught by stepping back; the last switch is forward again)."""
+    return [(-1.0,) * m + (1.0,) * (n - m) for m in range(n)]
 
 
 def solve_recovery(
@@ -611,36 +665,48 @@ def solve_recovery(
     terrain,
     margin_m: float = 0.03,
     guess: tuple[np.ndarray, np.ndarray] | None = None,
+    backward: bool = True,
 ) -> RecoveryPlan:
     """Best horizon for ``problem`` (see the module docstring), on any reachable block.
 
     Returns the feasible plan of least cost among: the feet on the plan's blocks, and the feet
     on the blocks a block-free solve puts them on, each started from ``guess`` ((N,) switch
     times, (N, 2) footholds, e.g. what is left of the previous horizon) and, if that finds
-    nothing feasible, from the plan. If nothing is feasible, the plan with the smallest
-    violation is returned with ``feasible = False`` (the caller reports it).
+    nothing feasible, from the plan. With every switch forward first; if nothing is feasible
+    and ``backward``, with the first switches made backwards (:func:`approach_patterns`: steps
+    back). If nothing is feasible, the plan with the smallest violation (of the all-forward
+    horizons) is returned with ``feasible = False`` (the caller reports it).
     """
     n = len(problem.steps)
     if n not in _SOLVERS:
         _SOLVERS[n] = _Solver(n, _parameters(problem, robot, terrain, (None,) * n, margin_m))
     solver = _SOLVERS[n]
-    starts = [_initial_guess(problem)]
-    if guess is not None:
-        starts.insert(0, (np.asarray(guess[0], float), np.asarray(guess[1], float)[:, :2]))
     candidates = []
-    for start in starts:
-        candidates += _candidates(problem, robot, terrain, margin_m, solver, start)
+    patterns = approach_patterns(n) if backward else approach_patterns(n)[:1]
+    for approach in patterns:
+        g = robot.gravity_mps2
+        starts = [_initial_guess(problem, approach, g), _initial_guess(problem, approach, g, False)]
+        if guess is not None and (len(guess) < 3 or tuple(guess[2]) == approach):
+            starts.insert(0, (np.asarray(guess[0], float), np.asarray(guess[1], float)[:, :2]))
+        found = []
+        for start in starts:
+            found += _candidates(problem, robot, terrain, margin_m, solver, start, approach)
+            if any(c[0] for c in found):
+                break
+        candidates += found
         if any(c[0] for c in candidates):
             break
     candidates.sort(key=lambda c: (not c[0], c[1] if c[0] else sum(c[6].values())))
-    ok, cost, T, U, R, blocks, viol, status = candidates[0]
+    if not candidates[0][0]:  # report the forward horizon's violations
+        candidates = [c for c in candidates if c[8] == patterns[0]]
+    ok, cost, T, U, R, blocks, viol, status, approach = candidates[0]
     feet = np.array(
         [
             [U[j, 0], U[j, 1], terrain.blocks[blocks[j]].height_at(U[j, 0], U[j, 1])]
             for j in range(n)
         ]
     )
-    prm = _parameters(problem, robot, terrain, blocks, margin_m)
+    prm = _parameters(problem, robot, terrain, blocks, margin_m, approach)
     _, out, _ = _chain(np, list(T), [list(u) for u in U], [list(r) for r in R], prm)
     surfaces = np.array([[float(x) for x in sf] for sf in out["surfaces"]])
-    return RecoveryPlan(T, feet, blocks, cost, ok, viol, status, R, surfaces)
+    return RecoveryPlan(T, feet, blocks, cost, ok, viol, status, R, surfaces, approach)

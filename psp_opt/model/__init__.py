@@ -20,6 +20,7 @@ from psp_opt.model.pendulum import (
     pendulum_acceleration,
     point_foot_yaw_torque,
     propagate_1d,
+    time_to_crossing,
     time_to_position,
 )
 
@@ -39,5 +40,6 @@ __all__ = [
     "rotation_z",
     "sigma_apex",
     "sigma_general",
+    "time_to_crossing",
     "time_to_position",
 ]

@@ -178,3 +178,37 @@ def time_to_position(x0: float, xd0: float, x1: float, pivot: float, omega: floa
     times = [math.log(u) / omega for u in roots if u >= 1.0 - 1e-12]
     times = [max(t, 0.0) for t in times]
     return min(times) if times else math.inf
+
+
+def time_to_crossing(
+    x0: float, xd0: float, x1: float, pivot: float, omega: float, direction: float
+) -> float:
+    """First time ``t >= 0`` (s) at which the orbit from (x0, xd0) passes ``x1`` moving in
+    ``direction`` (+1: increasing x, -1: decreasing); ``math.inf`` if it never does.
+
+    Unlike :func:`time_to_position` a passage in the other direction (before an orbit turns
+    back) does not count; a state already at ``x1`` moving that way gives 0.
+    """
+    a = 0.5 * ((x0 - pivot) + xd0 / omega)
+    b = 0.5 * ((x0 - pivot) - xd0 / omega)
+    c = x1 - pivot
+    roots: list[float] = []
+    if abs(a) < 1e-15:
+        if abs(c) > 1e-15:
+            roots.append(b / c)
+    else:
+        disc = c * c - 4.0 * a * b
+        if disc >= 0.0:
+            sq = math.sqrt(disc)
+            q = 0.5 * (c + math.copysign(sq, c)) if c != 0.0 else 0.5 * sq
+            roots.extend([q / a, b / q] if q != 0.0 else [0.0])
+    best = math.inf
+    for u in roots:
+        if not u >= 1.0 - 1e-12:
+            continue
+        t = max(math.log(u) / omega, 0.0)
+        ut = math.exp(omega * t)
+        speed = omega * (a * ut - b / ut)
+        if direction * speed > 0.0:
+            best = min(best, t)
+    return best
