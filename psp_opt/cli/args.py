@@ -22,6 +22,13 @@ class Parser(argparse.ArgumentParser):
     def error(self, message: str):  # noqa: D401
         raise UsageError(f"{self.prog}: {message}")
 
+    def _get_values(self, action, arg_strings):
+        # argparse drops a lone "--" given as a value ("--steps=--") and passes the option
+        # an empty list, unconverted; refuse it like any other missing value
+        if action.nargs is None and action.option_strings and arg_strings == ["--"]:
+            self.error(f"argument {'/'.join(action.option_strings)}: expected one argument")
+        return super()._get_values(action, arg_strings)
+
 
 def _bound_text(kind: type, lo: float | None, hi: float | None) -> str:
     what = "an integer" if kind is int else "a finite number"
