@@ -16,9 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from psp_opt.errors import FileFormatError
+from psp_opt.errors import FileFormatError, InvalidParameterError
 from psp_opt.files import loads_json, read_text, write_json
 from psp_opt.limits import plan_margins
+from psp_opt.model.contact import Stance
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.robot import RobotDescription
 from psp_opt.terrain.blocks import Terrain
@@ -32,7 +33,8 @@ class PlanStep:
 
     Attributes:
         index: step index k.
-        stance: ``"left"`` or ``"right"``.
+        stance: the stance foot, :class:`~psp_opt.model.contact.Stance` (a string given
+            here is parsed; psp-plan/1 writes ``"left"`` or ``"right"``).
         foot_W: (3,) foothold (m).
         heading_rad: heading (rad).
         surface: the step's CoM surface.
@@ -56,7 +58,7 @@ class PlanStep:
     """
 
     index: int
-    stance: str
+    stance: Stance
     foot_W: np.ndarray
     heading_rad: float
     surface: CoMSurface
@@ -79,13 +81,21 @@ class PlanStep:
     achieved_apex_height_m: float = math.nan
     achieved_apex_velocity_mps: float = math.nan
 
+    def __post_init__(self) -> None:
+        if not isinstance(self.stance, Stance):
+            if self.stance not in tuple(Stance):
+                raise InvalidParameterError(
+                    f"stance must be 'left' or 'right', got {self.stance!r}"
+                )
+            object.__setattr__(self, "stance", Stance(self.stance))
+
     def to_dict(self) -> dict:
         def _f(x):
             return None if x is None or (isinstance(x, float) and math.isnan(x)) else x
 
         return {
             "index": self.index,
-            "stance": self.stance,
+            "stance": self.stance.value,
             "foot": self.foot_W.tolist(),
             "heading": self.heading_rad,
             "surface": self.surface.as_list(),
@@ -136,7 +146,7 @@ class PlanStep:
 
         return PlanStep(
             index=int(d["index"]),
-            stance=str(d["stance"]),
+            stance=Stance(d["stance"]),
             foot_W=np.asarray(d["foot"], dtype=float),
             heading_rad=float(d["heading"]),
             surface=CoMSurface(*d["surface"]),

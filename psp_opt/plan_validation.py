@@ -29,6 +29,7 @@ import numbers
 import numpy as np
 
 from psp_opt.errors import FileFormatError
+from psp_opt.model.contact import Stance
 from psp_opt.terrain.blocks import MAX_COORDINATE_M
 
 MAX_PLAN_SAMPLES = 2_000_000
@@ -83,11 +84,14 @@ def check_step_fields(k: int, d) -> None:
     """Check that the step object ``d`` (the ``k``-th of ``steps``) holds numbers where
     psp-plan/1 has numbers: ``index`` and ``block`` integers, the scalars numbers, ``foot``
     and ``surface`` lists of 3 numbers, the transition fields and the apex entries numbers
-    or ``null`` (how a plan writes a missing value). Fields that are absent are left to
+    or ``null`` (how a plan writes a missing value); and a ``stance`` of ``"left"`` or
+    ``"right"``. Fields that are absent are left to
     :meth:`~psp_opt.plan.PlanStep.from_dict`. Raises a one-line
     :class:`~psp_opt.errors.FileFormatError` naming the step and the field."""
     if not isinstance(d, dict):
         raise FileFormatError(f"plan step {k} must be an object, got {d!r:.60}")
+    if "stance" in d and d["stance"] not in tuple(Stance):
+        raise _bad_step_field(k, "stance", "'left' or 'right'", d["stance"])
     for name in _STEP_INTEGERS:
         x = d.get(name)
         if name in d and not (isinstance(x, numbers.Integral) and _is_number(x)):

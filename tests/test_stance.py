@@ -1,10 +1,15 @@
-"""Stance and Mode are StrEnums: equal to the strings of psp-plan/1, and typed in code."""
+"""Stance and Mode are StrEnums: equal to the strings of psp-plan/1, and typed in code and plans."""
 
 import json
+from dataclasses import replace
 
 import pytest
 
-from psp_opt.planning.automaton import Mode, Stance
+from psp_opt.errors import FileFormatError, InvalidParameterError
+from psp_opt.model.contact import Mode, Stance
+from psp_opt.plan import Plan
+from psp_opt.planning import plan_walk
+from psp_opt.terrain.generators import make_terrain
 
 
 def test_stance_equals_its_string_and_round_trips_through_json():
@@ -19,3 +24,28 @@ def test_the_other_foot_and_the_mode():
     assert Stance.LEFT.other is Stance.RIGHT and Stance.RIGHT.other is Stance.LEFT
     assert {s.mode for s in Stance} == {Mode.LEFT, Mode.RIGHT}
     assert Mode.DUAL not in {s.mode for s in Stance}
+
+
+def test_plan_steps_carry_a_stance_and_keep_it_through_json():
+    plan = plan_walk(make_terrain("flat", 4, 0), 4, first_stance="left")
+    assert [s.stance for s in plan.steps] == [Stance.LEFT, Stance.RIGHT] * 2
+    assert all(type(s.stance) is Stance for s in plan.steps)
+    doc = json.loads(json.dumps(plan.to_dict()))
+    assert [s["stance"] for s in doc["steps"]] == ["left", "right", "left", "right"]
+    again = Plan.from_dict(doc)
+    assert all(type(s.stance) is Stance for s in again.steps)
+    assert json.dumps(again.to_dict()) == json.dumps(plan.to_dict())
+
+
+def test_a_step_given_a_string_parses_it_and_refuses_other_feet():
+    step = plan_walk(make_terrain("flat", 3, 0), 3).steps[1]
+    assert replace(step, stance="right").stance is Stance.RIGHT
+    with pytest.raises(InvalidParameterError, match="stance must be 'left' or 'right'"):
+        replace(step, stance="dual")
+
+
+def test_a_plan_file_with_an_unknown_stance_is_refused_in_one_line():
+    doc = plan_walk(make_terrain("flat", 3, 0), 3).to_dict()
+    doc["steps"][2]["stance"] = "Left"
+    with pytest.raises(FileFormatError, match="plan step 2 stance must be 'left' or 'right'"):
+        Plan.from_dict(doc)

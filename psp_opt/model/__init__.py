@@ -1,5 +1,6 @@
 """The prismatic inverted pendulum with a flywheel (paper Section II) and its manifolds."""
 
+from psp_opt.model.contact import Mode, Stance
 from psp_opt.model.frames import (
     heading_frame,
     heading_frame_3d,
@@ -26,7 +27,9 @@ from psp_opt.model.pendulum import (
 
 __all__ = [
     "CoMSurface",
+    "Mode",
     "PendulumState1D",
+    "Stance",
     "heading_frame",
     "heading_frame_3d",
     "heading_frames",

@@ -16,9 +16,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, KeyframeError
+from psp_opt.model.contact import Mode, Stance
 from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan, PlanSamples, PlanStep
-from psp_opt.planning.automaton import Mode, other_foot
 from psp_opt.planning.checks import check_plan_limits
 from psp_opt.planning.lateral import lateral_apex_offset
 from psp_opt.planning.multicontact import (
@@ -148,8 +148,8 @@ def _sample_run(
         k = i // 2
         if i % 2 == 0:
             d = designs[k]
-            stance = first_stance if k % 2 == 0 else other_foot(first_stance)
-            modes.append((Mode(stance).value, bounds[i], bounds[i + 1], (k,)))
+            stance = Stance(first_stance).at_step(k)
+            modes.append((stance.mode.value, bounds[i], bounds[i + 1], (k,)))
             if idx.size == 0:
                 continue
             p, v, a = d.arc.state(t[idx] - d.arc.t0_s)
@@ -193,7 +193,7 @@ def _plan_step(
     """The :class:`PlanStep` of step ``k``: its phase times, transition, lateral and
     achieved apex (checked against an explicit keyframe when ``keyed``)."""
     n, d, half = len(designs), designs[k], sched.half_s
-    stance = first_stance if k % 2 == 0 else other_foot(first_stance)
+    stance = Stance(first_stance).at_step(k)
     touchdown = 0.0 if k == 0 else sched.switch_s[k - 1] - half[k - 1]
     liftoff = sched.end_s if k == n - 1 else designs[k + 1].arc.t0_s + half[k]
     if k < n - 1:

@@ -15,47 +15,15 @@ the sequence of modes need not be periodic.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from enum import StrEnum
 
 import numpy as np
 
+from psp_opt.model.contact import Mode, Stance
 from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.transition import NextOrbit
 
-
-class Mode(StrEnum):
-    """Discrete modes q_l, q_r and q_d."""
-
-    LEFT = "left"
-    RIGHT = "right"
-    DUAL = "dual"
-
-
-class Stance(StrEnum):
-    """The stance foot of a single-contact step.
-
-    A ``StrEnum``: ``Stance.LEFT == "left"``, so plans, JSON documents and code that hold the
-    plain strings compare equal to it, and ``Stance("left")`` parses one.
-    """
-
-    LEFT = "left"
-    RIGHT = "right"
-
-    @property
-    def other(self) -> Stance:
-        """The swing foot's side."""
-        return Stance.RIGHT if self is Stance.LEFT else Stance.LEFT
-
-    @property
-    def mode(self) -> Mode:
-        """The single-contact :class:`Mode` of this stance."""
-        return Mode(self.value)
-
-
-def other_foot(stance: str) -> str:
-    """``"left"`` <-> ``"right"``."""
-    return "left" if stance == "right" else "right"
+__all__ = ["Guard", "Mode", "Stance", "reset_map"]
 
 
 @dataclass(frozen=True)

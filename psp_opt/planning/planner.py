@@ -30,12 +30,12 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError, KeyframeError
+from psp_opt.model.contact import Stance
 from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.plan import Plan
 from psp_opt.planning.arc import SingleSupportArc
 from psp_opt.planning.assembly import StepDesign, assemble_plan
-from psp_opt.planning.automaton import other_foot
 from psp_opt.planning.checks import check_plan_limits
 from psp_opt.planning.keyframes import (
     FootholdHint,
@@ -273,7 +273,7 @@ def plan_from_steps(
     g = robot.gravity_mps2
     designs = [_first_spec_design(specs, options, first_stance, start_com_W, g)]
     for k in range(1, len(specs)):
-        stance = first_stance if k % 2 == 0 else other_foot(first_stance)
+        stance = Stance(first_stance).at_step(k)
         prev, design = _next_spec_design(
             terrain, designs[-1], specs[k], k, stance, robot, options, lateral_rule
         )
@@ -479,7 +479,7 @@ def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[StepDes
         hint, kf = hints[k], kfs[k]
         e, nrm = heading_frame(kf.heading_rad)
         hint_xy = np.array([hint.x_m, hint.y_m])
-        stance = first_stance if k % 2 == 0 else other_foot(first_stance)
+        stance = Stance(first_stance).at_step(k)
         for use_guess in (True, False):
             t_star, P, V, foot, surf, w, binding = _solve_step(
                 terrain, prev, hint, kf, targets, k, n, stance, robot, opt, g, use_guess

@@ -36,10 +36,10 @@ from dataclasses import replace
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, KeyframeError
+from psp_opt.model.contact import Stance
 from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.arc import SingleSupportArc
-from psp_opt.planning.automaton import other_foot
 from psp_opt.planning.keyframes import FootholdHint, Keyframe
 from psp_opt.planning.lateral import clamp_step_width, lateral_foot
 from psp_opt.planning.multicontact import quintic_coefficients
@@ -338,7 +338,7 @@ def design_keyed_steps(
         prev, hint, kf = designs[-1], hints[k], kfs[k]
         e, _ = heading_frame(kf.heading_rad)
         hint_xy = np.array([hint.x_m, hint.y_m])
-        stance = first_stance if k % 2 == 0 else other_foot(first_stance)
+        stance = Stance(first_stance).at_step(k)
         w = math.sqrt(g / kf.apex_height_m)
         energy = kf.orbital_energy(w)
         nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, energy)
