@@ -4,7 +4,8 @@
         [--terrains flat,convex,inclined,circular] [--phases 0.2,0.5,0.8] [--jobs 2]
         [--viability]
 
-Each value is a bisection (``--iterations`` halvings of [0, 2] m/s) over whole closed-loop
+Each value is a bisection (``--iterations`` halvings of [0, ``--dv-max``] m/s, by default the
+viability search's own cap of 3 m/s, so that a ratio of 1 can be seen) over whole closed-loop
 runs of :func:`psp_opt.control.closed_loop.simulate_plan_closed_loop` with a velocity impulse
 at ``--phase`` of the push step's single support, both stages on. Directions: forward,
 backward, outward (towards the stance foot's side), inward (towards the swing foot's side).
@@ -27,6 +28,7 @@ from concurrent.futures import ProcessPoolExecutor
 from psp_opt.control.robust_controller import DEFAULT_OPTIONS
 from psp_opt.control.robustness import PUSH_DIRECTIONS, largest_push
 from psp_opt.control.stepping import FRICTION_SHARE
+from psp_opt.control.viability import ViabilityOptions
 from psp_opt.planning import plan_walk
 from psp_opt.terrain.generators import make_terrain
 
@@ -49,9 +51,9 @@ def _limit(plan, k, direction, phase, **kw) -> float:
 
 
 def _one(job):
-    kind, steps, seed, k, direction, phase, iterations, viability = job
+    kind, steps, seed, k, direction, phase, iterations, viability, dv_max = job
     plan = plan_walk(make_terrain(kind, steps, seed), steps)
-    dv = largest_push(plan, direction, k, phase, iterations=iterations)
+    dv = largest_push(plan, direction, k, phase, iterations=iterations, dv_max=dv_max)
     limit = loop = float("nan")
     if viability:
         limit = _limit(plan, k, direction, phase)
@@ -70,9 +72,25 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--phases", default="0.2,0.5,0.8")
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--viability", action="store_true")
+    ap.add_argument(
+        "--dv-max",
+        type=float,
+        default=ViabilityOptions().dv_max_mps,
+        help="upper end of the bisection (m/s); default the viability search's own cap",
+    )
     args = ap.parse_args(argv)
     jobs = [
-        (kind, args.steps, args.seed, args.push_step, d, float(ph), args.iterations, args.viability)
+        (
+            kind,
+            args.steps,
+            args.seed,
+            args.push_step,
+            d,
+            float(ph),
+            args.iterations,
+            args.viability,
+            args.dv_max,
+        )
         for kind, d, ph in itertools.product(
             args.terrains.split(","), args.directions.split(","), args.phases.split(",")
         )
@@ -91,7 +109,10 @@ def main(argv: list[str] | None = None) -> int:
             f"{kind:<9} {direction:<9} {phase:5.2f} {dv:9.3f} {limit:7.3f} {dv / limit:6.2f}"
             f" {loop:7.3f} {dv / loop:6.2f}"
         )
-    print(f"({args.iterations} bisection steps per value, {time.perf_counter() - t0:.0f} s wall)")
+    print(
+        f"({args.iterations} bisection steps of [0, {args.dv_max:g}] m/s per value,"
+        f" {time.perf_counter() - t0:.0f} s wall)"
+    )
     return 0
 
 

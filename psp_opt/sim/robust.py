@@ -19,17 +19,17 @@ Two modes, per control tick:
   :mod:`psp_opt.control.stepping`): the plan's clock no longer applies, so the QP's CoM
   reference is the horizon's own motion, the reduced model the controller solved it on: in
   single support the pendulum about the live stance foot from the state the horizon was solved
-  at, under its flywheel pivot shift up to the dual support (the controller's own prediction,
-  ``RobustController._predict``), on the step's CoM surface; in dual support the reduced loop's
-  quintic from the touchdown state to the next stance's pendulum half a dual support after the
-  switch. Swing feet go to the horizon's footholds and touch down at its switch times minus half
-  a dual support (stepping early is allowed); the rear foot lifts off half a dual support after
-  the switch. The controller re-solves the horizon whenever the CoM leaves that prediction by
-  ``replan_position_m`` / ``replan_velocity_mps``. At each touchdown the controller is told the
-  measured foothold and the state predicted at the switch (:meth:`RobustController.touchdown`),
-  and re-solves the rest of the horizon. When the horizon ends (its terminal step lands on the
-  planned orbit), the plan's reference resumes, shifted in time so that the terminal touchdown
-  is the plan's.
+  at, under its flywheel pivot shift from the swing's lift-off up to the dual support (the
+  controller's own prediction, ``RobustController._predict``), on the step's CoM surface; in
+  dual support the reduced loop's quintic from the touchdown state to the next stance's
+  pendulum half a dual support after the switch. Swing feet go to the horizon's footholds and
+  touch down at its switch times minus half a dual support (stepping early is allowed); the
+  rear foot lifts off half a dual support after the switch. The controller re-solves the
+  horizon whenever the CoM leaves that prediction by ``replan_position_m`` /
+  ``replan_velocity_mps``. At each touchdown the controller is told the measured foothold and
+  the state predicted at the switch (:meth:`RobustController.touchdown`), and re-solves the
+  rest of the horizon. When the horizon ends (its terminal step lands on the planned orbit),
+  the plan's reference resumes, shifted in time so that the terminal touchdown is the plan's.
 
 Events (the controller's ``outside_R``, ``recovery``, ``replanned``, ``replaced``,
 ``no_recovery``, ``fallback``, and this layer's ``tracking`` when the controller gave up) are
@@ -307,7 +307,7 @@ class RobustLayer:
         P2, V2 = ctl._predict(k, rec.t_solved, rec.com_W, rec.com_velocity_W, t_s)
         shift = (0.0, 0.0)
         t_ds = float(rec.plan.switch_times_s[0]) - ctl.half[k]
-        if rec.plan.pivot_shifts_m is not None and t_s < t_ds:
+        if rec.plan.pivot_shifts_m is not None and rec.t_shift_s <= t_s < t_ds:
             shift = tuple(float(x) for x in rec.plan.pivot_shifts_m[0])
         sf = st.surface
         p = np.array([P2[0], P2[1], sf.height(P2[0], P2[1])])
