@@ -61,7 +61,9 @@ Constraints (those of the planner and of the closed loop):
 Cost: squared foothold deviations from the planned footholds (weights growing along the
 horizon), squared stance-duration deviations, the terminal lateral term. Solved by IPOPT
 (CasADi Opti, built once per horizon length, warm-started from the plan). Every solution is
-re-checked in numpy (:func:`check_recovery`); ``RecoveryPlan.feasible`` is that check.
+re-checked in numpy (:func:`psp_opt.control.stepping_chain.violations`);
+``RecoveryPlan.feasible`` is that check. The chain's expressions are in
+:mod:`psp_opt.control.stepping_chain`, the NLP in :mod:`psp_opt.control.stepping_solver`.
 """
 
 from __future__ import annotations
@@ -71,49 +73,35 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from psp_opt.control.contact_cones import leg_cone, transfer_cone
+from psp_opt.control.stepping_chain import (
+    CONSTRAINT_NAMES,
+    FRICTION_SHARE,
+    MAX_STANCE_S,
+    chain,
+    parameters,
+    rejoining_surface,
+    violations,
+)
+from psp_opt.control.stepping_solver import solver_for
 from psp_opt.errors import InvalidParameterError
 from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import time_to_crossing
 from psp_opt.robot import RobotDescription
 
-_FAR_M = 1e3
-"""Offset of the half-planes of a foot that may go anywhere (m)."""
-_LEG_MARGIN_M = 0.01
-"""Leg-length margin inside the robot's range (m)."""
-_MIN_FORWARD_MPS = 0.05
-"""Least CoM speed along the heading at a switch, in its direction (m/s)."""
+__all__ = [
+    "CONSTRAINT_NAMES",
+    "FRICTION_SHARE",
+    "MAX_STANCE_S",
+    "RecoveryPlan",
+    "RecoveryProblem",
+    "StepTarget",
+    "approach_patterns",
+    "rejoining_surface",
+    "solve_recovery",
+]
+
 _BACK_GUESS_M = 0.25
 """A step back's initial guess: this far behind the CoM per step (m)."""
-CONSTRAINT_NAMES = {
-    "swing": "min_swing_time",
-    "width": "step_width",
-    "length": "step_length_max",
-    "leg": "leg_length",
-    "apex": "apex_height",
-    "block": "foothold_on_block",
-    "forward": "forward_motion",
-    "flywheel": "flywheel_torque",
-    "friction": "friction_cone",
-    "terminal": "terminal_lateral",
-    "energy": "terminal_orbit",
-    "behind": "terminal_orbit",
-    "next_swing": "min_swing_time",
-    "order": "switch_order",
-    "stance": "max_stance_time",
-}
-"""Names of the horizon's constraints in :attr:`RecoveryPlan.violations` and in the errors."""
-MAX_STANCE_S = 1.0
-"""Longest stance of a horizon (s): a walk that stalls on one foot is no recovery."""
-_LATERAL_TOL_M = 0.02
-"""The terminal lateral offset is within this of the plan's (m) (a hard constraint)."""
-_STOP_SHORT_M = 0.03
-"""A terminal stop's orbit comes to rest this far before the last foot (m)."""
-_ENERGY_TOL_M2PS2 = 2e-3
-"""Accepted terminal orbital-energy error ((m/s)^2; 2e-3 is ~2 mm/s of apex speed at 0.6 m/s)."""
-FRICTION_SHARE = 0.9
-"""The horizon keeps each leg's force within this share of the friction coefficient: the
-closed loop's dual-support motion between the pendulum states is smoother than a switch."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -244,351 +232,6 @@ class RecoveryPlan:
         return max(self.violations, key=self.violations.get)
 
 
-def _pendulum(lib, P, V, u, w, d):
-    """Closed-form LIP about u for d seconds: (P, V) (2-vectors as lists of scalars).
-
-    ``w d`` is clipped to [-10, 10] so that the solver's trial points cannot overflow (an
-    admissible horizon has ``0 <= d <= MAX_STANCE_S``, ``w d`` below 4)."""
-    wd = lib.fmin(lib.fmax(w * d, -10.0), 10.0)
-    ch, sh = lib.cosh(wd), lib.sinh(wd)
-    Pn = [u[i] + (P[i] - u[i]) * ch + V[i] / w * sh for i in range(2)]
-    Vn = [(P[i] - u[i]) * w * sh + V[i] * ch for i in range(2)]
-    return Pn, Vn
-
-
-def _leg_sq(P, surf, u, zu):
-    z = surf[0] * P[0] + surf[1] * P[1] + surf[2]
-    return (P[0] - u[0]) ** 2 + (P[1] - u[1]) ** 2 + (z - zu) ** 2
-
-
-def _friction(P, surf, u, zu, plane, mu):
-    """``>= 0`` (m^2) when a force along the leg from foot ``u`` (height ``zu``, on the block
-    face ``plane``) to the CoM at ``P`` on ``surf`` is inside the friction cone ``mu``."""
-    leg = (P[0] - u[0], P[1] - u[1], surf[0] * P[0] + surf[1] * P[1] + surf[2] - zu)
-    return leg_cone(leg, plane, mu)
-
-
-def rejoining_surface(lib, P, z_sw, Q, e, planned):
-    """``(a, b, c)`` of the terminal step's CoM surface: through the switch point ``(P, z_sw)``
-    and the plan's next transition point ``Q`` (3,), with ``planned``'s slope across the
-    heading ``e``; its slope along ``e`` is what joins the two (numbers or CasADi)."""
-    n = (-e[1], e[0])
-    s_lat = planned[0] * n[0] + planned[1] * n[1]
-    de = lib.fmax(e[0] * (Q[0] - P[0]) + e[1] * (Q[1] - P[1]), 0.05)
-    dn = n[0] * (Q[0] - P[0]) + n[1] * (Q[1] - P[1])
-    s_sag = (Q[2] - z_sw - s_lat * dn) / de
-    a, b = s_sag * e[0] + s_lat * n[0], s_sag * e[1] + s_lat * n[1]
-    return a, b, z_sw - a * P[0] - b * P[1]
-
-
-def _chain(lib, T, U, R, prm):
-    """Constraint expressions of the chain: ``{name: list of (expr >= 0)}``, terminal, cost.
-
-    ``T`` (N,) switch times, ``U`` (N, 2) footholds, ``R`` (N, 2) flywheel pivot shifts of the
-    stances before each switch (along their heading and its left normal) (sequences of
-    scalars); ``prm`` a dict of numbers (see :func:`_parameters`). Works with numpy and with
-    CasADi symbols.
-    """
-    N = len(T)
-    g = prm["g"]
-    half = prm["half"]
-    P, V = list(prm["p0"]), list(prm["v0"])
-    u_prev, z_prev = list(prm["u0"]), prm["z0"]
-    surf_prev, w_prev = prm["surf0"], prm["w0"]
-    t_prev = prm["t0"]
-    lmin2, lmax2 = prm["lmin"] ** 2, prm["lmax"] ** 2
-    c: dict[str, list] = {
-        k: []
-        for k in (
-            "swing",
-            "width",
-            "length",
-            "leg",
-            "apex",
-            "block",
-            "forward",
-            "flywheel",
-            "friction",
-        )
-    }
-    plane_prev = prm["plane0"]
-    cost = 0.0
-    out = {}
-    for j in range(N):
-        st = prm["steps"][j]
-        u = [U[j][0], U[j][1]]
-        zu = st["plane"][0] * u[0] + st["plane"][1] * u[1] + st["plane"][2]
-        # stance j-1 (pivot shifted by the flywheel) up to the dual support's start and the switch
-        e_prev = prm["e0"] if j == 0 else prm["steps"][j - 1]["e"]
-        n_prev = [-e_prev[1], e_prev[0]]
-        piv = [u_prev[i] + R[j][0] * e_prev[i] + R[j][1] * n_prev[i] for i in range(2)]
-        c["flywheel"] += [prm["rmax"] - R[j][0], prm["rmax"] + R[j][0]]
-        c["flywheel"] += [prm["rmax"] - R[j][1], prm["rmax"] + R[j][1]]
-        cost = cost + prm["wfly"] * (R[j][0] ** 2 + R[j][1] ** 2)
-        # the stance starts unforced: the dual support after the switch (or, for the current
-        # one, up to the swing foot's lift-off)
-        d_free = prm["t_free0"] - t_prev if j == 0 else half
-        P1, V1 = _pendulum(lib, P, V, u_prev, w_prev, d_free)
-        Pa, Va = _pendulum(lib, P1, V1, piv, w_prev, T[j] - half - t_prev - d_free)
-        # in the dual support the switch is the guard of the stance's unforced continuation
-        Pb, Vb = _pendulum(lib, Pa, Va, u_prev, w_prev, half)
-        lift = prm["t_lo"] if j == 0 else t_prev + prm["ds_after"]
-        c["swing"].append(T[j] - half - lift - prm["t_swing"])
-        if j == 0:
-            c["swing"].append(T[0] - prm["t_first"])
-        du = [u[0] - u_prev[0], u[1] - u_prev[1]]
-        wdt = st["side"] * (st["n"][0] * du[0] + st["n"][1] * du[1])
-        c["width"] += [wdt - prm["wmin"], prm["wmax"] - wdt]
-        c["length"].append(prm["lstep"] ** 2 - du[0] ** 2 - du[1] ** 2)
-        for i in range(4):
-            a = st["inward"][i]
-            c["block"].append(a[0] * u[0] + a[1] * u[1] - st["offset"][i])
-        for Pv in (Va, Vb):
-            along = e_prev[0] * Pv[0] + e_prev[1] * Pv[1]
-            c["forward"].append(st["approach"] * along - _MIN_FORWARD_MPS)
-        # step j's CoM surface: its planned slopes through the switch point (height
-        # continuity), the terminal one's through it and the plan's next transition point
-        z_sw = surf_prev[0] * Pb[0] + surf_prev[1] * Pb[1] + surf_prev[2]
-        a_j, b_j = st["surf"][0], st["surf"][1]
-        if j < N - 1:
-            surf = (a_j, b_j, z_sw - a_j * Pb[0] - b_j * Pb[1])
-        else:
-            # walking on: rejoin the plan's surfaces at the next transition; a final stop:
-            # re-anchored like the others (nothing follows it)
-            nx = prm["next"]
-            rej = rejoining_surface(lib, Pb, z_sw, prm["q_point"], st["e"], st["surf"])
-            anchored = (a_j, b_j, z_sw - a_j * Pb[0] - b_j * Pb[1])
-            surf = tuple(nx * r + (1.0 - nx) * q for r, q in zip(rej, anchored, strict=True))
-        out.setdefault("surfaces", []).append(surf)
-        h = (surf[0] * u[0] + surf[1] * u[1] + surf[2]) - zu
-        c["apex"] += [h - prm["lmin"], prm["lmax"] - h]
-        w = lib.sqrt(g / lib.fmax(h, 0.1))
-        Pc, Vc = _pendulum(lib, Pb, Vb, u, w, prm["ds_after"])
-        for leg in (
-            _leg_sq(Pa, surf_prev, u, zu),
-            _leg_sq(Pb, surf_prev, u, zu),
-            _leg_sq(Pb, surf_prev, u_prev, z_prev),
-            _leg_sq(Pc, surf, u_prev, z_prev),
-        ):
-            c["leg"] += [lmax2 - leg, leg - lmin2]
-        # the whole force on one leg, along it: the rear one as the dual support starts, the
-        # landing one as it ends
-        c["friction"].append(_friction(Pa, surf_prev, u_prev, z_prev, plane_prev, prm["mu"]))
-        c["friction"].append(_friction(Pc, surf, u, zu, st["plane"], prm["mu"]))
-        # ... and the dual-support transfer, which turns the CoM from one surface's
-        # slope to the next (a fast CoM between steep surfaces can lose its contact)
-        c["friction"] += list(
-            transfer_cone(Va, surf_prev, Vc, surf, half + prm["ds_after"], g, prm["mu"])
-        )
-        cost = cost + st["wfoot"] * ((u[0] - st["u_plan"][0]) ** 2 + (u[1] - st["u_plan"][1]) ** 2)
-        if j > 0:
-            d_prev = prm["steps"][j - 1]["dur"]
-            cost = cost + prm["wdur"] * (T[j] - t_prev - d_prev) ** 2
-        if j == N - 1:
-            e, n = st["e"], st["n"]
-            q = e[0] * (Pb[0] - u[0]) + e[1] * (Pb[1] - u[1])
-            qd = e[0] * Vb[0] + e[1] * Vb[1]
-            out["energy"] = qd * qd - w * w * (q * q - prm["d_stop"] ** 2) - prm["v_term"] ** 2
-            out["behind"] = -q
-            # the plan's next swing (lift-off half a dual support after T_N, landing half one
-            # before the terminal orbit reaches the plan's transition) gets its minimum time
-            vt = prm["v_term"] + (1.0 - prm["next"])
-            reach = (lib.asinh(w * prm["q_trans"] / vt) - lib.asinh(w * q / vt)) / w
-            out["next_swing"] = prm["next"] * (reach - 2.0 * half - prm["t_swing"])
-            lat = n[0] * (Pb[0] - u[0]) + n[1] * (Pb[1] - u[1])
-            latd = n[0] * Vb[0] + n[1] * Vb[1]
-            # walking: the lateral offset from the foot at the sagittal apex (q = 0) of the
-            # terminal orbit; a stop (walk = 0): the lateral capture point on the foot
-            ratio = lib.fmin(lib.fmax(-q * w / lib.fmax(qd, 1e-3), 0.0), 0.99)
-            tau = lib.atanh(ratio) / w
-            at_apex = lat * lib.cosh(w * tau) + latd / w * lib.sinh(w * tau)
-            # ... where the planned lateral orbit turns (zero lateral velocity)
-            vel_apex = prm["walk"] * (lat * w * lib.sinh(w * tau) + latd * lib.cosh(w * tau))
-            zeta = prm["walk"] * at_apex + (1.0 - prm["walk"]) * (lat + latd / w)
-            cost = cost + prm["wlat"] * ((zeta - prm["zeta_term"]) ** 2 + (vel_apex / w) ** 2)
-            c["terminal"] = [_LATERAL_TOL_M - (zeta - prm["zeta_term"])]
-            c["terminal"].append(_LATERAL_TOL_M + (zeta - prm["zeta_term"]))
-            c["terminal"] += [_LATERAL_TOL_M * w - vel_apex, _LATERAL_TOL_M * w + vel_apex]
-        P, V, u_prev, z_prev, surf_prev, w_prev, t_prev = Pb, Vb, u, zu, surf, w, T[j]
-        plane_prev = st["plane"]
-    return c, out, cost
-
-
-def _block_geometry(terrain, index: int | None, margin_m: float):
-    """(plane (3,), inward normals (4, 2), offsets (4,)) of a block; free if index is None."""
-    if index is None:
-        return (0.0, 0.0, 0.0), np.zeros((4, 2)), np.full(4, -_FAR_M)
-    b = terrain.blocks[index]
-    inward, offset = b.half_planes
-    return b.plane, inward, offset + margin_m
-
-
-def _parameters(
-    problem: RecoveryProblem, robot: RobotDescription, terrain, blocks, margin_m, approach=None
-):
-    """The numbers of :func:`_chain` for the given block of each step (None: free) and the
-    direction of the CoM along the heading at each switch (``approach``, (N,) of +-1; default
-    all forward)."""
-    p0, v0, u0 = problem.com_W, problem.com_velocity_W, problem.stance_foot_W
-    h0 = float(np.dot(problem.stance_surface[:2], u0[:2]) + problem.stance_surface[2] - u0[2])
-    N = len(problem.steps)
-    weights = np.linspace(1.0, 10.0, N) if N > 1 else np.array([10.0])
-    weights[-1] = 100.0  # the terminal foot rejoins the planned path
-    steps = []
-    for j, st in enumerate(problem.steps):
-        plane, inward, offset = _block_geometry(terrain, blocks[j], margin_m)
-        steps.append(
-            {
-                "side": st.side,
-                "e": st.e,
-                "n": st.n,
-                "surf": tuple(st.surface),
-                "plane": plane,
-                "inward": inward,
-                "offset": offset,
-                "u_plan": st.planned_foot_W[:2],
-                "dur": st.planned_duration_s if math.isfinite(st.planned_duration_s) else 0.0,
-                "wfoot": float(weights[j]),
-                "approach": 1.0 if approach is None else float(approach[j]),
-            }
-        )
-    th0 = problem.stance_heading_rad
-    walk = problem.terminal_apex_velocity_mps > 0.0
-    last = problem.steps[-1]
-    q_point = np.asarray(problem.terminal_transition_W, float)
-    nxt = walk and bool(np.all(np.isfinite(q_point)))
-    if not nxt:
-        q_point = np.asarray(last.planned_foot_W, float) + np.array([*last.e, 1.0])
-    return {
-        "g": robot.gravity_mps2,
-        "half": problem.half_ds_s,
-        "p0": p0[:2],
-        "v0": v0[:2],
-        "u0": u0[:2],
-        "z0": float(u0[2]),
-        "surf0": tuple(problem.stance_surface),
-        "w0": math.sqrt(robot.gravity_mps2 / h0),
-        "e0": heading_frame(th0)[0],
-        "t0": problem.t0_s,
-        "t_lo": problem.swing_liftoff_s,
-        "t_free0": max(problem.t0_s, problem.swing_liftoff_s),
-        "t_swing": robot.min_swing_time_s,
-        "t_first": problem.earliest_switch_s,
-        "lmin": robot.leg_length_min_m + _LEG_MARGIN_M,
-        "lmax": robot.leg_length_max_m - _LEG_MARGIN_M,
-        "wmin": robot.step_width_min_m,
-        "wmax": robot.step_width_max_m,
-        "lstep": robot.step_length_max_m,
-        "mu": FRICTION_SHARE * robot.friction_coefficient,
-        "plane0": tuple(problem.stance_face),
-        "wdur": 1.0,
-        "wfly": 20.0,
-        "rmax": problem.pivot_shift_max_m,
-        "ds_after": problem.ds_after_s,
-        "wlat": 200.0,
-        "v_term": problem.terminal_apex_velocity_mps,
-        "d_stop": _STOP_SHORT_M if problem.terminal_apex_velocity_mps <= 0.0 else 0.0,
-        "zeta_term": problem.terminal_lateral_m,
-        "q_trans": float(np.dot(q_point[:2] - last.planned_foot_W[:2], last.e)) if nxt else 0.0,
-        "q_point": q_point,
-        "next": 1.0 if nxt else 0.0,
-        "walk": 1.0 if walk else 0.0,
-        "steps": steps,
-    }
-
-
-def _violations(T, U, R, prm) -> dict[str, float]:
-    c, out, _ = _chain(np, list(T), [list(u) for u in U], [list(r) for r in R], prm)
-    viol = {k: max(0.0, -min(float(x) for x in v)) for k, v in c.items() if v}
-    viol["energy"] = max(0.0, abs(float(out["energy"])) - _ENERGY_TOL_M2PS2)
-    viol["behind"] = max(0.0, -float(out["behind"]))
-    viol["next_swing"] = max(0.0, -float(out["next_swing"]))
-    dT = np.diff(np.concatenate([[prm["t0"]], T]))
-    viol["order"] = max(0.0, -float(dT.min()))
-    viol["stance"] = max(0.0, float(dT.max()) - MAX_STANCE_S)
-    return {CONSTRAINT_NAMES.get(k, k): v for k, v in viol.items() if v > 1e-5}
-
-
-def _mirror(opti, value):
-    """The structure of ``value`` (dicts, sequences, arrays of numbers) as Opti parameters."""
-    if isinstance(value, dict):
-        return {k: _mirror(opti, v) for k, v in value.items()}
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return [_mirror(opti, v) for v in value]
-    return opti.parameter()
-
-
-def _assign(opti, sym, value) -> None:
-    if isinstance(sym, dict):
-        for k, v in sym.items():
-            _assign(opti, v, value[k])
-    elif isinstance(sym, list):
-        for a, b in zip(sym, value, strict=True):
-            _assign(opti, a, b)
-    else:
-        opti.set_value(sym, float(value))
-
-
-class _Solver:
-    """The Opti problem of one horizon length, built once; numbers enter as parameters."""
-
-    def __init__(self, n: int, template: dict):
-        import casadi as ca
-
-        self.n = n
-        opti = ca.Opti()
-        self.opti = opti
-        self.T = opti.variable(n)
-        self.U = opti.variable(n, 2)
-        self.R = opti.variable(n, 2)
-        self.prm = _mirror(opti, template)
-        Ts = [self.T[j] for j in range(n)]
-        Us = [[self.U[j, 0], self.U[j, 1]] for j in range(n)]
-        Rs = [[self.R[j, 0], self.R[j, 1]] for j in range(n)]
-        c, out, cost = _chain(ca, Ts, Us, Rs, self.prm)
-        for exprs in c.values():
-            for x in exprs:
-                opti.subject_to(x >= 0)
-        opti.subject_to(out["energy"] == 0)
-        opti.subject_to(out["behind"] >= 0)
-        opti.subject_to(out["next_swing"] >= 0)
-        t0 = self.prm["t0"]
-        opti.subject_to(opti.bounded(t0, self.T[0], t0 + MAX_STANCE_S))
-        for j in range(1, n):
-            opti.subject_to(opti.bounded(0.05, self.T[j] - self.T[j - 1], MAX_STANCE_S))
-        self.cost = cost
-        opti.minimize(cost)
-        opti.solver(
-            "ipopt",
-            {"expand": True, "print_time": False},
-            {"print_level": 0, "sb": "yes", "max_iter": 600, "tol": 1e-8},
-        )
-
-    def solve(self, prm: dict, T0: np.ndarray, U0: np.ndarray):
-        opti = self.opti
-        _assign(opti, self.prm, prm)
-        opti.set_initial(self.T, T0)
-        opti.set_initial(self.U, U0)
-        opti.set_initial(self.R, 0.0)
-        opti.set_initial(opti.lam_g, 0.0)  # no duals carried over from an earlier solve
-        try:
-            sol = opti.solve()
-            status, val, cv = "Solve_Succeeded", sol.value, float(sol.value(self.cost))
-        except RuntimeError:
-            status = str(opti.stats().get("return_status", "failed"))
-            val, cv = opti.debug.value, math.inf
-        return (
-            np.atleast_1d(np.asarray(val(self.T), float)),
-            np.asarray(val(self.U), float).reshape(self.n, 2),
-            np.asarray(val(self.R), float).reshape(self.n, 2),
-            cv,
-            status,
-        )
-
-
-_SOLVERS: dict[int, _Solver] = {}
-
-
 def _initial_guess(problem: RecoveryProblem, approach=None, g: float = 9.81, midway=True):
     """Switch times and footholds to start from: the plan's feet, or for switches the CoM makes
     backwards (``approach`` -1), feet behind the CoM on the plan's lateral lines. The first
@@ -637,7 +280,7 @@ def _candidates(problem, robot, terrain, margin_m, solver, guess, approach):
     """Solves on the planned blocks and on the blocks a free solve snaps to, from ``guess``."""
     n = len(problem.steps)
     planned = tuple(st.block_index for st in problem.steps)
-    prm_free = _parameters(problem, robot, terrain, (None,) * n, margin_m, approach)
+    prm_free = parameters(problem, robot, terrain, (None,) * n, margin_m, approach)
     Tf, Uf, _, _, _ = solver.solve(prm_free, *guess)
     snapped = tuple(_block_of(terrain, Uf[j], planned[j]) for j in range(n))
     tries = [(planned, guess)]
@@ -645,9 +288,9 @@ def _candidates(problem, robot, terrain, margin_m, solver, guess, approach):
         tries.append((snapped, (Tf, Uf)))
     out = []
     for blocks, g in tries:
-        prm = _parameters(problem, robot, terrain, blocks, margin_m, approach)
+        prm = parameters(problem, robot, terrain, blocks, margin_m, approach)
         T, U, R, cost, status = solver.solve(prm, *g)
-        viol = _violations(T, U, R, prm)
+        viol = violations(T, U, R, prm)
         out.append((not viol, cost, T, U, R, blocks, viol, status, approach))
     return out
 
@@ -678,9 +321,7 @@ def solve_recovery(
     horizons) is returned with ``feasible = False`` (the caller reports it).
     """
     n = len(problem.steps)
-    if n not in _SOLVERS:
-        _SOLVERS[n] = _Solver(n, _parameters(problem, robot, terrain, (None,) * n, margin_m))
-    solver = _SOLVERS[n]
+    solver = solver_for(n, parameters(problem, robot, terrain, (None,) * n, margin_m))
     candidates = []
     patterns = approach_patterns(n) if backward else approach_patterns(n)[:1]
     for approach in patterns:
@@ -706,7 +347,7 @@ def solve_recovery(
             for j in range(n)
         ]
     )
-    prm = _parameters(problem, robot, terrain, blocks, margin_m, approach)
-    _, out, _ = _chain(np, list(T), [list(u) for u in U], [list(r) for r in R], prm)
+    prm = parameters(problem, robot, terrain, blocks, margin_m, approach)
+    _, out, _ = chain(np, list(T), [list(u) for u in U], [list(r) for r in R], prm)
     surfaces = np.array([[float(x) for x in sf] for sf in out["surfaces"]])
     return RecoveryPlan(T, feet, blocks, cost, ok, viol, status, R, surfaces, approach)
