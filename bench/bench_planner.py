@@ -41,6 +41,7 @@ import numpy as np  # noqa: E402
 
 sys.path.append(str(Path(__file__).resolve().parents[1]))
 
+import psp_opt.planning.heuristic_steps as heuristic_steps_module  # noqa: E402
 import psp_opt.planning.planner as planner_module  # noqa: E402
 from bench.numerical_baseline import (  # noqa: E402
     TransitionCase,
@@ -158,19 +159,22 @@ def transition_table(rows) -> str:
 
 
 def _count_transitions(terrain, n_steps: int) -> int:
-    """find_transition calls in one plan_walk (the planner module's name, wrapped briefly)."""
-    original = planner_module.find_transition
+    """find_transition calls in one plan_walk (the planning modules' names, wrapped briefly)."""
+    modules = (planner_module, heuristic_steps_module)
+    originals = [m.find_transition for m in modules]
     calls = []
 
     def counting(*args, **kwargs):
         calls.append(1)
-        return original(*args, **kwargs)
+        return originals[0](*args, **kwargs)
 
-    planner_module.find_transition = counting
+    for m in modules:
+        m.find_transition = counting
     try:
         plan_walk(terrain, n_steps)
     finally:
-        planner_module.find_transition = original
+        for m, original in zip(modules, originals, strict=True):
+            m.find_transition = original
     return len(calls)
 
 

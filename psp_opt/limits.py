@@ -16,6 +16,7 @@ that ``Plan`` and everything above it can use it.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from itertools import chain
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -73,8 +74,9 @@ def contact_samples(plan: Plan, normals=None) -> ContactSamples:
     :func:`contact_normals`)."""
     s = plan.samples
     nrm = contact_normals(plan) if normals is None else np.asarray(normals, dtype=float)
-    si = np.array([i for i, c in enumerate(s.contacts) for _ in c], dtype=int)
-    ki = np.array([k for c in s.contacts for k in c], dtype=int)
+    n_contacts = np.fromiter(map(len, s.contacts), dtype=int, count=len(s.contacts))
+    si = np.repeat(np.arange(len(s.contacts)), n_contacts)
+    ki = np.fromiter(chain.from_iterable(s.contacts), dtype=int, count=int(n_contacts.sum()))
     f = np.concatenate(s.forces_W, axis=0)
     feet = np.array([st.foot_W for st in plan.steps])
     n_k = nrm[ki]

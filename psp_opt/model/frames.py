@@ -13,9 +13,17 @@ import math
 import numpy as np
 
 
+def heading_components(heading_rad: float) -> tuple[float, float]:
+    """``(cos, sin)`` of a heading (rad): the components of ``e``; ``n`` is ``(-sin, cos)``.
+
+    For scalar code in hot loops; :func:`heading_frame` gives the same numbers as arrays.
+    """
+    return math.cos(heading_rad), math.sin(heading_rad)
+
+
 def heading_frame(heading_rad: float) -> tuple[np.ndarray, np.ndarray]:
     """``(e, n)``: sagittal and lateral (left) unit vectors (2,) of a heading (rad)."""
-    c, s = math.cos(heading_rad), math.sin(heading_rad)
+    c, s = heading_components(heading_rad)
     return np.array([c, s]), np.array([-s, c])
 
 

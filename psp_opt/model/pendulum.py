@@ -61,6 +61,11 @@ class CoMSurface:
 
     def apex_height(self, foot_W) -> float:
         """Height ``h`` (m) of the surface above the foot ``foot_W`` (3,) (Eq. 5)."""
+        if type(foot_W) is np.ndarray and foot_W.shape == (3,) and foot_W.dtype == np.float64:
+            # the planner's hot path: a finite foot gives a finite height (checked below)
+            h = float(self.a * foot_W[0] + self.b * foot_W[1] + self.c - foot_W[2])
+            if math.isfinite(h):
+                return h
         f = finite_array("foot_W", foot_W, (3,))
         return float(self.a * f[0] + self.b * f[1] + self.c - f[2])
 

@@ -39,39 +39,72 @@ class SingleSupportArc:
     def state(self, t_local) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Position, velocity, acceleration (each (N, 3)) at local times ``t_local`` (N,) (s)."""
         t = np.atleast_1d(np.asarray(t_local, dtype=float))
-        w = self.omega
-        d = self.p0_W[:2] - self.foot_W[:2]
-        ch = np.cosh(w * t)[:, None]
-        sh = np.sinh(w * t)[:, None]
-        rel = d * ch + self.v0_W[:2] / w * sh
-        vel = w * d * sh + self.v0_W[:2] * ch
-        acc = w * w * rel
-        a, b = self.surface.a, self.surface.b
-        p = np.empty((t.size, 3))
-        v = np.empty((t.size, 3))
-        acc3 = np.empty((t.size, 3))
-        p[:, :2] = rel + self.foot_W[:2]
-        p[:, 2] = self.surface.height(p[:, 0], p[:, 1])
-        v[:, :2] = vel
-        v[:, 2] = a * vel[:, 0] + b * vel[:, 1]
-        acc3[:, :2] = acc
-        acc3[:, 2] = a * acc[:, 0] + b * acc[:, 1]
-        return p, v, acc3
+        return arc_states([self], np.zeros(t.size, dtype=int), t)
 
-    def state_at(self, t_local: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Single-time version of :meth:`state`: three (3,) arrays (scalar fast path)."""
+    def horizontal_state_at(self, t_local: float) -> tuple[float, float, float, float]:
+        """``(x - x_f, y - y_f, x', y')`` (m, m/s) at one local time ``t_local`` (s), as floats
+        (the scalar fast path of :meth:`state` and :meth:`state_at`)."""
         w = self.omega
         ch, sh = math.cosh(w * t_local), math.sinh(w * t_local)
         dx = float(self.p0_W[0] - self.foot_W[0])
         dy = float(self.p0_W[1] - self.foot_W[1])
         vx0, vy0 = float(self.v0_W[0]), float(self.v0_W[1])
-        rx, ry = dx * ch + vx0 / w * sh, dy * ch + vy0 / w * sh
-        vx, vy = w * dx * sh + vx0 * ch, w * dy * sh + vy0 * ch
+        return (
+            dx * ch + vx0 / w * sh,
+            dy * ch + vy0 / w * sh,
+            w * dx * sh + vx0 * ch,
+            w * dy * sh + vy0 * ch,
+        )
+
+    def state_at(self, t_local: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Single-time version of :meth:`state`: three (3,) arrays (scalar fast path)."""
+        rx, ry, vx, vy = self.horizontal_state_at(t_local)
         a, b = self.surface.a, self.surface.b
         x, y = rx + float(self.foot_W[0]), ry + float(self.foot_W[1])
-        w2 = w * w
+        w2 = self.omega * self.omega
         return (
             np.array([x, y, a * x + b * y + self.surface.c]),
             np.array([vx, vy, a * vx + b * vy]),
             np.array([w2 * rx, w2 * ry, w2 * (a * rx + b * ry)]),
         )
+
+
+def arc_states(
+    arcs: list[SingleSupportArc], arc_index: np.ndarray, t_local: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`SingleSupportArc.state` of many arcs at once.
+
+    Args:
+        arcs: the arcs.
+        arc_index: (N,) which arc each time belongs to.
+        t_local: (N,) local times on those arcs (s).
+
+    Returns:
+        Position (m), velocity (m/s), acceleration (m/s^2), each (N, 3).
+    """
+    t = np.asarray(t_local, dtype=float)
+    params = np.array(
+        [
+            (*a.p0_W[:2] - a.foot_W[:2], *a.v0_W[:2], *a.foot_W[:2], a.omega, *a.surface.as_list())
+            for a in arcs
+        ]
+    )[arc_index]  # (N, 10): p0 - foot (2), v0 (2), foot (2), omega, a, b, c
+    d, v0, foot = params[:, 0:2], params[:, 2:4], params[:, 4:6]
+    w = params[:, 6]
+    a, b, c = params[:, 7], params[:, 8], params[:, 9]
+    ch = np.cosh(w * t)[:, None]
+    sh = np.sinh(w * t)[:, None]
+    w = w[:, None]
+    rel = d * ch + v0 / w * sh
+    vel = w * d * sh + v0 * ch
+    acc = w * w * rel
+    p = np.empty((t.size, 3))
+    v = np.empty((t.size, 3))
+    acc3 = np.empty((t.size, 3))
+    p[:, :2] = rel + foot
+    p[:, 2] = a * p[:, 0] + b * p[:, 1] + c
+    v[:, :2] = vel
+    v[:, 2] = a * vel[:, 0] + b * vel[:, 1]
+    acc3[:, :2] = acc
+    acc3[:, 2] = a * acc[:, 0] + b * acc[:, 1]
+    return p, v, acc3

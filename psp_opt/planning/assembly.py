@@ -19,6 +19,7 @@ from psp_opt.errors import InfeasiblePlanError, KeyframeError
 from psp_opt.model.contact import Mode, Stance
 from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan, PlanSamples, PlanStep
+from psp_opt.planning.arc import arc_states
 from psp_opt.planning.checks import check_plan_limits
 from psp_opt.planning.lateral import lateral_apex_offset
 from psp_opt.planning.multicontact import (
@@ -129,57 +130,99 @@ def _sample_run(
     m: float,
     g: float,
 ) -> SampledRun:
-    """Sample every phase of the run every ``dt_s`` (s): arcs, quintics and forces."""
+    """Sample every phase of the run every ``dt_s`` (s): arcs, quintics and forces (each kind
+    of phase in one batch)."""
     n_samples = int(math.floor(sched.end_s / dt_s + 1e-9)) + 1
     t = np.arange(n_samples) * dt_s
-    com = np.empty((n_samples, 3))
-    vel = np.empty((n_samples, 3))
-    acc = np.empty((n_samples, 3))
-    fly = np.zeros((n_samples, 3))
-    lam = np.ones(n_samples)
-    contacts: list[tuple[int, ...]] = [()] * n_samples
-    forces: list[np.ndarray] = [np.zeros((0, 3))] * n_samples
-    modes = []
     bounds = sched.bounds_s
-    seg = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, len(bounds) - 2)
-    quintics: dict[int, tuple[float, np.ndarray]] = {}
-    for i in range(len(bounds) - 1):
-        idx = np.nonzero(seg == i)[0]
-        k = i // 2
-        if i % 2 == 0:
-            d = designs[k]
-            stance = Stance(first_stance).at_step(k)
-            modes.append((stance.mode.value, bounds[i], bounds[i + 1], (k,)))
-            if idx.size == 0:
-                continue
-            p, v, a = d.arc.state(t[idx] - d.arc.t0_s)
-            com[idx], vel[idx], acc[idx] = p, v, a
-            F = m * (a + np.array([0.0, 0.0, g]))
-            for j, row in zip(idx, F, strict=True):
-                contacts[j] = (k,)
-                forces[j] = row[None, :]
-        else:
-            d0, d1 = designs[k], designs[k + 1]
-            modes.append((Mode.DUAL.value, bounds[i], bounds[i + 1], (k, k + 1)))
-            ta, tb = bounds[i], bounds[i + 1]
-            pa, va, aa = d0.arc.state_at(ta - d0.arc.t0_s)
-            pb, vb, ab = d1.arc.state_at(tb - d1.arc.t0_s)
-            coeffs = quintic_coefficients(pa, va, aa, pb, vb, ab, tb - ta)
-            quintics[i] = (ta, coeffs)
-            if idx.size == 0:
-                continue
-            p, v, a = quintic_eval(coeffs, t[idx] - ta)
-            com[idx], vel[idx], acc[idx] = p, v, a
-            f2, tq, lm = split_contact_forces(
-                p, a, d0.foot_W, d1.foot_W, normals[k], normals[k + 1], m, g
-            )
-            fly[idx] = tq
-            lam[idx] = lm
-            for j, row in zip(idx, f2, strict=True):
-                contacts[j] = (k, k + 1)
-                forces[j] = row
+    phase = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, len(bounds) - 2)
+    modes, contacts = _modes_and_contacts(bounds, phase, first_stance)
+    com, vel, acc = (np.empty((n_samples, 3)) for _ in range(3))
+    single = phase % 2 == 0
+    arcs = [d.arc for d in designs]
+    k = phase[single] // 2
+    t0 = np.array([a.t0_s for a in arcs])
+    com[single], vel[single], acc[single] = arc_states(arcs, k, t[single] - t0[k])
+    quintics = _dual_support_quintics(designs, bounds)
+    dual = np.flatnonzero(~single)
+    if dual.size:
+        i = phase[dual]
+        coeffs = np.array([quintics[j][1] for j in range(1, len(bounds) - 1, 2)])[i // 2]
+        com[dual], vel[dual], acc[dual] = quintic_eval(coeffs, t[dual] - np.asarray(bounds)[i])
+    forces = list((m * (acc + np.array([0.0, 0.0, g])))[:, None, :])  # (1, 3) each
+    fly, lam = _split_dual_support(dual, phase, com, acc, designs, normals, forces, m, g)
     samples = PlanSamples(t, com, vel, acc, tuple(contacts), tuple(forces), fly, lam)
     return SampledRun(samples, tuple(modes), quintics)
+
+
+def _modes_and_contacts(bounds: list[float], phase: np.ndarray, first_stance: str):
+    """The mode sequence ``(mode, t_start_s, t_end_s, steps)`` of the phases between
+    ``bounds`` (s), and the steps in contact at each sample (``phase``: (N,) its phase)."""
+    n_phases = len(bounds) - 1
+    # the bounds are in order, so phase i holds the samples starts[i]:starts[i + 1]
+    starts = np.searchsorted(phase, np.arange(n_phases + 1), side="left").tolist()
+    modes = []
+    contacts: list[tuple[int, ...]] = [()] * phase.size
+    for i in range(n_phases):
+        k = i // 2
+        if i % 2 == 0:
+            mode, steps = Stance(first_stance).at_step(k).mode, (k,)
+        else:
+            mode, steps = Mode.DUAL, (k, k + 1)
+        modes.append((mode.value, bounds[i], bounds[i + 1], steps))
+        contacts[starts[i] : starts[i + 1]] = [steps] * (starts[i + 1] - starts[i])
+    return modes, contacts
+
+
+def _dual_support_quintics(
+    designs: list[StepDesign], bounds: list[float]
+) -> dict[int, tuple[float, np.ndarray]]:
+    """Phase index (odd) -> ``(start time (s), quintic coefficients (6, 3))`` of every
+    dual-support phase between ``bounds`` (s), all solved at once."""
+    ends, durations = [], []
+    for i in range(1, len(bounds) - 1, 2):
+        d0, d1 = designs[i // 2], designs[i // 2 + 1]
+        ta, tb = bounds[i], bounds[i + 1]
+        ends.append((*d0.arc.state_at(ta - d0.arc.t0_s), *d1.arc.state_at(tb - d1.arc.t0_s)))
+        durations.append(tb - ta)
+    if not ends:
+        return {}
+    E = np.array(ends)  # (K, 6, 3)
+    C = quintic_coefficients(*(E[:, j] for j in range(6)), durations)
+    return {i: (bounds[i], C[i // 2]) for i in range(1, len(bounds) - 1, 2)}
+
+
+def _split_dual_support(
+    dual: np.ndarray,
+    phase: np.ndarray,
+    com: np.ndarray,
+    acc: np.ndarray,
+    designs: list[StepDesign],
+    normals,
+    forces: list[np.ndarray],
+    m: float,
+    g: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Split the force of every dual-support sample between its two feet, all at once.
+
+    ``dual``: indices of the dual-support samples; ``phase``: (N,) phase of every sample;
+    ``com``, ``acc``: (N, 3) sampled CoM (m) and acceleration (m/s^2). Puts the (2, 3)
+    forces (N) of those samples in ``forces`` and returns the flywheel torque (N, 3) (N m)
+    and the leading foot's share (N,) (1 in single support).
+    """
+    n = com.shape[0]
+    fly, lam = np.zeros((n, 3)), np.ones(n)
+    if dual.size == 0:
+        return fly, lam
+    ks = phase[dual] // 2
+    feet = np.array([d.foot_W for d in designs])
+    nrm = np.array(normals)
+    f2, fly[dual], lam[dual] = split_contact_forces(
+        com[dual], acc[dual], feet[ks], feet[ks + 1], nrm[ks], nrm[ks + 1], m, g
+    )
+    for j, f in zip(dual.tolist(), f2, strict=True):
+        forces[j] = f
+    return fly, lam
 
 
 def _plan_step(

@@ -22,23 +22,30 @@ from __future__ import annotations
 import numpy as np
 
 
-def quintic_coefficients(x0, v0, a0, x1, v1, a1, duration_s: float) -> np.ndarray:
+def quintic_coefficients(x0, v0, a0, x1, v1, a1, duration_s) -> np.ndarray:
     """Coefficients ``c`` (6, D) of ``x(t) = sum_k c_k t^k`` on ``[0, T]`` matching both ends.
 
-    ``x0, v0, a0, x1, v1, a1``: (D,) boundary positions, velocities, accelerations.
+    ``x0, v0, a0, x1, v1, a1``: (D,) boundary positions, velocities, accelerations, and
+    ``duration_s`` T (s); or K phases at once: (K, D) ends and (K,) durations, giving
+    coefficients (K, 6, D) (each the same numbers as its phase alone).
     """
-    T = float(duration_s)
-    x0, v0, a0, x1, v1, a1 = (
-        np.atleast_1d(np.asarray(q, dtype=float)) for q in (x0, v0, a0, x1, v1, a1)
-    )
+    if np.ndim(duration_s) == 0:
+        ends = (np.atleast_1d(np.asarray(q, dtype=float))[None] for q in (x0, v0, a0, x1, v1, a1))
+        return quintic_coefficients(*ends, [duration_s])[0]
+    x0, v0, a0, x1, v1, a1 = (np.asarray(q, dtype=float) for q in (x0, v0, a0, x1, v1, a1))
+    Ts = [float(T) for T in duration_s]
     c0, c1, c2 = x0, v0, 0.5 * a0
-    # remaining three from the end conditions
+    # remaining three from the end conditions (the matrix entries in Python floats)
     M = np.array(
-        [[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]]
+        [
+            [[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]]
+            for T in Ts
+        ]
     )
-    rhs = np.vstack([x1 - (c0 + c1 * T + c2 * T**2), v1 - (c1 + 2 * c2 * T), a1 - 2 * c2])
+    T, T2 = np.array(Ts)[:, None], np.array([T**2 for T in Ts])[:, None]
+    rhs = np.stack([x1 - (c0 + c1 * T + c2 * T2), v1 - (c1 + 2 * c2 * T), a1 - 2 * c2], axis=1)
     c345 = np.linalg.solve(M, rhs)
-    return np.vstack([c0, c1, c2, c345])
+    return np.concatenate([np.stack([c0, c1, c2], axis=1), c345], axis=1)
 
 
 def quintic_coefficients_batch(x0, v0, a0, x1, v1, a1, durations_s) -> np.ndarray:
@@ -79,9 +86,12 @@ def cross3(u: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def quintic_eval(coeffs: np.ndarray, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Position, velocity, acceleration (each (N, D)) of a quintic at times ``t`` (N,)."""
+    """Position, velocity, acceleration (each (N, D)) of a quintic at times ``t`` (N,) (s).
+
+    ``coeffs``: (6, D) from :func:`quintic_coefficients`, or (N, 6, D): one quintic per time.
+    """
     t = np.atleast_1d(np.asarray(t, dtype=float))[:, None]
-    c = coeffs
+    c = coeffs if np.ndim(coeffs) == 2 else np.moveaxis(coeffs, 1, 0)
     p = c[0] + t * (c[1] + t * (c[2] + t * (c[3] + t * (c[4] + t * c[5]))))
     v = c[1] + t * (2 * c[2] + t * (3 * c[3] + t * (4 * c[4] + t * 5 * c[5])))
     a = 2 * c[2] + t * (6 * c[3] + t * (12 * c[4] + t * 20 * c[5]))

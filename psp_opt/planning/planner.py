@@ -13,7 +13,8 @@ automaton forward, step by step:
    heading towards the midpoint of the next two target apex points (target apex height
    above each foothold), so it follows the terrain slope. The surface fixes the apex
    height and hence ``omega``, which moves the transition: the three are solved
-   together by a fixed-point iteration (converged to 1e-12 1/s in a few iterations).
+   together by a fixed-point iteration (converged to 1e-12 1/s in a few iterations);
+   :mod:`psp_opt.planning.heuristic_steps`.
 3. The switch is smoothed by a dual-support phase of ``2 * dual_support_half_s``
    centred on the guard crossing, with a quintic CoM and a force split
    (:mod:`psp_opt.planning.multicontact`).
@@ -37,6 +38,7 @@ from psp_opt.plan import Plan
 from psp_opt.planning.arc import SingleSupportArc
 from psp_opt.planning.assembly import StepDesign, assemble_plan
 from psp_opt.planning.checks import check_plan_limits
+from psp_opt.planning.heuristic_steps import design_heuristic_steps
 from psp_opt.planning.keyframes import (
     FootholdHint,
     Keyframe,
@@ -46,11 +48,7 @@ from psp_opt.planning.keyframes import (
 from psp_opt.planning.options import DEFAULT_PLANNER_OPTIONS, PlannerOptions
 from psp_opt.planning.surfaces import (
     design_keyed_steps,
-    first_step,
-    foot_height,
     place_lateral,
-    surface_through,
-    target_apex_points,
 )
 from psp_opt.planning.transition import NextOrbit, find_transition
 from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
@@ -170,7 +168,9 @@ def _plan_with_apex_repair(
     lowered: list[str] = []
     for attempt in range(HEURISTIC_APEX_RETRIES + 1):
         try:
-            designs = _design_steps(terrain, hints, keyframes, robot, options, first_stance)
+            designs = design_heuristic_steps(
+                terrain, hints, keyframes, robot, options, first_stance
+            )
             plan = assemble_plan(terrain, designs, robot, options, first_stance)
             break
         except InfeasiblePlanError as exc:
@@ -398,100 +398,3 @@ def _check_keyframe_sequence(kfs: list[Keyframe]) -> None:
     for k, kf in enumerate(kfs[:-1]):
         if kf.is_stop:
             raise InvalidParameterError(f"keyframe {k} stops (apex velocity 0) but is not the last")
-
-
-def _surface_target(targets: np.ndarray, j: int) -> np.ndarray:
-    """The point the CoM surface of step j aims at: midway to the next target apex."""
-    if j + 1 < len(targets):
-        return 0.5 * (targets[j] + targets[j + 1])
-    return targets[j]
-
-
-def _solve_step(
-    terrain,
-    prev: StepDesign,
-    hint: FootholdHint,
-    kf: Keyframe,
-    targets,
-    k: int,
-    n: int,
-    stance: str,
-    robot: RobotDescription,
-    opt: PlannerOptions,
-    g: float,
-    use_guess: bool,
-):
-    """Transition, lateral foot and CoM surface of step k, solved together (fixed point)."""
-    e, _ = heading_frame(kf.heading_rad)
-    hint_xy = np.array([hint.x_m, hint.y_m])
-    w = math.sqrt(g / kf.apex_height_m)
-    t_guess = None
-    for _it in range(opt.max_iterations):
-        energy = kf.orbital_energy(w)
-        nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, energy)
-        t_star = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k, guess_s=t_guess)
-        t_guess = t_star if use_guess else None
-        P, V, _ = prev.arc.state_at(t_star)
-        foot_xy, binding = place_lateral(
-            prev.foot_W, hint_xy, kf.heading_rad, P, V, w, energy, stance, robot
-        )
-        z_f = foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)
-        foot = np.array([foot_xy[0], foot_xy[1], z_f])
-        tgt = _surface_target(targets, k)
-        ds = float(e @ (tgt[:2] - P[:2]))
-        apex_z_target = z_f + kf.apex_height_m
-        if k + 1 < n and abs(ds) > 1e-6:
-            slope = (tgt[2] - P[2]) / ds
-        else:
-            ds_f = float(e @ (foot_xy - P[:2]))
-            slope = (apex_z_target - P[2]) / ds_f if abs(ds_f) > 1e-6 else 0.0
-        surf = surface_through(P, kf.heading_rad, slope)
-        h = surf.apex_height(foot)
-        if not robot.leg_length_min_m < h < robot.leg_length_max_m:
-            raise InfeasiblePlanError(
-                f"the CoM surface puts the apex {h:.3f} m above the foot, outside the leg "
-                f"range ({robot.leg_length_min_m}, {robot.leg_length_max_m}) m",
-                constraint="apex_height",
-                step=k,
-            )
-        w_new = math.sqrt(g / h)
-        if abs(w_new - w) < 1e-12:
-            w = w_new
-            break
-        w = w_new
-    else:
-        raise InfeasiblePlanError(
-            "transition and CoM surface did not converge",
-            constraint="surface_fixed_point",
-            step=k,
-        )
-    return t_star, P, V, foot, surf, w, binding
-
-
-def _design_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[StepDesign]:
-    g = robot.gravity_mps2
-    targets = target_apex_points(terrain, hints, kfs)
-    n = len(hints)
-    designs = [first_step(terrain, hints, kfs, targets, robot, opt, first_stance)]
-    # ---- following steps ---------------------------------------------------------------
-    for k in range(1, n):
-        prev = designs[-1]
-        hint, kf = hints[k], kfs[k]
-        e, nrm = heading_frame(kf.heading_rad)
-        hint_xy = np.array([hint.x_m, hint.y_m])
-        stance = Stance(first_stance).at_step(k)
-        for use_guess in (True, False):
-            t_star, P, V, foot, surf, w, binding = _solve_step(
-                terrain, prev, hint, kf, targets, k, n, stance, robot, opt, g, use_guess
-            )
-            # confirm that Newton from the previous iterate kept the first valid root
-            nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, kf.orbital_energy(w))
-            t_full = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
-            if abs(t_full - t_star) < 1e-9:
-                break
-        designs[-1] = replace(prev, switch_local_s=t_star)
-        p_new, v_new = P.copy(), V.copy()
-        v_new[2] = surf.a * V[0] + surf.b * V[1]
-        arc = SingleSupportArc(prev.arc.t0_s + t_star, p_new, v_new, foot, surf, w)
-        designs.append(StepDesign(hint, kf, foot, surf, w, arc, binding))
-    return designs

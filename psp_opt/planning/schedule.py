@@ -29,9 +29,34 @@ DS_STRETCH_CANDIDATES = np.linspace(-0.5, 1.5, 11)
 search then refines around the best one on a grid 5 times finer."""
 
 
+@dataclass(frozen=True)
+class _PhaseEnds:
+    """What every candidate timing of the K dual-support phases shares.
+
+    Attributes:
+        states: (K, 6, 3) position, velocity, acceleration where phase k leaves arc k
+            (local time ``switch - half``) and joins arc k+1 (local time ``half``).
+        feet_W, normals_W: (N, 3) footholds (m) and contact normals of the N steps.
+    """
+
+    states: np.ndarray
+    feet_W: np.ndarray
+    normals_W: np.ndarray
+
+
+def _phase_ends(designs: list[StepDesign], normals, half: np.ndarray) -> _PhaseEnds:
+    """The :class:`_PhaseEnds` of ``designs`` with dual-support halves ``half`` (s)."""
+    ends = []
+    for k in range(len(designs) - 1):
+        pa, va, aa = designs[k].arc.state_at(designs[k].switch_local_s - half[k])
+        pb, vb, ab = designs[k + 1].arc.state_at(half[k])
+        ends.append((pa, va, aa, pb, vb, ab))
+    feet = np.array([d.foot_W for d in designs])
+    return _PhaseEnds(np.array(ends), feet, np.array(normals))
+
+
 def _ds_residuals(
-    designs: list[StepDesign],
-    normals,
+    ends: _PhaseEnds,
     half: np.ndarray,
     stretches: np.ndarray,
     m: float,
@@ -45,15 +70,10 @@ def _ds_residuals(
     Phase k joins arc k at local time ``switch - half`` to arc k+1 at local time ``half``;
     both are local times, so all phases are evaluated in one batch.
     """
-    K = len(designs) - 1
+    E = ends.states  # (K, 6, 3)
+    K = E.shape[0]
     stretches = np.broadcast_to(np.asarray(stretches, dtype=float), (K, np.shape(stretches)[-1]))
     M = stretches.shape[1]
-    ends = []
-    for k in range(K):
-        pa, va, aa = designs[k].arc.state_at(designs[k].switch_local_s - half[k])
-        pb, vb, ab = designs[k + 1].arc.state_at(half[k])
-        ends.append((pa, va, aa, pb, vb, ab))
-    E = np.array(ends)  # (K, 6, 3)
     dur = (2 * half[:, None] + stretches).ravel()  # (K M,)
     Eb = np.repeat(E, M, axis=0)  # (K M, 6, 3)
     x0, v0, a0, x1, v1, a1 = (Eb[:, i] for i in range(6))
@@ -70,8 +90,7 @@ def _ds_residuals(
         v0[:, None] + tau * (0.5 * a0[:, None] + tau * (c3 + tau * (c4 + tau * c5)))
     )
     a = a0[:, None] + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
-    feet = np.array([d.foot_W for d in designs])
-    nrm = np.array(normals)
+    feet, nrm = ends.feet_W, ends.normals_W
     rows = np.repeat(np.arange(K), M * n_pts)
     _, tq, _ = split_contact_forces(
         p.reshape(-1, 3),
@@ -125,10 +144,11 @@ def retime_dual_support(
         return list(designs)
     coarse = DS_STRETCH_CANDIDATES
     hk = half[:, None]
-    best = coarse[np.argmin(_ds_residuals(designs, normals, half, coarse * hk, m, g), axis=1)]
+    ends = _phase_ends(designs, normals, half)
+    best = coarse[np.argmin(_ds_residuals(ends, half, coarse * hk, m, g), axis=1)]
     step = float(coarse[1] - coarse[0])
     fine = best[:, None] + np.linspace(-step, step, 11)[None, :]  # refine around each optimum
-    costs = _ds_residuals(designs, normals, half, fine * hk, m, g)
+    costs = _ds_residuals(ends, half, fine * hk, m, g)
     stretch = fine[np.arange(len(best)), np.argmin(costs, axis=1)] * half
     out = [designs[0]]
     for k in range(1, len(designs)):

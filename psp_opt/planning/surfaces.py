@@ -37,7 +37,7 @@ import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, KeyframeError
 from psp_opt.model.contact import Stance
-from psp_opt.model.frames import heading_frame
+from psp_opt.model.frames import heading_components, heading_frame
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.arc import SingleSupportArc
 from psp_opt.planning.keyframes import FootholdHint, Keyframe
@@ -50,10 +50,11 @@ from psp_opt.robot import RobotDescription
 from psp_opt.terrain.blocks import Terrain
 
 
-def surface_through(point_W: np.ndarray, heading: float, slope: float) -> CoMSurface:
-    """The plane through ``point_W`` (3,) rising by ``slope`` along ``heading``, level across."""
-    e, _ = heading_frame(heading)
-    a, b = slope * e[0], slope * e[1]
+def surface_through(point_W, heading: float, slope: float) -> CoMSurface:
+    """The plane through ``point_W`` (3,) (m) rising by ``slope`` along ``heading`` (rad),
+    level across."""
+    c, s = heading_components(heading)
+    a, b = slope * c, slope * s
     return CoMSurface(a, b, float(point_W[2] - a * point_W[0] - b * point_W[1]))
 
 
@@ -85,8 +86,8 @@ def place_lateral(
     prev_foot_W: np.ndarray,
     foot_xy: np.ndarray,
     heading: float,
-    P: np.ndarray,
-    V: np.ndarray,
+    P,
+    V,
     omega: float,
     energy: float,
     stance: str,
@@ -94,17 +95,23 @@ def place_lateral(
 ) -> tuple[np.ndarray, tuple[str, ...]]:
     """Lateral foot placement at the transition state (P, V) within the step-width limits.
 
-    ``foot_xy`` (2,) gives the foot's sagittal coordinate; returns the foot (2,) with its
+    ``foot_xy`` (2,) gives the foot's sagittal coordinate; ``P``, ``V``: the CoM position (m)
+    and velocity (m/s) there, of which x and y are read. Returns the foot (2,) with its
     lateral coordinate from :func:`lateral_foot`, and the limits that were binding.
     """
-    e, nrm = heading_frame(heading)
-    s0 = float(e @ (P[:2] - foot_xy))
-    T = time_to_apex(s0, float(e @ V[:2]), omega, energy)
-    l_f = lateral_foot(float(nrm @ P[:2]), float(nrm @ V[:2]), omega, T)
+    c, s = heading_components(heading)  # e = (c, s), nrm = (-s, c)
+    # the dot products as sums from 0.0: the numbers of numpy's dot of 2-vectors
+    fx, fy = float(foot_xy[0]), float(foot_xy[1])
+    px, py, vx, vy = float(P[0]), float(P[1]), float(V[0]), float(V[1])
+    s0 = 0.0 + (px - fx) * c + (py - fy) * s
+    T = time_to_apex(s0, 0.0 + vx * c + vy * s, omega, energy)
+    l_f = lateral_foot(0.0 + px * -s + py * c, 0.0 + vx * -s + vy * c, omega, T)
+    prev_l = 0.0 + float(prev_foot_W[0]) * -s + float(prev_foot_W[1]) * c
     l_f, binding = clamp_step_width(
-        l_f, float(nrm @ prev_foot_W[:2]), stance, robot.step_width_min_m, robot.step_width_max_m
+        l_f, prev_l, stance, robot.step_width_min_m, robot.step_width_max_m
     )
-    return foot_xy + (l_f - float(nrm @ foot_xy)) * nrm, binding
+    shift = l_f - (0.0 + fx * -s + fy * c)
+    return np.array([fx + shift * -s, fy + shift * c]), binding
 
 
 def first_step(

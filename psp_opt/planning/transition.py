@@ -27,7 +27,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from psp_opt.errors import InfeasiblePlanError
-from psp_opt.model.frames import heading_frame
+from psp_opt.model.frames import heading_components, heading_frame
 from psp_opt.planning.arc import SingleSupportArc
 
 MAX_STEP_TIME_S = 5.0
@@ -66,30 +66,43 @@ def guard_value(arc: SingleSupportArc, nxt: NextOrbit, t_local) -> np.ndarray:
 
 
 def _branch_ok(arc: SingleSupportArc, nxt: NextOrbit, heading_rad: float, t: float) -> bool:
-    p, v, _ = arc.state_at(t)
-    ek, _ = heading_frame(heading_rad)
-    away = float((p[:2] - arc.foot_W[:2]) @ ek) * float(v[:2] @ ek) > 0.0
-    e = nxt.axis
-    toward = (float(p[:2] @ e) - nxt.foot_sagittal_m) * float(v[:2] @ e) < 0.0
+    """Moving away from the current foot along ``heading_rad`` and towards the next foot."""
+    rx, ry, vx, vy = arc.horizontal_state_at(t)
+    fx, fy = float(arc.foot_W[0]), float(arc.foot_W[1])
+    x, y = rx + fx, ry + fy
+    # the dot products as sums from 0.0: the numbers of numpy's dot of 2-vectors
+    c, s = heading_components(heading_rad)
+    away = (0.0 + (x - fx) * c + (y - fy) * s) * (0.0 + vx * c + vy * s) > 0.0
+    c, s = heading_components(nxt.heading_rad)
+    toward = ((0.0 + x * c + y * s) - nxt.foot_sagittal_m) * (0.0 + vx * c + vy * s) < 0.0
     return away and toward
+
+
+def _guard_coefficients(
+    arc: SingleSupportArc, nxt: NextOrbit
+) -> tuple[float, float, float, float, float]:
+    """The guard quartic's coefficients in ``u = e^{w t}``, highest first, as floats."""
+    # A, B of arc.coefficients() and their dot products with e' (sums from 0.0 as numpy's)
+    dx = float(arc.p0_W[0] - arc.foot_W[0])
+    dy = float(arc.p0_W[1] - arc.foot_W[1])
+    vwx, vwy = float(arc.v0_W[0]) / arc.omega, float(arc.v0_W[1]) / arc.omega
+    c, s = heading_components(nxt.heading_rad)
+    al = 0.0 + 0.5 * (dx + vwx) * c + 0.5 * (dy + vwy) * s
+    be = 0.0 + 0.5 * (dx - vwx) * c + 0.5 * (dy - vwy) * s
+    de = (0.0 + float(arc.foot_W[0]) * c + float(arc.foot_W[1]) * s) - nxt.foot_sagittal_m
+    w2, v2 = arc.omega**2, nxt.omega**2
+    return (
+        (w2 - v2) * al * al,
+        -2.0 * v2 * al * de,
+        -2.0 * w2 * al * be - v2 * (de * de + 2.0 * al * be) - nxt.energy,
+        -2.0 * v2 * de * be,
+        (w2 - v2) * be * be,
+    )
 
 
 def guard_polynomial(arc: SingleSupportArc, nxt: NextOrbit) -> np.ndarray:
     """Coefficients (highest first, (5,)) of the guard quartic in ``u = e^{w t}``."""
-    A, B = arc.coefficients()
-    e = nxt.axis
-    al, be = float(e @ A), float(e @ B)
-    de = float(e @ arc.foot_W[:2]) - nxt.foot_sagittal_m
-    w2, v2 = arc.omega**2, nxt.omega**2
-    return np.array(
-        [
-            (w2 - v2) * al * al,
-            -2.0 * v2 * al * de,
-            -2.0 * w2 * al * be - v2 * (de * de + 2.0 * al * be) - nxt.energy,
-            -2.0 * v2 * de * be,
-            (w2 - v2) * be * be,
-        ]
-    )
+    return np.array(_guard_coefficients(arc, nxt))
 
 
 def find_transition(
@@ -114,29 +127,23 @@ def find_transition(
     Raises:
         InfeasiblePlanError: the two orbits never meet on a valid branch.
     """
-    coeffs = guard_polynomial(arc, nxt)
+    cf = _guard_coefficients(arc, nxt)
     if guess_s is not None:
-        u0 = math.exp(arc.omega * guess_s)
-        u = _polish_root(coeffs, u0, iterations=8)
-        c4, c3, c2, c1, c0 = (float(c) for c in coeffs)
-        res = (((c4 * u + c3) * u + c2) * u + c1) * u + c0
-        scale_u = max(abs(c4) * u**4, abs(c2) * u * u, abs(c0), 1e-300)
-        if u > 1.0 and abs(res) <= 1e-12 * scale_u:
-            t = math.log(u) / arc.omega
-            if abs(t - guess_s) < 0.05 and _branch_ok(arc, nxt, heading_rad, t):
-                return t
-    scale = np.max(np.abs(coeffs))
+        t = _newton_from_guess(arc, nxt, heading_rad, cf, guess_s)
+        if t is not None:
+            return t
+    scale = max(abs(x) for x in cf)
     if scale == 0.0:
         raise InfeasiblePlanError("degenerate orbits", constraint="orbit_intersection", step=step)
-    c = coeffs / scale
+    c = [x / scale for x in cf]
     # drop numerically-zero leading coefficients
-    while c.size > 1 and abs(c[0]) < 1e-13:
+    while len(c) > 1 and abs(c[0]) < 1e-13:
         c = c[1:]
     candidates = []
-    if c.size > 1:
-        for r in np.roots(c):
+    if len(c) > 1:
+        for r in _polynomial_roots(np.array(c)):
             if abs(r.imag) <= 1e-7 * max(1.0, abs(r.real)) and r.real > 0.0:
-                u = _polish_root(coeffs, r.real)
+                u = _polish_root(cf, float(r.real))
                 t = math.log(u) / arc.omega
                 if 0.0 < t <= MAX_STEP_TIME_S:
                     candidates.append(t)
@@ -146,8 +153,39 @@ def find_transition(
     return find_transition_numerical(arc, nxt, heading_rad, step)
 
 
-def _polish_root(coeffs: np.ndarray, u: float, iterations: int = 3) -> float:
-    """Newton steps on the guard quartic (exactly the guard times u^2) from root ``u``."""
+def _newton_from_guess(
+    arc: SingleSupportArc, nxt: NextOrbit, heading_rad: float, cf, guess_s: float
+) -> float | None:
+    """The root (local time, s) that Newton steps on the quartic ``cf`` reach from a guess
+    (s), if it is a root within 0.05 s of the guess on a valid branch; else ``None``."""
+    u = _polish_root(cf, math.exp(arc.omega * guess_s), iterations=8)
+    c4, c3, c2, c1, c0 = cf
+    res = (((c4 * u + c3) * u + c2) * u + c1) * u + c0
+    scale_u = max(abs(c4) * u**4, abs(c2) * u * u, abs(c0), 1e-300)
+    if u > 1.0 and abs(res) <= 1e-12 * scale_u:
+        t = math.log(u) / arc.omega
+        if abs(t - guess_s) < 0.05 and _branch_ok(arc, nxt, heading_rad, t):
+            return t
+    return None
+
+
+def _polynomial_roots(c: np.ndarray) -> np.ndarray:
+    """``numpy.roots(c)`` for a coefficient vector whose leading entry is non-zero: the
+    eigenvalues of the same companion matrix, without the wrapper's overhead."""
+    nz = np.flatnonzero(c)
+    p = c[: int(nz[-1]) + 1]  # trailing zeros are roots at 0, which no caller wants
+    n = p.size
+    if n < 2:
+        return np.zeros(c.size - 1)
+    A = np.zeros((n - 1, n - 1))
+    A[np.arange(1, n - 1), np.arange(n - 2)] = 1.0  # the ones below the diagonal
+    A[0, :] = -p[1:] / p[0]
+    return np.linalg.eigvals(A)
+
+
+def _polish_root(coeffs, u: float, iterations: int = 3) -> float:
+    """Newton steps on the guard quartic (exactly the guard times u^2) from root ``u``;
+    ``coeffs``: its 5 coefficients, highest first."""
     c4, c3, c2, c1, c0 = (float(c) for c in coeffs)
     for _ in range(iterations):
         f = (((c4 * u + c3) * u + c2) * u + c1) * u + c0

@@ -71,6 +71,8 @@ class Block:
         )
         object.__setattr__(self, "_inward", inward)
         object.__setattr__(self, "_offset", np.einsum("ij,ij->i", inward, xy))
+        edges = np.column_stack([inward, self._offset]).tolist()
+        object.__setattr__(self, "_edges", tuple(map(tuple, edges)))  # (in x, in y, offset)
         object.__setattr__(self, "_bbox", (xy.min(axis=0), xy.max(axis=0)))
 
     @staticmethod
@@ -101,7 +103,7 @@ class Block:
 
     def signed_margin(self, x: float, y: float) -> float:
         """Horizontal distance (m) from (x, y) to the face's boundary: > 0 inside, < 0 outside."""
-        return float(np.min(self._inward[:, 0] * x + self._inward[:, 1] * y - self._offset))
+        return min(ix * x + iy * y - o for ix, iy, o in self._edges)
 
     def contains(self, x: float, y: float, margin_m: float = 0.0) -> bool:
         """True if (x, y) lies on the top face at least ``margin_m`` (m) from its edges."""

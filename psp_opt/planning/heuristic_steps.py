@@ -1,0 +1,150 @@
+"""Step design for heuristic keyframes: CoM surfaces that follow the terrain (Remark 1).
+
+Step 0 starts at its apex (:func:`~psp_opt.planning.surfaces.first_step`). For each next
+step the transition is found in closed form (:mod:`psp_opt.planning.transition`), the
+lateral foot is placed (:func:`~psp_opt.planning.surfaces.place_lateral`) and the next CoM
+surface is designed: it passes through the transition point, has no lateral slope, and
+rises along the heading towards the midpoint of the next two target apex points (the target
+apex height above each foothold). The surface fixes the apex height and hence ``omega``,
+which moves the transition: the three are solved together by a fixed-point iteration
+(converged to 1e-12 1/s in a few iterations). Explicit keyframes are met exactly instead,
+by :func:`~psp_opt.planning.surfaces.design_keyed_steps`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from psp_opt.errors import InfeasiblePlanError
+from psp_opt.model.contact import Stance
+from psp_opt.model.frames import heading_components, heading_frame
+from psp_opt.planning.arc import SingleSupportArc
+from psp_opt.planning.keyframes import FootholdHint, Keyframe
+from psp_opt.planning.options import PlannerOptions
+from psp_opt.planning.step_design import StepDesign
+from psp_opt.planning.surfaces import (
+    first_step,
+    foot_height,
+    place_lateral,
+    surface_through,
+    target_apex_points,
+)
+from psp_opt.planning.transition import NextOrbit, find_transition
+from psp_opt.robot import RobotDescription
+from psp_opt.terrain.blocks import Terrain
+
+
+def _surface_target(targets: np.ndarray, j: int) -> np.ndarray:
+    """The point the CoM surface of step j aims at: midway to the next target apex."""
+    if j + 1 < len(targets):
+        return 0.5 * (targets[j] + targets[j + 1])
+    return targets[j]
+
+
+def _solve_step(
+    terrain,
+    prev: StepDesign,
+    hint: FootholdHint,
+    kf: Keyframe,
+    targets,
+    k: int,
+    n: int,
+    stance: str,
+    robot: RobotDescription,
+    opt: PlannerOptions,
+    g: float,
+    use_guess: bool,
+):
+    """Transition, lateral foot and CoM surface of step k, solved together (fixed point)."""
+    # scalar arithmetic in the loop; the dot products are sums from 0.0, as numpy's
+    e0, e1 = heading_components(kf.heading_rad)
+    hint_xy = np.array([hint.x_m, hint.y_m])
+    s_hint = 0.0 + float(hint_xy[0]) * e0 + float(hint_xy[1]) * e1
+    tx, ty, tz = _surface_target(targets, k).tolist()
+    arc = prev.arc
+    fx, fy = float(arc.foot_W[0]), float(arc.foot_W[1])
+    w = math.sqrt(g / kf.apex_height_m)
+    t_guess = None
+    for _it in range(opt.max_iterations):
+        energy = kf.orbital_energy(w)
+        nxt = NextOrbit(kf.heading_rad, s_hint, w, energy)
+        t_star = find_transition(arc, nxt, prev.keyframe.heading_rad, step=k, guess_s=t_guess)
+        t_guess = t_star if use_guess else None
+        rx, ry, vx, vy = arc.horizontal_state_at(t_star)
+        px, py = rx + fx, ry + fy  # the CoM at the transition, as arc.state_at gives it
+        pz = arc.surface.a * px + arc.surface.b * py + arc.surface.c
+        foot_xy, binding = place_lateral(
+            prev.foot_W, hint_xy, kf.heading_rad, (px, py), (vx, vy), w, energy, stance, robot
+        )
+        z_f = foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)
+        foot = np.array([foot_xy[0], foot_xy[1], z_f])
+        ds = 0.0 + (tx - px) * e0 + (ty - py) * e1
+        apex_z_target = z_f + kf.apex_height_m
+        if k + 1 < n and abs(ds) > 1e-6:
+            slope = (tz - pz) / ds
+        else:
+            ds_f = 0.0 + (float(foot_xy[0]) - px) * e0 + (float(foot_xy[1]) - py) * e1
+            slope = (apex_z_target - pz) / ds_f if abs(ds_f) > 1e-6 else 0.0
+        surf = surface_through((px, py, pz), kf.heading_rad, slope)
+        h = surf.apex_height(foot)
+        if not robot.leg_length_min_m < h < robot.leg_length_max_m:
+            raise InfeasiblePlanError(
+                f"the CoM surface puts the apex {h:.3f} m above the foot, outside the leg "
+                f"range ({robot.leg_length_min_m}, {robot.leg_length_max_m}) m",
+                constraint="apex_height",
+                step=k,
+            )
+        w_new = math.sqrt(g / h)
+        if abs(w_new - w) < 1e-12:
+            w = w_new
+            break
+        w = w_new
+    else:
+        raise InfeasiblePlanError(
+            "transition and CoM surface did not converge",
+            constraint="surface_fixed_point",
+            step=k,
+        )
+    P, V, _ = arc.state_at(t_star)
+    return t_star, P, V, foot, surf, w, binding
+
+
+def design_heuristic_steps(
+    terrain: Terrain,
+    hints: list[FootholdHint],
+    kfs: list[Keyframe],
+    robot: RobotDescription,
+    opt: PlannerOptions,
+    first_stance: str,
+) -> list[StepDesign]:
+    """The steps of heuristic keyframes (module docstring): step 0 at its apex, then each
+    step's transition, lateral foot and terrain-following CoM surface."""
+    g = robot.gravity_mps2
+    targets = target_apex_points(terrain, hints, kfs)
+    n = len(hints)
+    designs = [first_step(terrain, hints, kfs, targets, robot, opt, first_stance)]
+    # ---- following steps ---------------------------------------------------------------
+    for k in range(1, n):
+        prev = designs[-1]
+        hint, kf = hints[k], kfs[k]
+        e, nrm = heading_frame(kf.heading_rad)
+        hint_xy = np.array([hint.x_m, hint.y_m])
+        stance = Stance(first_stance).at_step(k)
+        for use_guess in (True, False):
+            t_star, P, V, foot, surf, w, binding = _solve_step(
+                terrain, prev, hint, kf, targets, k, n, stance, robot, opt, g, use_guess
+            )
+            # confirm that Newton from the previous iterate kept the first valid root
+            nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, kf.orbital_energy(w))
+            t_full = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
+            if abs(t_full - t_star) < 1e-9:
+                break
+        designs[-1] = replace(prev, switch_local_s=t_star)
+        p_new, v_new = P.copy(), V.copy()
+        v_new[2] = surf.a * V[0] + surf.b * V[1]
+        arc = SingleSupportArc(prev.arc.t0_s + t_star, p_new, v_new, foot, surf, w)
+        designs.append(StepDesign(hint, kf, foot, surf, w, arc, binding))
+    return designs
