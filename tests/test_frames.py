@@ -7,6 +7,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from psp_opt.model.frames import (
+    heading_components,
     heading_frame,
     heading_frame_3d,
     heading_frames,
@@ -49,3 +50,11 @@ def test_heading_frame_3d_is_the_z_rotations_first_two_columns(theta):
     np.testing.assert_allclose(e3, R[:, 0], atol=1e-15)
     np.testing.assert_allclose(n3, R[:, 1], atol=1e-15)
     assert e3[2] == n3[2] == 0.0
+
+
+def test_heading_components_are_the_frames_numbers():
+    for theta in np.linspace(-7.0, 7.0, 101):
+        c, s = heading_components(theta)
+        e, n = heading_frame(theta)
+        assert (c, s) == (e[0], e[1]) and (-s, c) == (n[0], n[1])
+        assert isinstance(c, float) and isinstance(s, float)

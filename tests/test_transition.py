@@ -8,7 +8,7 @@ from scipy.integrate import solve_ivp
 
 from psp_opt.errors import InfeasiblePlanError
 from psp_opt.model import CoMSurface
-from psp_opt.planning.arc import SingleSupportArc
+from psp_opt.planning.arc import SingleSupportArc, arc_states
 from psp_opt.planning.lateral import lateral_foot
 from psp_opt.planning.multicontact import (
     quintic_coefficients,
@@ -133,3 +133,36 @@ def test_force_split_is_newton_euler_consistent_and_internal_force_is_momentless
         for lt in np.linspace(0, 1, 101):
             res = np.cross(f1 - com[i], (1 - lt) * total[i]) + np.cross(f2 - com[i], lt * total[i])
             assert np.linalg.norm(res) >= best - 1e-9
+
+
+def test_batched_arcs_and_quintics_give_the_numbers_of_one_at_a_time():
+    """The planner samples all arcs / all dual-support quintics at once: same floats."""
+    rng = np.random.default_rng(3)
+    arcs = []
+    for k in range(4):
+        surf = CoMSurface(*rng.uniform(-0.2, 0.2, 2), 1.0 + 0.1 * k)
+        f = np.array([0.4 * k, rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1)])
+        p = np.array([0.4 * k - 0.1, 0.05, 0.0])
+        p[2] = surf.height(p[0], p[1])
+        v = np.array([0.6, rng.uniform(-0.2, 0.2), 0.0])
+        v[2] = surf.a * v[0] + surf.b * v[1]
+        arcs.append(SingleSupportArc(0.5 * k, p, v, f, surf, surf.omega(f)))
+    index = rng.integers(0, 4, 50)
+    t = rng.uniform(0.0, 0.6, 50)
+    together = arc_states(arcs, index, t)
+    for i in range(50):
+        alone = arcs[index[i]].state([t[i]])
+        for x, y in zip(together, alone, strict=True):
+            assert np.array_equal(x[i], y[0])
+        # the scalar path (math.cosh, not numpy's) agrees to rounding
+        for x, y in zip(alone, arcs[index[i]].state_at(t[i]), strict=True):
+            np.testing.assert_allclose(x[0], y, rtol=1e-14, atol=1e-14)
+    ends = rng.normal(size=(6, 3, 3))  # (end quantity, phase, axis)
+    durations = np.array([0.2, 0.17, 0.31])
+    C = quintic_coefficients(*ends, durations)
+    assert C.shape == (3, 6, 3)
+    for k in range(3):
+        assert np.array_equal(C[k], quintic_coefficients(*ends[:, k], durations[k]))
+    tk = rng.uniform(0.0, 0.2, 7)
+    for got, want in zip(quintic_eval(C[[1] * 7], tk), quintic_eval(C[1], tk), strict=True):
+        assert np.array_equal(got, want)

@@ -34,7 +34,6 @@ from psp_opt.planning.surfaces import (
 )
 from psp_opt.planning.transition import NextOrbit, find_transition
 from psp_opt.robot import RobotDescription
-from psp_opt.terrain.blocks import Terrain
 
 
 def _surface_target(targets: np.ndarray, j: int) -> np.ndarray:
@@ -112,16 +111,10 @@ def _solve_step(
     return t_star, P, V, foot, surf, w, binding
 
 
-def design_heuristic_steps(
-    terrain: Terrain,
-    hints: list[FootholdHint],
-    kfs: list[Keyframe],
-    robot: RobotDescription,
-    opt: PlannerOptions,
-    first_stance: str,
-) -> list[StepDesign]:
-    """The steps of heuristic keyframes (module docstring): step 0 at its apex, then each
-    step's transition, lateral foot and terrain-following CoM surface."""
+def design_heuristic_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[StepDesign]:
+    """The steps of heuristic keyframes ``kfs`` over ``hints`` (module docstring): step 0
+    at its apex, then each step's transition, lateral foot and terrain-following CoM
+    surface; the arguments are :func:`~psp_opt.planning.surfaces.design_keyed_steps`'."""
     g = robot.gravity_mps2
     targets = target_apex_points(terrain, hints, kfs)
     n = len(hints)
