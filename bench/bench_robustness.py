@@ -96,8 +96,11 @@ def main(argv: list[str] | None = None) -> int:
         )
     ]
     t0 = time.perf_counter()
+    rows = []
     with ProcessPoolExecutor(args.jobs) as pool:
-        rows = list(pool.map(_one, jobs))
+        for row in pool.map(_one, jobs):  # each cell as soon as it is in (in order)
+            rows.append(row)
+            print("  done:", *(f"{x:.3f}" if isinstance(x, float) else x for x in row), flush=True)
     head = (
         f"{'terrain':<9} {'direction':<9} {'phase':>5} {'dv (m/s)':>9} {'limit':>7} {'ratio':>6}"
         f" {'loop':>7} {'ratio':>6}"

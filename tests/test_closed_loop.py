@@ -428,7 +428,8 @@ def test_fast_forward_push_down_steps_keeps_every_contact_in_its_friction_cone()
 def test_a_failed_re_solve_keeps_the_horizon_it_had(monkeypatch):
     """When a re-solve within the recovery stance finds nothing admissible (here: the solver's
     answer to the first re-solve is marked infeasible), the controller logs ``replan_failed``
-    and keeps following the horizon it had, instead of giving up on it for Eq. (16)."""
+    and keeps following the horizon it had, instead of giving up on it for Eq. (16), until it
+    tries again."""
     from dataclasses import replace
 
     import psp_opt.control.robust_controller as rc
@@ -455,6 +456,13 @@ def test_a_failed_re_solve_keeps_the_horizon_it_had(monkeypatch):
     assert "fallback" not in kinds and "no_recovery" not in kinds
     failed = next(e for e in r.events if e["kind"] == "replan_failed")
     assert failed["constraint"] == "flywheel_torque" and failed["t"] == failed_at[0]
+    # ... and tries again RETRY_S later in the same stance (the real solver then succeeds)
+    retry = [
+        e
+        for e in r.events
+        if e["kind"] == "replanned" and e["step"] == failed["step"] and e["t"] > failed["t"]
+    ]
+    assert retry and retry[0]["t"] >= failed["t"] + rc.RETRY_S - 1e-9
     assert {3, 4, 5} <= set(r.replaced_steps)
     for piece in split_at_disturbances(r.to_dict()):
         check_plan_document(piece, nominal=False)

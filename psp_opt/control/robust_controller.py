@@ -206,6 +206,11 @@ class _Recovery:
     com_velocity_W: np.ndarray
     plan: RecoveryPlan
     t_shift_s: float = -math.inf  # the pivot shift acts from here (the swing's lift-off)
+    stale: bool = False  # a re-solve failed: followed from the state then, retried regularly
+
+
+RETRY_S = 0.05
+"""A horizon kept after a failed re-solve is re-solved again after this long (s)."""
 
 
 @dataclass
@@ -831,7 +836,12 @@ class RobustController:
     def _second_stage(self, state: ControllerState, k: int, p, v, s: float, sd: float) -> None:
         rec = self.recovery
         if rec is not None and rec.stance == k:
-            if state.t_s - rec.t_solved < 0.01 or self._on_prediction(rec, state.t_s, p, v):
+            since = state.t_s - rec.t_solved
+            if since < 0.01:
+                return
+            # a horizon kept after a failed re-solve is tried again every RETRY_S: the state
+            # moves on (a push may still be acting) and a new horizon may fit
+            if self._on_prediction(rec, state.t_s, p, v) and not (rec.stale and since >= RETRY_S):
                 return
             self._plan_recovery(state, k, p, v, "replanned")
             return
@@ -989,7 +999,7 @@ class RobustController:
                 violations={a: float(b) for a, b in sol.violations.items()},
             )
             self.recovery = replace(
-                old, t_solved=state.t_s, com_W=p.copy(), com_velocity_W=v.copy()
+                old, t_solved=state.t_s, com_W=p.copy(), com_velocity_W=v.copy(), stale=True
             )
             return False
         if not sol.feasible:

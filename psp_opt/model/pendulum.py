@@ -156,12 +156,9 @@ def propagate_1d(x0: float, xd0: float, pivot: float, omega: float, t) -> Pendul
     return PendulumState1D(xt + pivot, xd, omega**2 * xt)
 
 
-def time_to_position(x0: float, xd0: float, x1: float, pivot: float, omega: float) -> float:
-    """First time ``t >= 0`` (s) at which the orbit from (x0, xd0) reaches ``x1`` (closed form).
-
-    Writes ``x - pivot = A e^{wt} + B e^{-wt}`` and solves the quadratic in
-    ``u = e^{wt}``. Returns ``math.inf`` if ``x1`` is never reached.
-    """
+def _passing_times(x0: float, xd0: float, x1: float, pivot: float, omega: float):
+    """Times ``t >= 0`` (s) at which the orbit from (x0, xd0) is at ``x1``, each with its
+    velocity there (m/s): ``x - pivot = A e^{wt} + B e^{-wt}``, a quadratic in ``e^{wt}``."""
     a = 0.5 * ((x0 - pivot) + xd0 / omega)
     b = 0.5 * ((x0 - pivot) - xd0 / omega)
     c = x1 - pivot
@@ -176,12 +173,23 @@ def time_to_position(x0: float, xd0: float, x1: float, pivot: float, omega: floa
             sq = math.sqrt(disc)
             # numerically stable pair
             q = 0.5 * (c + math.copysign(sq, c)) if c != 0.0 else 0.5 * sq
-            if q != 0.0:
-                roots.extend([q / a, b / q])
-            else:
-                roots.append(0.0)
-    times = [math.log(u) / omega for u in roots if u >= 1.0 - 1e-12]
-    times = [max(t, 0.0) for t in times]
+            roots.extend([q / a, b / q] if q != 0.0 else [0.0])
+    out = []
+    for u in roots:
+        if u >= 1.0 - 1e-12:
+            t = max(math.log(u) / omega, 0.0)
+            ut = math.exp(omega * t)
+            out.append((t, omega * (a * ut - b / ut)))
+    return out
+
+
+def time_to_position(x0: float, xd0: float, x1: float, pivot: float, omega: float) -> float:
+    """First time ``t >= 0`` (s) at which the orbit from (x0, xd0) reaches ``x1`` (closed form).
+
+    Writes ``x - pivot = A e^{wt} + B e^{-wt}`` and solves the quadratic in
+    ``u = e^{wt}``. Returns ``math.inf`` if ``x1`` is never reached.
+    """
+    times = [t for t, _ in _passing_times(x0, xd0, x1, pivot, omega)]
     return min(times) if times else math.inf
 
 
@@ -194,26 +202,5 @@ def time_to_crossing(
     Unlike :func:`time_to_position` a passage in the other direction (before an orbit turns
     back) does not count; a state already at ``x1`` moving that way gives 0.
     """
-    a = 0.5 * ((x0 - pivot) + xd0 / omega)
-    b = 0.5 * ((x0 - pivot) - xd0 / omega)
-    c = x1 - pivot
-    roots: list[float] = []
-    if abs(a) < 1e-15:
-        if abs(c) > 1e-15:
-            roots.append(b / c)
-    else:
-        disc = c * c - 4.0 * a * b
-        if disc >= 0.0:
-            sq = math.sqrt(disc)
-            q = 0.5 * (c + math.copysign(sq, c)) if c != 0.0 else 0.5 * sq
-            roots.extend([q / a, b / q] if q != 0.0 else [0.0])
-    best = math.inf
-    for u in roots:
-        if not u >= 1.0 - 1e-12:
-            continue
-        t = max(math.log(u) / omega, 0.0)
-        ut = math.exp(omega * t)
-        speed = omega * (a * ut - b / ut)
-        if direction * speed > 0.0:
-            best = min(best, t)
-    return best
+    times = [t for t, v in _passing_times(x0, xd0, x1, pivot, omega) if direction * v > 0.0]
+    return min(times) if times else math.inf
