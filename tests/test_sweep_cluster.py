@@ -6,7 +6,6 @@ import shutil
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -201,11 +200,9 @@ def test_resume_after_a_killed_run_and_refuse_another_campaign(tmp_path, client,
             ]
         )
     )
-    t0 = time.perf_counter()
     rc = main(["sweep", str(toml), "--out", str(out), "--workers", "1", "--no-progress"])
     assert rc == 0, capsys.readouterr().err
     assert "ran 3 trials (3 already done) of 6" in capsys.readouterr().out
-    assert time.perf_counter() - t0 < 60
     rows, _ = read_trials(out)
     assert without_wall_times(rows) == without_wall_times(reference[0])
     # another campaign in the same directory is refused

@@ -32,6 +32,9 @@ from psp_opt.campaign.config import MODEL_ERRORS
 from psp_opt.campaign.results import read_trials
 from psp_opt.files import atomic_path, write_text
 
+FIGURE_DPI = 130
+"""Resolution of the report's figures (dots per inch; the fragility figure is 1300 px wide)."""
+
 Z95 = 1.959963984540054
 """Two-sided 95 % standard normal quantile."""
 ATTEMPTED = ("walked", "fell")
@@ -237,7 +240,7 @@ def plot_fragility(curves: list[Curve], path: Path) -> Path:
     fig.suptitle("Fragility: success against push magnitude (dashed: logistic 50 % point)")
     fig.tight_layout()
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
+        fig.savefig(tmp, dpi=FIGURE_DPI)
     plt.close(fig)
     return path
 
@@ -278,7 +281,7 @@ def plot_heatmap(curves: list[Curve], path: Path) -> Path:
     if im is not None:
         fig.colorbar(im, ax=axes[0].tolist(), label="P(walked)")
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
+        fig.savefig(tmp, dpi=FIGURE_DPI)
     plt.close(fig)
     return path
 
@@ -301,7 +304,7 @@ def plot_model_errors(rates: dict[str, tuple[Rate, ...]], path: Path) -> Path | 
     axes[0][0].set_ylabel("P(walked), 95 % Wilson")
     fig.tight_layout()
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, dpi=110)
+        fig.savefig(tmp, dpi=FIGURE_DPI)
     plt.close(fig)
     return path
 

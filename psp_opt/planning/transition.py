@@ -24,7 +24,6 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import brentq
 
 from psp_opt.errors import InfeasiblePlanError
 from psp_opt.model.frames import heading_components, heading_frame
@@ -209,6 +208,8 @@ def find_transition_numerical(
     n_scan: int = 2000,
 ) -> float:
     """Fallback: scan the exact guard on a grid and bracket its first valid root (brentq)."""
+    from scipy.optimize import brentq  # only here: importing scipy.optimize costs ~1 s
+
     ts = np.linspace(1e-6, MAX_STEP_TIME_S, n_scan)
     g = guard_value(arc, nxt, ts)
     for i in np.nonzero(np.sign(g[:-1]) * np.sign(g[1:]) <= 0.0)[0]:
