@@ -23,7 +23,6 @@ MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 80
 
 SPLITTING = (
-    "psp_opt/control/closed_loop.py",
     "psp_opt/control/robust_controller.py",
     "psp_opt/sim/controller.py",
     "psp_opt/viz/plan_plots.py",
