@@ -57,11 +57,12 @@ class _Stage:
         self.seconds = math.nan
 
     def __enter__(self) -> _Stage:
-        from psp_opt.sizes import progress_bar
+        from psp_opt.sizes import SimulatedTimeBar, progress_bar
 
         self._t0 = time.perf_counter()
         desc = f"{self.index}/{STAGES} {self.title}"
         self.bar = progress_bar(self.parts, desc, self.progress, unit="part")
+        self.sim_bar = SimulatedTimeBar(f"{desc} run", self.progress)
         return self
 
     def part(self, name: str) -> None:
@@ -69,10 +70,17 @@ class _Stage:
         self.bar.set_postfix_str(name)
 
     def done(self) -> None:
-        """One part finished."""
+        """One part finished (ends the simulated-time bar of a Drake run, if any)."""
+        self.sim_bar.close()
         self.bar.update(1)
 
+    def simulated(self, t_s: float, duration_s: float) -> None:
+        """A Drake run of this stage reached ``t_s`` of ``duration_s`` simulated seconds: a
+        second bar, in simulated seconds (:class:`psp_opt.sizes.SimulatedTimeBar`)."""
+        self.sim_bar(t_s, duration_s)
+
     def __exit__(self, *exc) -> None:
+        self.sim_bar.close()
         self.bar.close()
         self.seconds = time.perf_counter() - self._t0
 

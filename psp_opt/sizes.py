@@ -106,11 +106,14 @@ class _NoBar:
         pass
 
 
-def progress_bar(total: int, desc: str, enabled: bool, unit: str = "it"):
+def progress_bar(
+    total: float, desc: str, enabled: bool, unit: str = "it", bar_format: str | None = None
+):
     """A tqdm progress bar on stderr of ``total`` units, if ``enabled`` (a job accepted as
     large); otherwise a bar that prints nothing. On a terminal it redraws at most every
     :data:`PROGRESS_INTERVAL_S`; into a file or pipe at most every
-    :data:`PROGRESS_LOG_INTERVAL_S`; on neither before :data:`PROGRESS_DELAY_S`."""
+    :data:`PROGRESS_LOG_INTERVAL_S`; on neither before :data:`PROGRESS_DELAY_S`.
+    ``bar_format`` is tqdm's (None: its default)."""
     if not enabled:
         return _NoBar()
     from tqdm import tqdm
@@ -125,7 +128,48 @@ def progress_bar(total: int, desc: str, enabled: bool, unit: str = "it"):
         delay=PROGRESS_DELAY_S,
         dynamic_ncols=tty,
         ascii=not tty,
+        bar_format=bar_format,
     )
+
+
+SIMULATED_TIME_FORMAT = (
+    "{desc}: {percentage:3.0f}%|{bar}| {n:.1f}/{total:.1f} s simulated [{elapsed}<{remaining}]"
+)
+"""The line of a :class:`SimulatedTimeBar`."""
+
+
+class SimulatedTimeBar:
+    """A progress bar in simulated seconds on stderr (:func:`progress_bar`), the ``progress``
+    of :func:`psp_opt.sim.simulate.simulate`: call it with ``(t_s, duration_s)`` (s); its
+    total is the first call's ``duration_s``. :meth:`close` ends it; disabled, it prints
+    nothing."""
+
+    def __init__(self, desc: str = "simulate", enabled: bool = True) -> None:
+        self.desc, self.enabled = desc, enabled
+        self._bar = None
+
+    def __call__(self, t_s: float, duration_s: float) -> None:
+        if self._bar is None:
+            self._total = float(duration_s)
+            self._bar = progress_bar(
+                self._total, self.desc, self.enabled, unit="s", bar_format=SIMULATED_TIME_FORMAT
+            )
+            self._bar.n = 0.0
+        target = min(float(t_s), self._total)  # set, not summed: ends exactly at the total
+        if target > self._bar.n:
+            self._bar.n = target
+            self._bar.update(0)  # redraws when tqdm's interval has passed
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
+
+    def __enter__(self) -> SimulatedTimeBar:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 class StageProgress:

@@ -6,7 +6,9 @@ Drake is imported only when a command runs.
 [--record sim.html] [--controller robust|track] [--robot robot.toml] [--world world.toml]
 --out sim.json [--plot sim.png]``
     Plan a walk (or read ``--plan``) and execute it in Drake
-    (:func:`psp_opt.sim.plan_adapter.simulate_plan`); writes psp-sim/1. Exit code 1 if the
+    (:func:`psp_opt.sim.plan_adapter.simulate_plan`), with a progress bar in simulated
+    seconds on stderr (:class:`psp_opt.sizes.SimulatedTimeBar`, shown once the run has
+    taken a second); writes psp-sim/1. Exit code 1 if the
     robot fell. Prints the touchdowns of plan steps apart from the closing touchdown the
     simulator adds after the plan's end (index ``len(plan.steps)``, ``"closing": true`` in
     psp-sim/1), every re-placed foothold (``re-placed steps:``, plan step indices with the
@@ -70,6 +72,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from psp_opt.sim.controller import ControllerGains
     from psp_opt.sim.plan_adapter import parse_push, simulate_plan
     from psp_opt.sim.simulate import SimulationConfig
+    from psp_opt.sizes import SimulatedTimeBar
 
     pushes = [parse_push(spec, plan) for spec in args.push]
     gains = ControllerGains()
@@ -78,8 +81,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     config = SimulationConfig(gains=gains)
     with contextlib.ExitStack() as stack:
         html = stack.enter_context(atomic_path(args.record)) if args.record else None
-        result = simulate_plan(plan, pushes, config, record_html=html, world=world)
-    result = with_plan_steps(result, plan)
+        bar = stack.enter_context(SimulatedTimeBar("psp simulate"))
+        result = simulate_plan(plan, pushes, config, record_html=html, world=world, progress=bar)
     result.write_json(args.out)
     if args.plot:
         from psp_opt.sim.plots import plot_simulation
@@ -98,14 +101,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     )
     print_sim_replacements(result, plan)
     return 1 if result.fell else 0
-
-
-def with_plan_steps(result, plan):
-    """``result`` knowing the plan's number of steps, so that its closing touchdown (index
-    ``len(plan.steps)``) is labelled as such (:attr:`SimulationResult.plan_steps`)."""
-    from dataclasses import replace
-
-    return replace(result, plan_steps=len(plan.steps))
 
 
 def touchdown_summary(result) -> str:

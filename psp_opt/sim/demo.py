@@ -18,7 +18,6 @@ Errors of the planner (``InfeasiblePlanError``, a ``PspError``) propagate to the
 
 from __future__ import annotations
 
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +37,9 @@ class _NoProgress:
     def done(self) -> None:
         pass
 
+    def simulated(self, t_s: float, duration_s: float) -> None:
+        pass
+
 
 def run_sim_demo(out_dir: Path, seed: int, plan=None, progress=None) -> dict:
     """Plan, simulate with one sagittal push, write the record, replay and plots.
@@ -48,7 +50,8 @@ def run_sim_demo(out_dir: Path, seed: int, plan=None, progress=None) -> dict:
         plan: the :class:`~psp_opt.plan.Plan` to execute (default: ``plan_walk`` on
             ``make_terrain("circular", 25, seed)``); the Drake biped is its robot's.
         progress: told of each of :data:`SIM_PARTS`: ``progress.part(name)`` as it begins,
-            ``progress.done()`` when it ends (the demo's stage bar); None: nobody.
+            ``progress.done()`` when it ends (the demo's stage bar), and of the Drake run's
+            simulated time: ``progress.simulated(t_s, duration_s)``; None: nobody.
 
     Returns:
         ``{"fell": bool, "touchdowns": int, "touchdown_errors_m": [..],
@@ -81,8 +84,7 @@ def run_sim_demo(out_dir: Path, seed: int, plan=None, progress=None) -> dict:
     progress = _NoProgress() if progress is None else progress
     meshcat = recording_meshcat()  # no live URL: the server ends with the process
     progress.part("simulate")
-    result = simulate_plan(plan, [push], meshcat=meshcat)
-    result = replace(result, plan_steps=len(plan.steps))  # labels the closing touchdown
+    result = simulate_plan(plan, [push], meshcat=meshcat, progress=progress.simulated)
     progress.done()
     progress.part("sim.html")
     if result.com_W.size:

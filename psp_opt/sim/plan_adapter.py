@@ -271,6 +271,7 @@ def simulate_plan(
     meshcat=None,
     robust: bool | None = None,
     world=None,
+    progress=None,
 ):
     """Execute ``plan`` in Drake under the whole-body QP and the robust layer.
 
@@ -288,9 +289,13 @@ def simulate_plan(
             CoM offset, friction and terrain, the state-estimation noise and latency; the
             controller's plant, the plan and the DP policies stay the nominal robot's
             (:mod:`psp_opt.sim.world_model`). None: the world is the model.
+        progress: called with ``(t_s, duration_s)`` as the run advances (simulated
+            seconds; see :func:`~psp_opt.sim.simulate.simulate`); None: quiet.
 
     Returns:
-        The :class:`~psp_opt.sim.simulate.SimulationResult`.
+        The :class:`~psp_opt.sim.simulate.SimulationResult`, with ``plan_steps`` =
+        ``len(plan.steps)``: its closing touchdown (index ``len(plan.steps)``) is labelled
+        as such in psp-sim/1 (``"closing": true``).
     """
     config = config or SimulationConfig()
     g = config.gains
@@ -306,7 +311,7 @@ def simulate_plan(
             first_stage=g.robust_dp,
             replacement=g.replacement == "robust",
         )
-    return simulate(
+    result = simulate(
         reference_from_plan(plan),
         plan.terrain,
         pushes,
@@ -315,4 +320,6 @@ def simulate_plan(
         record_html=record_html,
         robust=layer,
         world=world,
+        progress=progress,
     )
+    return replace(result, plan_steps=len(plan.steps))

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -66,7 +67,11 @@ __all__ = [
     "pose_biped",
     "set_initial_state",
     "simulate",
+    "PROGRESS_CHUNK_S",
 ]
+
+PROGRESS_CHUNK_S = 0.2
+"""Simulated time between two calls of :func:`simulate`'s ``progress`` (s)."""
 
 
 def friction_ratio(
@@ -86,6 +91,7 @@ def simulate(
     record_html: str | Path | None = None,
     robust=None,
     world: WorldErrors | None = None,
+    progress: Callable[[float, float], None] | None = None,
 ) -> SimulationResult:
     """Simulate the biped executing ``reference`` on ``terrain``.
 
@@ -103,6 +109,11 @@ def simulate(
             offset, friction, true terrain, state-estimation noise and latency;
             :mod:`psp_opt.sim.world_model`); None = not at all. ``terrain`` is then the
             controller's (perceived) terrain, ``world.terrain`` the simulated one.
+        progress: called with ``(t_s, duration_s)``, the simulated time reached and the
+            run's duration (s), every :data:`PROGRESS_CHUNK_S` of simulated time and once at
+            the end (also at a fall); e.g. :class:`psp_opt.sizes.SimulatedTimeBar`. None:
+            quiet. It only watches: the simulator advances to the same log times with or
+            without it, so the result is the same.
 
     Returns:
         The :class:`SimulationResult`; the run stops early at a fall.
@@ -126,7 +137,7 @@ def simulate(
     if built.visualizer is not None:
         built.visualizer.StartRecording()
     wall0 = time.perf_counter()
-    log, fell = _run_and_log(simulator, built, config, duration)
+    log, fell = _run_and_log(simulator, built, config, duration, progress)
     wall = time.perf_counter() - wall0
     if built.visualizer is not None:
         built.visualizer.StopRecording()
@@ -194,8 +205,11 @@ def _stance_slip(stances: dict, mem, plant, plant_ctx, feet_bodies: dict) -> flo
     return out
 
 
-def _run_and_log(simulator, built: BuiltDiagram, config: SimulationConfig, duration: float):
-    """Advance to ``duration`` logging every ``log_period_s``; stop at a fall.
+def _run_and_log(
+    simulator, built: BuiltDiagram, config: SimulationConfig, duration: float, progress=None
+):
+    """Advance to ``duration`` logging every ``log_period_s``; stop at a fall; tell
+    ``progress`` (see :func:`simulate`) every :data:`PROGRESS_CHUNK_S` simulated.
 
     Returns ``(log, fell)``: ``log`` maps ``t``, ``com``, ``vcom``, ``rpy``, ``left``,
     ``right`` (contact forces), ``ratio``, ``loaded`` (friction ratios), ``wheel`` (wheel
@@ -212,10 +226,14 @@ def _run_and_log(simulator, built: BuiltDiagram, config: SimulationConfig, durat
     log = {k: [] for k in ("t", "com", "vcom", "rpy", *SIDES, "ratio", "loaded", "wheel", "slip")}
     stances: dict = {}
     n_log = int(math.floor(duration / config.log_period_s + 1e-9))
+    told = 0.0
     for k in range(n_log + 1):
         t = k * config.log_period_s
         if t > root.get_time():
             simulator.AdvanceTo(t)
+        if progress is not None and (t >= told + PROGRESS_CHUNK_S or k == n_log):
+            told = t
+            progress(t, duration)
         com = plant.CalcCenterOfMassPositionInWorld(plant_ctx)
         rpy = torso_rpy(plant, plant_ctx)
         contact = plant.get_contact_results_output_port().Eval(plant_ctx)
@@ -241,5 +259,7 @@ def _run_and_log(simulator, built: BuiltDiagram, config: SimulationConfig, durat
         if com[2] - ground < config.fall_height_m or max(abs(rpy[0]), abs(rpy[1])) > (
             config.fall_tilt_rad
         ):
+            if progress is not None:
+                progress(t, duration)
             return log, True
     return log, False
