@@ -22,11 +22,7 @@ PACKAGE = ROOT / "psp_opt"
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 80
 
-SPLITTING = (
-    "psp_opt/control/robust_controller.py",
-    "psp_opt/sim/controller.py",
-    "psp_opt/viz/plan_plots.py",
-)
+SPLITTING = ("psp_opt/control/robust_controller.py",)
 """Files (or folders, ending in ``/``) being split in other issues: exempt from the sizes."""
 
 LAYERS = {

@@ -1,0 +1,83 @@
+"""What the whole-body controller reads from and writes to the plant, without a QP: the
+reaction-wheel joints and their motor torques, the contact forces on the feet, the friction
+ratio of their loaded contacts, the torso's attitude, and the check that the controller's
+model plant has the simulated plant's layout.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.math import RigidTransform, RollPitchYaw
+
+from psp_opt.errors import InvalidParameterError
+from psp_opt.sim.biped_model import SIDES
+
+WHEELS = ("pitch_wheel", "roll_wheel")
+"""The reaction-wheel joints (about the torso's y and x axes); their motors are ``{name}_motor``."""
+
+
+def wheel_motor_torques(R_WT: np.ndarray, flywheel_torque_W: np.ndarray) -> np.ndarray:
+    """Motor torques (2,) of the (pitch, roll) wheels that exert ``flywheel_torque_W`` (3,)
+    on the torso (the torque of the wheels on the body: psp-plan/1's ``flywheel_torque``).
+
+    ``R_WT`` (3, 3) is the torso's orientation; the pitch wheel spins about its y axis, the
+    roll wheel about its x axis. A motor torque ``u`` about a wheel's axis ``a`` acts ``+u a``
+    on the wheel and ``-u a`` on the torso, so ``u = -a . flywheel_torque_W``; the part of
+    the torque along the torso's z axis, which no wheel makes, is dropped.
+    """
+    R = np.asarray(R_WT, float)
+    tau = np.asarray(flywheel_torque_W, float)
+    return np.array([-(R[:, 1] @ tau), -(R[:, 0] @ tau)])
+
+
+def foot_contact_forces_W(plant, contact_results, foot_bodies: dict) -> dict:
+    """Net contact force (3,) on each foot body, world frame (N), from ``ContactResults``.
+
+    ``PointPairContactInfo.contact_force()`` acts on body B; it is negated when the foot is A.
+    """
+    out = {foot: np.zeros(3) for foot in foot_bodies}
+    index_to_foot = {body.index(): foot for foot, body in foot_bodies.items()}
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        if info.bodyB_index() in index_to_foot:
+            out[index_to_foot[info.bodyB_index()]] += info.contact_force()
+        elif info.bodyA_index() in index_to_foot:
+            out[index_to_foot[info.bodyA_index()]] -= info.contact_force()
+    return out
+
+
+def loaded_friction_ratio(contact_results, foot_bodies: dict, min_normal_n: float) -> float:
+    """Largest ``|f_t| / f_n`` over the feet's point contacts with ``f_n >= min_normal_n``."""
+    feet = {body.index() for body in foot_bodies.values()}
+    out = 0.0
+    for i in range(contact_results.num_point_pair_contacts()):
+        info = contact_results.point_pair_contact_info(i)
+        if info.bodyA_index() not in feet and info.bodyB_index() not in feet:
+            continue
+        f = np.asarray(info.contact_force())
+        n = np.asarray(info.point_pair().nhat_BA_W)
+        fn = abs(float(f @ n))
+        if fn >= min_normal_n:
+            out = max(out, float(np.linalg.norm(f - (f @ n) * n)) / fn)
+    return out
+
+
+def check_same_layout(plant, model_plant) -> None:
+    """Raise unless ``model_plant`` has ``plant``'s state size, actuators and robot bodies
+    (same names at the same indices)."""
+    sizes = [
+        (p.num_positions(), p.num_velocities(), p.num_actuators()) for p in (plant, model_plant)
+    ]
+    names = ("torso", *WHEELS, *(f"{s}_shin" for s in SIDES))
+    index = [[p.GetBodyByName(n).index() for n in names] for p in (plant, model_plant)]
+    if sizes[0] != sizes[1] or index[0] != index[1]:
+        raise InvalidParameterError(
+            f"the controller's plant (sizes {sizes[1]}, bodies {index[1]}) does not match the "
+            f"simulated plant's (sizes {sizes[0]}, bodies {index[0]})"
+        )
+
+
+def torso_rpy(plant, plant_context) -> np.ndarray:
+    """Torso roll, pitch, yaw (3,) (rad)."""
+    X_WT: RigidTransform = plant.EvalBodyPoseInWorld(plant_context, plant.GetBodyByName("torso"))
+    return RollPitchYaw(X_WT.rotation()).vector()
