@@ -161,6 +161,61 @@ def split_contact_forces(
     return forces, torque, lam
 
 
+def _dot_xyz(u, v):
+    """Component-wise dot product of two vectors given as ``(x, y, z)`` arrays: the
+    numbers of :func:`_dot` (numpy's einsum over 3 adds the x and z products first)."""
+    return (u[0] * v[0] + u[2] * v[2]) + u[1] * v[1]
+
+
+def _cross_xyz(u, v):
+    """:func:`cross3` of two vectors given as ``(x, y, z)`` arrays."""
+    return (
+        u[1] * v[2] - u[2] * v[1],
+        u[2] * v[0] - u[0] * v[2],
+        u[0] * v[1] - u[1] * v[0],
+    )
+
+
+def dual_support_moments(com_W, com_acc_W, feet_W, normals_W, mass_kg, gravity_mps2):
+    """The moment ``sum_i (p_i - p) x f_i`` (N m) of the first split of
+    :func:`split_contact_forces` at the samples of K dual-support phases at once.
+
+    ``com_W``, ``com_acc_W``: ``(x, y, z)``, each (K, S): the CoM positions (m) and
+    accelerations (m/s^2) of S samples of each phase; phase k joins step k (foot
+    ``feet_W[k]``, normal ``normals_W[k]``) to step k + 1; ``feet_W``, ``normals_W``:
+    (K + 1, 3). Returns the moment's ``(x, y, z)``, each (K, S): minus the flywheel torque of
+    :func:`split_contact_forces` on the same rows, the same numbers (the same operations,
+    element by element, in rows of one component, with what the feet of a phase share
+    computed once per phase; no forces are kept).
+    """
+    foot1, foot2 = feet_W[:-1], feet_W[1:]
+    n1, n2 = normals_W[:-1], normals_W[1:]
+    sep = foot2 - foot1  # the per-phase terms of _split_at
+    d = sep / np.sqrt(_dot(sep, sep))[:, None]
+    t1d = d - _dot(d, n1)[:, None] * n1
+    t2d = d - _dot(d, n2)[:, None] * n2
+    q1, q2 = _dot(t1d, t1d)[:, None], _dot(t2d, t2d)[:, None]
+    foot1, foot2, n1, n2, sep, d, t1d, t2d = (
+        tuple(x[:, j, None] for j in range(3)) for x in (foot1, foot2, n1, n2, sep, d, t1d, t2d)
+    )
+    F = tuple(mass_kg * (a + e) for a, e in zip(com_acc_W, (0.0, 0.0, gravity_mps2), strict=True))
+    r1 = tuple(f - p for f, p in zip(foot1, com_W, strict=True))
+    A, B = _cross_xyz(r1, F), _cross_xyz(sep, F)
+    lam = np.clip(-_dot_xyz(A, B) / _dot_xyz(B, B), 0.0, 1.0)
+    fn1, fn2 = _dot_xyz(F, n1), _dot_xyz(F, n2)
+    t1F = tuple(f - fn1 * n for f, n in zip(F, n1, strict=True))
+    t2F = tuple(f - fn2 * n for f, n in zip(F, n2, strict=True))
+    one_lam = 1.0 - lam
+    num = one_lam * _dot_xyz(t2F, t2d) - lam * _dot_xyz(t1F, t1d)
+    den = lam**2 * q1 + one_lam**2 * q2 + 1e-12
+    s = lam * one_lam * num / den
+    f1 = tuple(one_lam * f + s * e for f, e in zip(F, d, strict=True))
+    f2 = tuple(lam * f - s * e for f, e in zip(F, d, strict=True))
+    r2 = tuple(f - p for f, p in zip(foot2, com_W, strict=True))
+    m1, m2 = _cross_xyz(r1, f1), _cross_xyz(r2, f2)
+    return tuple(x + y for x, y in zip(m1, m2, strict=True))
+
+
 def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
     a = np.asarray(a)
     return a[idx] if a.ndim == 2 else a

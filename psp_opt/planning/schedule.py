@@ -18,7 +18,7 @@ import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError
 from psp_opt.model.frames import heading_frame
-from psp_opt.planning.multicontact import split_contact_forces
+from psp_opt.planning.multicontact import dual_support_moments
 from psp_opt.planning.options import PlannerOptions
 from psp_opt.planning.step_design import StepDesign
 from psp_opt.planning.transition import time_to_apex
@@ -84,25 +84,17 @@ def _ds_residuals(
     Mx[:, 2] = np.stack([6 * dur, 12 * dur**2, 20 * dur**3], axis=1)
     rhs = np.stack([x1 - (x0 + v0 * T + 0.5 * a0 * T**2), v1 - (v0 + a0 * T), a1 - a0], axis=1)
     c345 = np.linalg.solve(Mx, rhs)  # (K M, 3, 3)
-    tau = np.linspace(0.0, 1.0, n_pts)[None, :, None] * dur[:, None, None]  # (K M, P, 1)
-    c3, c4, c5 = c345[:, None, 0], c345[:, None, 1], c345[:, None, 2]
-    p = x0[:, None] + tau * (
-        v0[:, None] + tau * (0.5 * a0[:, None] + tau * (c3 + tau * (c4 + tau * c5)))
-    )
-    a = a0[:, None] + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
-    feet, nrm = ends.feet_W, ends.normals_W
-    rows = np.repeat(np.arange(K), M * n_pts)
-    _, tq, _ = split_contact_forces(
-        p.reshape(-1, 3),
-        a.reshape(-1, 3),
-        feet[rows],
-        feet[rows + 1],
-        nrm[rows],
-        nrm[rows + 1],
-        m,
-        g,
-    )
-    return np.abs(tq).reshape(K, M, n_pts * 3).max(axis=2)
+    tau = np.linspace(0.0, 1.0, n_pts)[None, :] * dur[:, None]  # (K M, P)
+    p, a = [], []  # per component (K, M P): the quintics at the points, one row per phase
+    for j in range(3):
+        x0j, v0j, a0j = x0[:, j, None], v0[:, j, None], a0[:, j, None]
+        c3, c4, c5 = (c345[:, i, j, None] for i in range(3))
+        pj = x0j + tau * (v0j + tau * (0.5 * a0j + tau * (c3 + tau * (c4 + tau * c5))))
+        aj = a0j + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
+        p.append(pj.reshape(K, M * n_pts))
+        a.append(aj.reshape(K, M * n_pts))
+    moment = dual_support_moments(p, a, ends.feet_W, ends.normals_W, m, g)
+    return np.maximum.reduce([np.abs(x).reshape(K, M, n_pts).max(axis=2) for x in moment])
 
 
 MIN_DUAL_SUPPORT_HALF_S = 0.03

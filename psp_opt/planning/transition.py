@@ -140,7 +140,7 @@ def find_transition(
         c = c[1:]
     candidates = []
     if len(c) > 1:
-        for r in _polynomial_roots(np.array(c)):
+        for r in _polynomial_roots(c):
             if abs(r.imag) <= 1e-7 * max(1.0, abs(r.real)) and r.real > 0.0:
                 u = _polish_root(cf, float(r.real))
                 t = math.log(u) / arc.omega
@@ -168,24 +168,36 @@ def _newton_from_guess(
     return None
 
 
-def _polynomial_roots(c: np.ndarray) -> np.ndarray:
-    """``numpy.roots(c)`` for a coefficient vector whose leading entry is non-zero: the
-    eigenvalues of the same companion matrix, without the wrapper's overhead."""
-    nz = np.flatnonzero(c)
-    p = c[: int(nz[-1]) + 1]  # trailing zeros are roots at 0, which no caller wants
-    n = p.size
+try:  # numpy.linalg.eigvals' own routine: the same LAPACK call without the wrapper's checks
+    from numpy.linalg._umath_linalg import eigvals as _eigvals_gufunc
+except ImportError:  # pragma: no cover - another numpy layout
+    _eigvals_gufunc = None
+
+
+def _polynomial_roots(c) -> list[complex]:
+    """``numpy.roots(c)`` for coefficients ``c`` (a sequence of floats, highest first) whose
+    leading entry is non-zero: the eigenvalues of the same companion matrix, without the
+    wrapper's overhead (``numpy.linalg.eigvals`` itself for non-finite entries)."""
+    c = [float(x) for x in c]
+    while c and c[-1] == 0.0:  # trailing zeros are roots at 0, which no caller wants
+        c.pop()
+    n = len(c)
     if n < 2:
-        return np.zeros(c.size - 1)
+        return []
     A = np.zeros((n - 1, n - 1))
-    A[np.arange(1, n - 1), np.arange(n - 2)] = 1.0  # the ones below the diagonal
-    A[0, :] = -p[1:] / p[0]
-    return np.linalg.eigvals(A)
+    A.flat[n - 1 :: n] = 1.0  # the ones below the diagonal
+    A[0, :] = [-x / c[0] for x in c[1:]]
+    if _eigvals_gufunc is not None and all(math.isfinite(x) for x in c):
+        w = _eigvals_gufunc(A, signature="d->D")
+        if all(math.isfinite(z.real) and math.isfinite(z.imag) for z in w.tolist()):
+            return w.tolist()
+    return [complex(z) for z in np.linalg.eigvals(A).tolist()]
 
 
 def _polish_root(coeffs, u: float, iterations: int = 3) -> float:
     """Newton steps on the guard quartic (exactly the guard times u^2) from root ``u``;
     ``coeffs``: its 5 coefficients, highest first."""
-    c4, c3, c2, c1, c0 = (float(c) for c in coeffs)
+    c4, c3, c2, c1, c0 = coeffs
     for _ in range(iterations):
         f = (((c4 * u + c3) * u + c2) * u + c1) * u + c0
         df = ((4.0 * c4 * u + 3.0 * c3) * u + 2.0 * c2) * u + c1

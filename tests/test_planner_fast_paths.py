@@ -1,0 +1,58 @@
+"""The planner's fast paths compute the very numbers of the general code they stand for.
+
+Each fast path (batched per dual-support phase, component by component, or calling a
+library routine without its wrapper) is compared bit for bit with the general routine on
+random input; bench/bench_plan_speed.py compares whole plans with an earlier commit.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from psp_opt.planning.multicontact import dual_support_moments, split_contact_forces
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_dual_support_moments_are_the_split_torques_bit_for_bit(seed):
+    rng = np.random.default_rng(seed)
+    K, S = 5, 17
+    feet = rng.normal(size=(K + 1, 3)) * [0.4, 0.3, 0.1]
+    normals = rng.normal(size=(K + 1, 3)) * 0.2 + [0.0, 0.0, 1.0]
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    com = feet[:-1, None, :] + rng.normal(size=(K, S, 3)) * 0.2 + [0.0, 0.0, 0.9]
+    acc = rng.normal(size=(K, S, 3)) * 3.0
+    rows = np.repeat(np.arange(K), S)
+    _, torque, _ = split_contact_forces(
+        com.reshape(-1, 3),
+        acc.reshape(-1, 3),
+        feet[rows],
+        feet[rows + 1],
+        normals[rows],
+        normals[rows + 1],
+        31.0,
+        9.81,
+    )
+    moment = dual_support_moments(
+        [com[..., j] for j in range(3)], [acc[..., j] for j in range(3)], feet, normals, 31.0, 9.81
+    )
+    got = np.stack([m.reshape(-1) for m in moment], axis=1)
+    assert np.array_equal(got, -torque)
+    assert np.abs(torque).max() > 0.0
+
+
+def test_polynomial_roots_are_numpy_eigvals_of_the_companion_matrix():
+    from psp_opt.planning.transition import _polynomial_roots
+
+    rng = np.random.default_rng(3)
+    for trial in range(200):
+        c = rng.normal(size=5) * 10.0 ** rng.integers(-3, 4, size=5)
+        if trial % 7 == 0:
+            c[-1] = 0.0  # a root at 0, dropped
+        p = np.trim_zeros(c, "b")
+        A = np.zeros((p.size - 1, p.size - 1))
+        A[np.arange(1, p.size - 1), np.arange(p.size - 2)] = 1.0
+        A[0, :] = -p[1:] / p[0]
+        want = np.linalg.eigvals(A).astype(complex).tolist()
+        assert _polynomial_roots(c.tolist()) == want
+    assert _polynomial_roots([2.0, 0.0]) == []
