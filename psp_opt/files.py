@@ -31,8 +31,6 @@ import contextlib
 import json
 import math
 import os
-import secrets
-import tomllib
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -149,7 +147,7 @@ def atomic_path(path) -> Iterator[Path]:
     try:
         dest.parent.mkdir(parents=True, exist_ok=True)
         while True:
-            tmp = dest.with_name(f".{dest.stem}.{secrets.token_hex(4)}{dest.suffix}")
+            tmp = dest.with_name(f".{dest.stem}.{os.urandom(4).hex()}{dest.suffix}")
             try:
                 with open(tmp, "xb"):
                     pass
@@ -289,6 +287,8 @@ def read_toml(path, what: str = "config file") -> dict:
     Raises:
         FileFormatError: the file cannot be read or is not valid TOML (one line).
     """
+    import tomllib  # here: a command that reads no TOML file does not import it
+
     text = read_text(path, what)
     try:
         return tomllib.loads(text)

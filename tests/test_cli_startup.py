@@ -2,7 +2,8 @@
 
 ``python -X importtime`` lists every module a process imports (on stderr); the help of every
 command must not import numpy, scipy, casadi, Drake, matplotlib or tqdm (they are imported
-when a command runs). Checks of what is imported, not of how long it takes.
+when a command runs), and a whole ``psp plan`` imports numpy but none of the others. Checks
+of what is imported, not of how long it takes (bench/bench_cli_startup.py times it).
 """
 
 from __future__ import annotations
@@ -81,6 +82,28 @@ def test_psp_help_imports_nothing_heavy():
 def test_every_command_help_imports_nothing_heavy(command):
     mods = imported_modules("-m", "psp_opt.cli", command, "--help")
     assert heavy_among(mods) == []
+
+
+def test_a_whole_psp_plan_imports_numpy_but_no_scipy_casadi_drake_or_matplotlib(tmp_path):
+    out = tmp_path / "plan.json"
+    argv = ("-m", "psp_opt.cli", "plan", "--terrain", "circular", "--steps", "25")
+    mods = imported_modules(*argv, "--out", str(out))
+    assert out.stat().st_size > 0 and "psp_opt.planning.planner" in mods
+    assert heavy_among(mods) and {m.split(".")[0] for m in heavy_among(mods)} == {"numpy"}
+    # the other commands' modules are imported (their parsers), not what they run
+    assert "psp_opt.cli.sim" in mods and "psp_opt.sim.simulate" not in mods
+
+
+def test_a_command_runs_with_the_same_parser_as_the_whole_one():
+    from psp_opt.cli import build_parser
+
+    argv = ["plan", "--terrain", "stairs", "--steps", "7", "--out", "p.json", "--dt", "0.01"]
+    alone, whole = build_parser("plan").parse_args(argv), build_parser().parse_args(argv)
+    assert vars(alone) == vars(whole) and alone.func is whole.func
+    only = build_parser("plan")._subparsers._group_actions[0].choices
+    assert list(only) == ["plan"]
+    # a name that is no command gets the whole parser, whose error lists every command
+    assert "simulate" in build_parser("no-such-command")._subparsers._group_actions[0].choices
 
 
 def test_the_help_lists_every_command():

@@ -14,13 +14,48 @@ COMMAND_GROUPS = (plan, demo, control, optimize, sim, campaign)
 """The modules whose ``add_commands(subparsers)`` make up ``psp``, in help order."""
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``psp`` argument parser with every subcommand."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The ``psp`` argument parser with every subcommand; with ``command``, the parser that
+    runs that command alone (the other commands' arguments are not built; the whole parser
+    if ``command`` names no command, so that its error lists them all)."""
     parser = Parser(prog="psp", description="Robust phase-space planning for bipeds.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    adder = sub if command is None else _OnlyCommand(sub, command)
     for group in COMMAND_GROUPS:
-        group.add_commands(sub)
+        group.add_commands(adder)
+    if command is not None and not adder.found:
+        return build_parser()
     return parser
+
+
+class _Unused:
+    """Stands for the parser of a command that is not run: every call does nothing."""
+
+    def __getattr__(self, name: str):
+        return self._nothing
+
+    def _nothing(self, *args, **kwargs):
+        return self
+
+
+class _OnlyCommand:
+    """Sub-parsers that build the parser of one command (``found`` once it was added)."""
+
+    def __init__(self, sub, command: str) -> None:
+        self._sub, self._command, self.found = sub, command, False
+
+    def add_parser(self, name: str, **kwargs):
+        if name != self._command:
+            return _Unused()
+        self.found = True
+        return self._sub.add_parser(name, **kwargs)
+
+
+def command_named(argv: list[str] | None) -> str | None:
+    """The command ``argv`` (default ``sys.argv[1:]``) names: its first word, unless that is
+    an option (``psp --help``) or there is none."""
+    words = sys.argv[1:] if argv is None else argv
+    return words[0] if words and not words[0].startswith("-") else None
 
 
 EXIT_OK = 0
@@ -57,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     ``PSP_TRACEBACK=1``); 130 an interrupt.
     """
     try:
-        parser = build_parser()
+        parser = build_parser(command_named(argv))
         args = parser.parse_args(argv)
         return int(args.func(args) or 0)
     except (UsageError, PspError) as exc:

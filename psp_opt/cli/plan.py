@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -145,8 +146,18 @@ def print_margins(plan) -> None:
         print(f"warning: {w}")
 
 
+def single_threaded_blas() -> None:
+    """Ask OpenBLAS for one thread, if numpy is not imported yet and the user set nothing:
+    the planner's matrices are 3 x 3 to 4 x 4, and starting BLAS threads costs a process
+    about a tenth of its start-up (measured by bench/bench_cli_startup.py)."""
+    if "numpy" not in sys.modules:
+        for name in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"):
+            os.environ.setdefault(name, "1")
+
+
 def cmd_plan(args: argparse.Namespace) -> int:
     """``psp plan``: plan and write psp-plan/1 JSON (and a plot)."""
+    single_threaded_blas()
     from psp_opt.sizes import MAX_PLAN_SAMPLES, StageProgress, is_large, plan_samples_estimate
 
     check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
