@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -41,14 +42,21 @@ class SingleSupportArc:
         t = np.atleast_1d(np.asarray(t_local, dtype=float))
         return arc_states([self], np.zeros(t.size, dtype=int), t)
 
+    @cached_property
+    def start_floats(self) -> tuple[float, float, float, float, float, float]:
+        """``(x0 - x_f, y0 - y_f, x0', y0', x_f, y_f)`` (m, m/s) as floats, read once (the
+        arrays of an arc are not changed after it is made)."""
+        fx, fy = float(self.foot_W[0]), float(self.foot_W[1])
+        dx = float(self.p0_W[0] - self.foot_W[0])
+        dy = float(self.p0_W[1] - self.foot_W[1])
+        return dx, dy, float(self.v0_W[0]), float(self.v0_W[1]), fx, fy
+
     def horizontal_state_at(self, t_local: float) -> tuple[float, float, float, float]:
         """``(x - x_f, y - y_f, x', y')`` (m, m/s) at one local time ``t_local`` (s), as floats
         (the scalar fast path of :meth:`state` and :meth:`state_at`)."""
         w = self.omega
         ch, sh = math.cosh(w * t_local), math.sinh(w * t_local)
-        dx = float(self.p0_W[0] - self.foot_W[0])
-        dy = float(self.p0_W[1] - self.foot_W[1])
-        vx0, vy0 = float(self.v0_W[0]), float(self.v0_W[1])
+        dx, dy, vx0, vy0, _, _ = self.start_floats
         return (
             dx * ch + vx0 / w * sh,
             dy * ch + vy0 / w * sh,
@@ -60,7 +68,8 @@ class SingleSupportArc:
         """Single-time version of :meth:`state`: three (3,) arrays (scalar fast path)."""
         rx, ry, vx, vy = self.horizontal_state_at(t_local)
         a, b = self.surface.a, self.surface.b
-        x, y = rx + float(self.foot_W[0]), ry + float(self.foot_W[1])
+        fx, fy = self.start_floats[4:]
+        x, y = rx + fx, ry + fy
         w2 = self.omega * self.omega
         return (
             np.array([x, y, a * x + b * y + self.surface.c]),

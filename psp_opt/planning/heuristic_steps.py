@@ -21,6 +21,7 @@ import numpy as np
 from psp_opt.errors import InfeasiblePlanError
 from psp_opt.model.contact import Stance
 from psp_opt.model.frames import heading_components, heading_frame
+from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.arc import SingleSupportArc
 from psp_opt.planning.keyframes import FootholdHint, Keyframe
 from psp_opt.planning.options import PlannerOptions
@@ -64,7 +65,7 @@ def _solve_step(
     s_hint = 0.0 + float(hint_xy[0]) * e0 + float(hint_xy[1]) * e1
     tx, ty, tz = _surface_target(targets, k).tolist()
     arc = prev.arc
-    fx, fy = float(arc.foot_W[0]), float(arc.foot_W[1])
+    fx, fy = arc.start_floats[4:]
     w = math.sqrt(g / kf.apex_height_m)
     t_guess = None
     for _it in range(opt.max_iterations):
@@ -79,16 +80,21 @@ def _solve_step(
             prev.foot_W, hint_xy, kf.heading_rad, (px, py), (vx, vy), w, energy, stance, robot
         )
         z_f = foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)
-        foot = np.array([foot_xy[0], foot_xy[1], z_f])
+        fx_new, fy_new = float(foot_xy[0]), float(foot_xy[1])
         ds = 0.0 + (tx - px) * e0 + (ty - py) * e1
         apex_z_target = z_f + kf.apex_height_m
         if k + 1 < n and abs(ds) > 1e-6:
             slope = (tz - pz) / ds
         else:
-            ds_f = 0.0 + (float(foot_xy[0]) - px) * e0 + (float(foot_xy[1]) - py) * e1
+            ds_f = 0.0 + (fx_new - px) * e0 + (fy_new - py) * e1
             slope = (apex_z_target - pz) / ds_f if abs(ds_f) > 1e-6 else 0.0
-        surf = surface_through((px, py, pz), kf.heading_rad, slope)
-        h = surf.apex_height(foot)
+        # surface_through((px, py, pz), heading, slope) and its apex_height above the foot,
+        # in floats (the same operations); the surface is made once the iteration ends
+        sa, sb = slope * e0, slope * e1
+        sc = pz - sa * px - sb * py
+        if not (math.isfinite(sa) and math.isfinite(sb) and math.isfinite(sc)):
+            surface_through((px, py, pz), kf.heading_rad, slope)  # raises, naming it
+        h = sa * fx_new + sb * fy_new + sc - z_f
         if not robot.leg_length_min_m < h < robot.leg_length_max_m:
             raise InfeasiblePlanError(
                 f"the CoM surface puts the apex {h:.3f} m above the foot, outside the leg "
@@ -108,7 +114,8 @@ def _solve_step(
             step=k,
         )
     P, V, _ = arc.state_at(t_star)
-    return t_star, P, V, foot, surf, w, binding
+    foot = np.array([foot_xy[0], foot_xy[1], z_f])
+    return t_star, P, V, foot, CoMSurface(sa, sb, sc), w, binding
 
 
 def design_heuristic_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[StepDesign]:

@@ -67,7 +67,7 @@ def guard_value(arc: SingleSupportArc, nxt: NextOrbit, t_local) -> np.ndarray:
 def _branch_ok(arc: SingleSupportArc, nxt: NextOrbit, heading_rad: float, t: float) -> bool:
     """Moving away from the current foot along ``heading_rad`` and towards the next foot."""
     rx, ry, vx, vy = arc.horizontal_state_at(t)
-    fx, fy = float(arc.foot_W[0]), float(arc.foot_W[1])
+    fx, fy = arc.start_floats[4:]
     x, y = rx + fx, ry + fy
     # the dot products as sums from 0.0: the numbers of numpy's dot of 2-vectors
     c, s = heading_components(heading_rad)
@@ -82,13 +82,12 @@ def _guard_coefficients(
 ) -> tuple[float, float, float, float, float]:
     """The guard quartic's coefficients in ``u = e^{w t}``, highest first, as floats."""
     # A, B of arc.coefficients() and their dot products with e' (sums from 0.0 as numpy's)
-    dx = float(arc.p0_W[0] - arc.foot_W[0])
-    dy = float(arc.p0_W[1] - arc.foot_W[1])
-    vwx, vwy = float(arc.v0_W[0]) / arc.omega, float(arc.v0_W[1]) / arc.omega
+    dx, dy, vx0, vy0, fx, fy = arc.start_floats
+    vwx, vwy = vx0 / arc.omega, vy0 / arc.omega
     c, s = heading_components(nxt.heading_rad)
     al = 0.0 + 0.5 * (dx + vwx) * c + 0.5 * (dy + vwy) * s
     be = 0.0 + 0.5 * (dx - vwx) * c + 0.5 * (dy - vwy) * s
-    de = (0.0 + float(arc.foot_W[0]) * c + float(arc.foot_W[1]) * s) - nxt.foot_sagittal_m
+    de = (0.0 + fx * c + fy * s) - nxt.foot_sagittal_m
     w2, v2 = arc.omega**2, nxt.omega**2
     return (
         (w2 - v2) * al * al,
