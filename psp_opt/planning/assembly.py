@@ -11,6 +11,7 @@ limits (:mod:`psp_opt.planning.checks`).
 from __future__ import annotations
 
 import math
+from bisect import bisect_right
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,7 +70,7 @@ def _achieved_apex(
     if not math.isfinite(T):
         return nan
     t = d.arc.t0_s + T
-    i = min(max(int(np.searchsorted(bounds, t, side="right")) - 1, 0), len(bounds) - 2)
+    i = min(max(bisect_right(bounds, t) - 1, 0), len(bounds) - 2)  # np.searchsorted's
     if i % 2 == 1 and i in quintics:
         ta, coeffs = quintics[i]
         p, v, _ = (x[0] for x in quintic_eval(coeffs, [t - ta]))

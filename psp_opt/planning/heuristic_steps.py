@@ -29,7 +29,7 @@ from psp_opt.planning.step_design import StepDesign
 from psp_opt.planning.surfaces import (
     first_step,
     foot_height,
-    place_lateral,
+    place_lateral_xy,
     surface_through,
     target_apex_points,
 )
@@ -66,6 +66,8 @@ def _solve_step(
     tx, ty, tz = _surface_target(targets, k).tolist()
     arc = prev.arc
     fx, fy = arc.start_floats[4:]
+    hint_pair = (float(hint_xy[0]), float(hint_xy[1]))
+    prev_foot = (float(prev.foot_W[0]), float(prev.foot_W[1]))
     w = math.sqrt(g / kf.apex_height_m)
     t_guess = None
     for _it in range(opt.max_iterations):
@@ -76,11 +78,11 @@ def _solve_step(
         rx, ry, vx, vy = arc.horizontal_state_at(t_star)
         px, py = rx + fx, ry + fy  # the CoM at the transition, as arc.state_at gives it
         pz = arc.surface.a * px + arc.surface.b * py + arc.surface.c
-        foot_xy, binding = place_lateral(
-            prev.foot_W, hint_xy, kf.heading_rad, (px, py), (vx, vy), w, energy, stance, robot
+        foot_xy, binding = place_lateral_xy(
+            prev_foot, hint_pair, kf.heading_rad, (px, py), (vx, vy), w, energy, stance, robot
         )
         z_f = foot_height(terrain, hint, foot_xy, opt.foot_margin_m, k)
-        fx_new, fy_new = float(foot_xy[0]), float(foot_xy[1])
+        fx_new, fy_new = foot_xy
         ds = 0.0 + (tx - px) * e0 + (ty - py) * e1
         apex_z_target = z_f + kf.apex_height_m
         if k + 1 < n and abs(ds) > 1e-6:

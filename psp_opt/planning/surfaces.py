@@ -99,6 +99,17 @@ def place_lateral(
     and velocity (m/s) there, of which x and y are read. Returns the foot (2,) with its
     lateral coordinate from :func:`lateral_foot`, and the limits that were binding.
     """
+    xy, binding = place_lateral_xy(
+        prev_foot_W, foot_xy, heading, P, V, omega, energy, stance, robot
+    )
+    return np.array(xy), binding
+
+
+def place_lateral_xy(
+    prev_foot_W, foot_xy, heading: float, P, V, omega: float, energy: float, stance: str, robot
+) -> tuple[tuple[float, float], tuple[str, ...]]:
+    """:func:`place_lateral` with the foot as two floats ``(x, y)`` (m): the same numbers,
+    for the planner's fixed-point loop (any sequences of numbers as arguments)."""
     c, s = heading_components(heading)  # e = (c, s), nrm = (-s, c)
     # the dot products as sums from 0.0: the numbers of numpy's dot of 2-vectors
     fx, fy = float(foot_xy[0]), float(foot_xy[1])
@@ -111,7 +122,7 @@ def place_lateral(
         l_f, prev_l, stance, robot.step_width_min_m, robot.step_width_max_m
     )
     shift = l_f - (0.0 + fx * -s + fy * c)
-    return np.array([fx + shift * -s, fy + shift * c]), binding
+    return (fx + shift * -s, fy + shift * c), binding
 
 
 def first_step(
