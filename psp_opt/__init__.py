@@ -12,8 +12,6 @@ needs them is asked for; ``from psp_opt import plan_walk`` works as before.
 
 from __future__ import annotations
 
-import importlib
-
 from psp_opt.errors import (
     FileFormatError,
     InfeasiblePlanError,
@@ -21,6 +19,7 @@ from psp_opt.errors import (
     PspError,
     TerrainError,
 )
+from psp_opt.lazy import lazy_attributes
 
 __version__ = "0.1.0"
 
@@ -39,18 +38,7 @@ _LAZY = {
 """Re-exported name -> the module it comes from (imported when the name is first read)."""
 
 
-def __getattr__(name: str):
-    """Import a re-exported name from its module on first use (then cache it here)."""
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module 'psp_opt' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY)
 
 
 __all__ = [

@@ -29,6 +29,7 @@ LAYERS = {
     "errors": 0,
     "validation": 0,
     "files": 0,
+    "lazy": 0,
     "sizes": 0,
     "robot": 0,
     "model": 1,

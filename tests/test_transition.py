@@ -11,6 +11,7 @@ from psp_opt.model import CoMSurface
 from psp_opt.planning.arc import SingleSupportArc, arc_states
 from psp_opt.planning.lateral import lateral_foot
 from psp_opt.planning.multicontact import (
+    cone_components,
     quintic_coefficients,
     quintic_coefficients_batch,
     quintic_eval,
@@ -133,6 +134,24 @@ def test_force_split_is_newton_euler_consistent_and_internal_force_is_momentless
         for lt in np.linspace(0, 1, 101):
             res = np.cross(f1 - com[i], (1 - lt) * total[i]) + np.cross(f2 - com[i], lt * total[i])
             assert np.linalg.norm(res) >= best - 1e-9
+
+
+def test_cone_components_split_each_force_into_normal_and_tangential_parts():
+    """Per foot, f_n n + f_t rebuilds the force with f_t normal to n, |f_t| as returned; one
+    normal per foot or one per sample."""
+    rng = np.random.default_rng(5)
+    forces = rng.normal(scale=200.0, size=(30, 2, 3))
+    n1 = np.array([math.sin(0.2), 0.0, math.cos(0.2)])
+    n2 = rng.normal(size=(30, 3))
+    n2 /= np.linalg.norm(n2, axis=1, keepdims=True)
+    parts = cone_components(forces, (n1, n2))
+    for j, (n, (fn, ft)) in enumerate(zip((np.broadcast_to(n1, (30, 3)), n2), parts, strict=True)):
+        for i in range(30):
+            f = forces[i, j]
+            tangential = f - float(np.dot(f, n[i])) * n[i]
+            assert abs(float(np.dot(tangential, n[i]))) < 1e-9
+            assert fn[i] == pytest.approx(float(np.dot(f, n[i])), abs=1e-9)
+            assert ft[i] == pytest.approx(math.hypot(*tangential), abs=1e-9)
 
 
 def test_batched_arcs_and_quintics_give_the_numbers_of_one_at_a_time():

@@ -36,13 +36,13 @@ from psp_opt.errors import InfeasiblePlanError
 from psp_opt.model.pendulum import CoMSurface, propagate_1d, time_to_crossing, time_to_position
 from psp_opt.planning.arc import SingleSupportArc
 from psp_opt.planning.multicontact import (
+    cone_components,
     quintic_coefficients,
     quintic_eval,
     split_contact_forces,
 )
+from psp_opt.planning.schedule import DS_STRETCH_CANDIDATES
 
-DS_STRETCH_CANDIDATES = np.linspace(-0.5, 1.5, 11)
-"""Coarse stretches of a retimed dual-support phase, in units of its half duration."""
 _MIN_DS_S = 0.04
 """Shortest retimed dual-support phase (s)."""
 _IMPULSE_DS_REST_S = 0.1
@@ -52,9 +52,7 @@ _IMPULSE_DS_REST_S = 0.1
 def _cone_excess(forces: np.ndarray, normals, mu: float) -> float:
     """Largest ``|f_t| - mu f_n`` (N, >= 0) of the (N, 2, 3) forces on their feet's faces."""
     worst = 0.0
-    for j, n in enumerate(normals):
-        fn = forces[:, j] @ n
-        ft = np.linalg.norm(forces[:, j] - fn[:, None] * n, axis=1)
+    for fn, ft in cone_components(forces, normals):
         worst = max(worst, float(np.max(ft - mu * fn)), float(np.max(-fn)))
     return worst
 

@@ -35,8 +35,8 @@ from psp_opt.control.closed_loop import (
 )
 from psp_opt.control.replacement import capturability_limits
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.model.contact import Stance
 from psp_opt.plan import Plan
-from psp_opt.planning.automaton import Stance
 
 
 def push_recovered(

@@ -221,12 +221,29 @@ def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
     return a[idx] if a.ndim == 2 else a
 
 
+def cone_components(forces: np.ndarray, normals) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Normal and tangential parts of the forces on two feet, per foot.
+
+    Args:
+        forces: (N, 2, 3) forces on the robot at foot 1 and foot 2 (N).
+        normals: the feet's unit surface normals, each (3,) or (N, 3).
+
+    Returns:
+        ``[(f_n, |f_t|), ...]`` per foot: the force along its normal (N,) and the norm of
+        the rest (N,) (N).
+    """
+    out = []
+    for j, n in enumerate(normals):
+        n = np.asarray(n, float)
+        fn = forces[:, j] @ n if n.ndim == 1 else _dot(forces[:, j], n)
+        out.append((fn, np.linalg.norm(forces[:, j] - fn[:, None] * n, axis=1)))
+    return out
+
+
 def _inside_cones(forces: np.ndarray, n1: np.ndarray, n2: np.ndarray, mu: float) -> np.ndarray:
     """(N,) True where both feet's forces (N, 2, 3) are inside their friction cones."""
     ok = np.ones(forces.shape[0], bool)
-    for j, n in enumerate((n1, n2)):
-        fn = _dot(forces[:, j], n)
-        ft = np.linalg.norm(forces[:, j] - fn[:, None] * n, axis=1)
+    for fn, ft in cone_components(forces, (n1, n2)):
         ok &= (fn >= 0.0) & (ft <= mu * fn + 1e-9)
     return ok
 

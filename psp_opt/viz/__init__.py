@@ -7,7 +7,7 @@ plot_plan_summary`` works, and so does ``import psp_opt.viz.plan_plots``).
 
 from __future__ import annotations
 
-import importlib
+from psp_opt.lazy import lazy_attributes
 
 _LAZY = {
     # psp_opt.viz.plan_plots
@@ -21,17 +21,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):
-    module = _LAZY.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_attributes(__name__, _LAZY)
 
 
 __all__ = sorted(_LAZY)
