@@ -1,118 +1,152 @@
 """Largest push the Drake biped recovers from, per terrain x direction x phase, vs viability.
 
-.venv/bin/python -m bench.bench_sim_pushes [--kinds flat,convex] [--seed 1] [--steps 7]
-    [--step 2] [--phases 0.2,0.5,0.8] [--directions forward,backward,outward,inward]
-    [--duration 0.1] [--hi 500] [--iterations 5] [--jobs 2] [--viability]
+A thin config over ``psp sweep``: the grid campaign ``bench/campaigns/sim_pushes.toml``
+(``design = "grid"``: every direction x phase x pulse size once, on one plan, no model
+errors) runs on a LocalCluster (:func:`psp_opt.campaign.sweep.run_campaign`, resumable in
+``--out``), then the rows of ``OUT/trials.parquet`` are tabulated per terrain kind,
+direction and phase:
 
-Each value is a bisection over the force F (N) of a ``duration`` pulse on the torso at
-``phase`` of ``step``'s single support (``parse_push``), in ``[0, hi]``, with the robust
-controller at its defaults (:class:`psp_opt.sim.robust.RobustLayer` around the reduced loop's
-:class:`~psp_opt.control.robust_controller.RobustController`). A run is recovered when the
-biped does not fall and lands every planned step. Directions: forward, backward, outward
-(towards the stance foot's side), inward (towards the swing foot's side). The pulse's
-velocity change is ``F duration / m``; with ``--viability`` the table also prints the reduced
-model's viability limit for an impulse at the same phase (:mod:`psp_opt.control.viability`)
-and the ratio (a 0.1 s pulse is a little weaker than the impulse of the same size: the CoM
-moves on under it), idealised (``limit``) and under the reduced loop's own rules (``loop``,
-``bench.bench_robustness.LOOP_MODEL``). Bisection assumes that recovery is monotonic in the
-force; in Drake it is not quite (a failed force can lie below a recovered one), so the values
-are the largest forces recovered along the bisection.
+* the sizes in order, ``+`` walked, ``-`` fell (``i`` infeasible, ``e`` error);
+* the largest size that walked (velocity change ``dv`` in m/s and the pulse ``m dv / T`` in
+  N, the planned mass) and the smallest that fell;
+* the 50 % point of a logistic fit of walked against ``dv`` (as ``psp sweep-report``);
+* with ``--viability``, the reduced model's viability limit for an impulse at the same phase
+  (:mod:`psp_opt.control.viability`), idealised (``limit``) and under the reduced loop's own
+  rules (``loop``, ``bench.bench_robustness.LOOP_MODEL``), and the ratio of the largest
+  walked size to each.
+
+A walk is recovered when the fall detector never fires (outcome ``walked``). Recovery is not
+monotonic in the size in Drake (a size that fell can lie below one that walked), which the
+pattern column shows; the earlier version of this bench bisected the force instead.
+
+    .venv/bin/python bench/bench_sim_pushes.py [--config bench/campaigns/sim_pushes.toml]
+        [--out out/bench_sim_pushes] [--workers 2] [--phases 0.5] [--delta-v 0.25,0.5,1.0]
+        [--directions forward,inward] [--viability]
+
+``--phases``, ``--delta-v`` and ``--directions`` replace the config's grid (and its number
+of trials): another campaign, so give it another ``--out``. The same campaign runs with
+``psp sweep bench/campaigns/sim_pushes.toml --out DIR``, and ``psp sweep-report DIR``
+draws it.
 """
 
 from __future__ import annotations
 
 import argparse
-import itertools
-import time
-from concurrent.futures import ProcessPoolExecutor
+import math
+from pathlib import Path
+
+import numpy as np
+
+from psp_opt.campaign.config import config_from_dict
+from psp_opt.campaign.report import logistic_p50
+from psp_opt.campaign.results import read_trials
+from psp_opt.campaign.sweep import run_campaign
+from psp_opt.files import read_input
+
+CONFIG = Path(__file__).resolve().parent / "campaigns" / "sim_pushes.toml"
+MARKS = {"walked": "+", "fell": "-", "infeasible": "i", "error": "e"}
+CELL = ("terrain_kind", "push_direction", "push_phase")
 
 
-def recovered(kind, seed, steps, step, direction, phase, force, duration) -> bool:
-    """One Drake run: True if the push of ``force`` N (magnitude) is recovered."""
-    from psp_opt.control.robustness import signed_push
+def cell_summary(rows: list[dict]) -> dict:
+    """One cell's rows (one terrain kind, direction and phase): its pattern, the largest
+    size that walked and the smallest that fell (m/s; NaN if none), the 50 % point."""
+    rs = sorted(rows, key=lambda r: r["push_delta_v_mps"])
+    dv = np.array([r["push_delta_v_mps"] for r in rs], float)
+    ok = np.array([r["outcome"] == "walked" for r in rs])
+    tried = np.array([r["outcome"] in ("walked", "fell") for r in rs])
+    p50, note = logistic_p50(dv[tried], ok[tried])
+    return {
+        "pattern": "".join(MARKS.get(r["outcome"], "?") for r in rs),
+        "walked": float(dv[ok].max()) if ok.any() else math.nan,
+        "fell": float(dv[tried & ~ok].min()) if (tried & ~ok).any() else math.nan,
+        "p50": p50,
+        "note": note,
+        "monotonic": not (
+            ok.any() and (tried & ~ok).any() and dv[tried & ~ok].min() < dv[ok].max()
+        ),
+    }
+
+
+def viability_limits(config, kind: str, seed: int, direction: str, phase: float):
+    """``(idealised, loop's rules)``: the reduced model's impulse limits (m/s) at the
+    campaign's push on its plan over terrain ``kind`` of seed ``seed``."""
+    from bench.bench_robustness import LOOP_MODEL, _limit
     from psp_opt.planning import plan_walk
-    from psp_opt.sim.plan_adapter import parse_push, simulate_plan
     from psp_opt.terrain.generators import make_terrain
 
-    plan = plan_walk(make_terrain(kind, steps, seed), steps)
-    axis, sign = signed_push(plan, step, direction)
-    spec = f"step={step},force={sign * force},direction={axis},duration={duration},phase={phase}"
-    res = simulate_plan(plan, [parse_push(spec, plan)])
-    return not res.fell and len(res.touchdowns) == len(plan.steps)
+    plan = plan_walk(make_terrain(kind, config.steps, seed), config.steps)
+    k = config.push.step
+    return _limit(plan, k, direction, phase), _limit(plan, k, direction, phase, **LOOP_MODEL)
 
 
-def _one(job) -> dict:
-    kind, seed, steps, step, direction, phase, duration, hi, iterations, viability = job
-    lo, up = 0.0, float(hi)
-    if recovered(kind, seed, steps, step, direction, phase, up, duration):
-        lo, up = up, float("inf")
-    else:
-        for _ in range(iterations):
-            mid = 0.5 * (lo + up)
-            if recovered(kind, seed, steps, step, direction, phase, mid, duration):
-                lo = mid
-            else:
-                up = mid
-    limit = loop = float("nan")
+def table(rows: list[dict], config, viability: bool = False) -> str:
+    """The per-cell table of a grid campaign's rows."""
+    m = config.robot_description().mass_kg
+    duration = config.push.duration_s
+    head = (
+        f"{'kind':<9}{'direction':<10}{'phase':>6}  {'sizes':<12}{'walked m/s':>11}{'N':>6}"
+        f"{'fell m/s':>9}{'50% m/s':>9}"
+    )
     if viability:
-        from bench.bench_robustness import LOOP_MODEL, _limit
-        from psp_opt.planning import plan_walk
-        from psp_opt.terrain.generators import make_terrain
-
-        plan = plan_walk(make_terrain(kind, steps, seed), steps)
-        limit = _limit(plan, step, direction, phase)
-        loop = _limit(plan, step, direction, phase, **LOOP_MODEL)
-    return {"ok": lo, "fail": up, "limit": limit, "loop": loop}
+        head += f"{'limit':>7}{'ratio':>7}{'loop':>7}{'ratio':>7}"
+    out = [head]
+    cells = dict.fromkeys(tuple(r[c] for c in CELL) for r in sorted(rows, key=lambda r: r["trial"]))
+    for kind, direction, phase in cells:
+        rs = [r for r in rows if tuple(r[c] for c in CELL) == (kind, direction, phase)]
+        s = cell_summary(rs)
+        line = (
+            f"{kind:<9}{direction:<10}{phase:>6.2f}  {s['pattern']:<12}{s['walked']:>11.3f}"
+            f"{m * s['walked'] / duration:>6.0f}{s['fell']:>9.3f}{s['p50']:>9.3f}"
+        )
+        if viability:
+            limit, loop = viability_limits(config, kind, rs[0]["terrain_seed"], direction, phase)
+            line += "".join(
+                f"{x:>7.2f}{s['walked'] / x if x > 0 else math.nan:>7.2f}" for x in (limit, loop)
+            )
+        if s["note"]:
+            line += f"  50 %: {s['note']}"
+        if not s["monotonic"]:
+            line += "  (not monotonic)"
+        out.append(line)
+    return "\n".join(out)
 
 
 def main(argv: list[str] | None = None) -> int:
-    from psp_opt.robot import DEFAULT_ROBOT
-
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--kinds", default="flat,convex")
-    parser.add_argument("--seed", type=int, default=1)
-    parser.add_argument("--steps", type=int, default=7)
-    parser.add_argument("--step", type=int, default=2)
-    parser.add_argument("--phases", default="0.2,0.5,0.8")
-    parser.add_argument("--directions", default="forward,backward,outward,inward")
-    parser.add_argument("--duration", type=float, default=0.1)
-    parser.add_argument("--hi", type=float, default=500.0)
-    parser.add_argument("--iterations", type=int, default=5)
-    parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--viability", action="store_true")
-    args = parser.parse_args(argv)
-    cases = list(
-        itertools.product(
-            args.kinds.split(","),
-            args.directions.split(","),
-            [float(p) for p in args.phases.split(",")],
-        )
-    )
-    jobs = [
-        (k, args.seed, args.steps, args.step, d, ph, args.duration, args.hi, args.iterations,
-         args.viability)
-        for k, d, ph in cases
-    ]  # fmt: skip
-    t0 = time.perf_counter()
-    with ProcessPoolExecutor(max_workers=max(1, args.jobs)) as pool:
-        rows = list(pool.map(_one, jobs))
-    m = DEFAULT_ROBOT.mass_kg
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--config", default=str(CONFIG))
+    ap.add_argument("--out", default="out/bench_sim_pushes")
+    ap.add_argument("--workers", type=int, default=None)
+    ap.add_argument("--phases", help="replace push.phase_grid, e.g. 0.5")
+    ap.add_argument("--delta-v", help="replace push.delta_v_grid_mps (m/s), e.g. 0.25,0.5,1.0")
+    ap.add_argument("--directions", help="replace push.directions, e.g. forward,inward")
+    ap.add_argument("--viability", action="store_true")
+    args = ap.parse_args(argv)
+    data = read_input(args.config, "campaign config")
+    for key, value, conv in (
+        ("phase_grid", args.phases, float),
+        ("delta_v_grid_mps", args.delta_v, float),
+        ("directions", args.directions, str),
+    ):
+        if value is not None:
+            data["push"][key] = [conv(v) for v in value.split(",")]
+    if any(v is not None for v in (args.phases, args.delta_v, args.directions)):
+        push = data["push"]
+        data["campaign"]["trials"] = math.prod(
+            len(x)
+            for x in (data["terrain"]["kinds"], push["directions"], push["phase_grid"])
+            + (push["delta_v_grid_mps"],)
+        )  # one run of the new grid
+    config = config_from_dict(data)
+    run = run_campaign(config, args.out, workers=args.workers)
+    rows, _ = read_trials(args.out)
+    p = config.push
     print(
-        f"{args.duration} s pulses at step {args.step} of {args.steps}-step plans (seed "
-        f"{args.seed}), bisection over [0, {args.hi}] N, {args.iterations} iterations"
+        f"\n{p.duration_s} s pulses at step {p.step} of {config.steps}-step plans (terrain seed "
+        f"{config.terrain_seed}), {len(rows)} trials in {args.out}"
     )
-    print(
-        f"{'kind':<9}{'direction':<10}{'phase':>6}{'recovered N':>13}{'failed N':>10}"
-        f"{'dv m/s':>8}{'limit':>7}{'ratio':>7}{'loop':>7}{'ratio':>7}"
-    )
-    for (kind, d, ph), r in zip(cases, rows, strict=True):
-        dv = r["ok"] * args.duration / m
-        ratio, ratio_loop = (dv / r[x] if r[x] > 0 else float("nan") for x in ("limit", "loop"))
-        print(
-            f"{kind:<9}{d:<10}{ph:>6.2f}{r['ok']:>13.1f}{r['fail']:>10.1f}{dv:>8.2f}"
-            f"{r['limit']:>7.2f}{ratio:>7.2f}{r['loop']:>7.2f}{ratio_loop:>7.2f}"
-        )
-    print(f"total wall {time.perf_counter() - t0:.0f} s")
+    print(table(rows, config, args.viability))
+    print(f"{run.ran} trials run now in {run.wall_s:.0f} s ({run.trials_per_minute:.2f} /min)")
     return 0
 
 

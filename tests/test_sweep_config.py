@@ -243,3 +243,92 @@ def test_a_drake_trial_walks_with_every_model_error_applied():
     assert r.max_touchdown_error_m >= abs(spec.height_offsets_m[0]) - 2e-3
     assert r.max_touchdown_error_m < 0.05 and 0.0 < r.max_friction_ratio < 0.8
     assert r.model_errors_not_applied == "" and 0.0 <= r.max_stance_slip_m < 0.05
+
+
+def _grid_config(**push) -> dict:
+    d = _with(("campaign", "design"), "grid")
+    del d["push"]["delta_v_mps"], d["push"]["phase"]
+    d["push"] |= {"phase_grid": [0.2, 0.8], "delta_v_grid_mps": [0.25, 0.5, 1.0]} | push
+    return d
+
+
+def test_a_grid_campaign_runs_each_cell_of_kinds_directions_phases_and_sizes():
+    d = _grid_config()
+    d["campaign"]["trials"] = 2 * 3 * 4 * 2 * 3  # two repeats of the 72 cells
+    d["terrain"]["seed"] = 5
+    c = config_from_dict(d)
+    specs = draw_trials(c)
+    cells = [(s.terrain_kind, s.push_direction, s.push_phase, s.push_delta_v_mps) for s in specs]
+    grid = [
+        (k, dr, ph, dv)
+        for k in ("flat", "convex", "inclined")
+        for dr in ("forward", "backward", "outward", "inward")
+        for ph in (0.2, 0.8)
+        for dv in (0.25, 0.5, 1.0)
+    ]
+    assert cells == grid + grid
+    assert {s.terrain_seed for s in specs} == {5}
+    # the model errors are drawn per trial, as in a random campaign: repeats differ
+    assert specs[0].mass_fraction != specs[72].mass_fraction
+    assert [len(s.height_offsets_m) for s in specs[:72]] == [
+        len(make_terrain(k, 8, 5).blocks) for k, *_ in grid
+    ]
+    # the canonical form round-trips and names the grid, not ranges
+    assert config_from_dict(c.to_dict()) == c
+    assert "delta_v_mps" not in c.to_dict()["push"]
+    assert c.push.delta_v_mps.to_list() == [0.25, 1.0]
+
+
+def test_a_fixed_terrain_seed_leaves_the_other_draws_of_a_random_campaign():
+    free = draw_trials(config_from_dict(GOOD))
+    d = copy.deepcopy(GOOD)
+    d["terrain"]["seed"] = 3
+    fixed = draw_trials(config_from_dict(d))
+    for a, b in zip(free, fixed, strict=True):
+        assert b.terrain_seed == 3
+        assert (a.push_delta_v_mps, a.latency_s, a.terrain_kind) == (
+            b.push_delta_v_mps,
+            b.latency_s,
+            b.terrain_kind,
+        )
+    # and the default design keeps earlier campaigns' canonical form (their results' key)
+    assert "design" not in config_from_dict(GOOD).to_dict()["campaign"]
+
+
+@pytest.mark.parametrize(
+    "change, needle",
+    [
+        ({"phase_grid": [0.5, 0.2]}, "push.phase_grid must be increasing"),
+        ({"phase_grid": [0.5, 1.2]}, "push.phase_grid must be in [0.0, 1.0]"),
+        ({"delta_v_grid_mps": []}, "push.delta_v_grid_mps must be a non-empty list"),
+        ({"delta_v_grid_mps": [-0.1, 0.2]}, "push.delta_v_grid_mps must be >= 0.0"),
+        ({"delta_v_grid_mps": [0.1, "x"]}, "must be a finite number"),
+        ({"phase": [0.2, 0.8]}, "push.phase does not apply to design = 'grid'"),
+        ({"delta_v_grid_mps": _DELETE}, "missing key push.delta_v_grid_mps"),
+        ({"trials": 25}, "multiple of the grid's 72 cells"),
+        ({"design": "latin"}, "campaign.design must be one of random, grid"),
+        ({"seed_t": -1}, "terrain.seed must be an integer >= 0"),
+    ],
+)
+def test_bad_grid_configs_are_one_line_errors(tmp_path, capsys, change, needle):
+    d = _grid_config()
+    d["campaign"]["trials"] = 72
+    for key, value in change.items():
+        where = {"trials": "campaign", "design": "campaign", "seed_t": "terrain"}.get(key, "push")
+        key = "seed" if key == "seed_t" else key
+        if value is _DELETE:
+            del d[where][key]
+        else:
+            d[where][key] = value
+    p = tmp_path / "bad.toml"
+    p.write_text(_toml(d))
+    assert main(["sweep", str(p), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and needle in err, err
+
+
+def test_a_random_campaign_refuses_the_grid_keys():
+    d = copy.deepcopy(GOOD)
+    d["push"]["phase_grid"] = [0.5]
+    with pytest.raises(InvalidParameterError, match="push.phase_grid does not apply"):
+        config_from_dict(d)

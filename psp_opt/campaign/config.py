@@ -15,8 +15,11 @@ Sections and keys (every other key or section is an error)::
     [robot]                        # optional, instead of campaign.robot: the robot's fields
     leg_length_max_m = 1.4         # (RobotDescription's names; the others keep their values)
 
+    design = "random"              # or "grid": see below; default random
+
     [terrain]
     kinds = ["flat", "convex"]     # drawn uniformly per trial; the terrain seed too
+    seed = 1                       # optional: every trial's terrain seed (default: drawn)
 
     [push]                         # optional: absent = no push
     step = 3                       # the step pushed, 0 .. steps - 2
@@ -35,6 +38,19 @@ Sections and keys (every other key or section is an error)::
     com_offset_m = [0.0, 0.02]     # Drake only: |offset| of the world's CoM from the model's
                                    # (m, >= 0), horizontal in the torso frame, direction uniform
 
+With ``design = "grid"`` the trials enumerate a grid instead of drawing the terrain kind
+and the push: trial ``i`` runs cell ``i mod N`` of terrain kinds x push directions x
+``push.phase_grid`` x ``push.delta_v_grid_mps`` (in that order, the last varying fastest;
+the kinds alone without a ``[push]``), so ``trials`` must be a multiple of N (each repeat
+draws its own terrain seed unless ``terrain.seed`` is set, and its own model errors). The
+grid's push keys replace the random ranges (either pair is refused in the other design)::
+
+    [push]
+    step = 2
+    directions = ["forward", "backward"]
+    phase_grid = [0.2, 0.5, 0.8]           # increasing, in [0, 1]
+    delta_v_grid_mps = [0.25, 0.5, 0.75]   # increasing, >= 0 (m/s)
+
 A *range* is ``[lo, hi]`` with ``lo <= hi`` (uniform draw; ``lo == hi`` is a fixed value)
 or a single number (fixed). An empty list, one of another length or ``lo > hi`` is an
 error. Both simulators apply every model error (:mod:`psp_opt.campaign.runner`), except
@@ -52,6 +68,7 @@ could be given.
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
@@ -62,6 +79,9 @@ from psp_opt.robot import DEFAULT_ROBOT, ROBOT_FIELDS, RobotDescription
 
 SIMULATORS = ("reduced", "drake")
 PLANNERS = ("heuristic", "optimized")
+DESIGNS = ("random", "grid")
+GRID_KEYS = ("phase_grid", "delta_v_grid_mps")
+"""The push keys of ``design = "grid"`` (in place of the random ``phase`` / ``delta_v_mps``)."""
 MODEL_ERRORS = (
     "mass_fraction",
     "friction_coefficient",
@@ -76,16 +96,16 @@ DRAKE_ONLY_MODEL_ERRORS = ("com_offset_m",)
 """Model errors only the Drake trials apply (the world's MultibodyPlant differs from the
 controller's, :mod:`psp_opt.sim.world_model`)."""
 _KEYS = {
-    "campaign": {"simulator", "trials", "seed", "steps", "planner", "speed_mps", "robot"},
+    "campaign": {"simulator", "trials", "seed", "steps", "planner", "speed_mps", "robot", "design"},
     "robot": set(ROBOT_FIELDS),
-    "terrain": {"kinds"},
-    "push": {"step", "directions", "delta_v_mps", "phase", "duration_s"},
+    "terrain": {"kinds", "seed"},
+    "push": {"step", "directions", "delta_v_mps", "phase", "duration_s", *GRID_KEYS},
     "model_error": set(MODEL_ERRORS),
 }
 _REQUIRED = {
     "campaign": ("simulator", "trials", "seed", "steps"),
     "terrain": ("kinds",),
-    "push": ("step", "directions", "delta_v_mps", "phase"),
+    "push": ("step", "directions"),
 }
 
 
@@ -109,13 +129,16 @@ class Range:
 @dataclass(frozen=True)
 class PushConfig:
     """The push of every trial: ``step``, directions, delta-v range (m/s), phase range,
-    Drake pulse duration (s)."""
+    Drake pulse duration (s); a grid campaign's phases and delta-v values (m/s), whose
+    ranges are then the grid's first and last values."""
 
     step: int
     directions: tuple[str, ...]
     delta_v_mps: Range
     phase: Range
     duration_s: float = 0.1
+    phase_grid: tuple[float, ...] = ()
+    delta_v_grid_mps: tuple[float, ...] = ()
 
 
 @dataclass(frozen=True)
@@ -134,6 +157,8 @@ class CampaignConfig:
         model_error: ``name -> Range`` of the configured model errors (units in the names).
         robot: ``(field, value)`` of the robot's fields that differ from the built-in robot
             (:func:`robot_overrides`); empty: the built-in robot.
+        design: ``"random"`` (draws) or ``"grid"`` (:meth:`grid_cells`).
+        terrain_seed: every trial's terrain seed, or None (drawn per trial).
     """
 
     simulator: str
@@ -146,6 +171,20 @@ class CampaignConfig:
     planner: str = "heuristic"
     speed_mps: float = 0.6
     robot: tuple[tuple[str, float], ...] = ()
+    design: str = "random"
+    terrain_seed: int | None = None
+
+    def grid_cells(self) -> tuple[tuple[str, str, float, float], ...]:
+        """A grid campaign's cells ``(terrain kind, push direction, phase, delta-v m/s)``,
+        the last varying fastest (direction ``"none"`` without a push); empty if random."""
+        if self.design != "grid":
+            return ()
+        p = self.push
+        if p is None:
+            return tuple((k, "none", 0.5, 0.0) for k in self.terrain_kinds)
+        return tuple(
+            itertools.product(self.terrain_kinds, p.directions, p.phase_grid, p.delta_v_grid_mps)
+        )
 
     def model_errors(self) -> dict[str, Range]:
         """The configured model errors as a dict."""
@@ -172,11 +211,21 @@ class CampaignConfig:
             },
             "terrain": {"kinds": list(self.terrain_kinds)},
         }
+        if self.design != "random":  # absent in the default: earlier campaigns' keys hold
+            out["campaign"]["design"] = self.design
+        if self.terrain_seed is not None:
+            out["terrain"]["seed"] = self.terrain_seed
         if self.push is not None:
             p = asdict(self.push)
             p["directions"] = list(self.push.directions)
-            p["delta_v_mps"] = self.push.delta_v_mps.to_list()
-            p["phase"] = self.push.phase.to_list()
+            for key in ("delta_v_mps", "phase", *GRID_KEYS):
+                del p[key]
+            if self.design == "grid":
+                p["phase_grid"] = list(self.push.phase_grid)
+                p["delta_v_grid_mps"] = list(self.push.delta_v_grid_mps)
+            else:
+                p["delta_v_mps"] = self.push.delta_v_mps.to_list()
+                p["phase"] = self.push.phase.to_list()
             out["push"] = p
         if self.model_error:
             out["model_error"] = {k: r.to_list() for k, r in self.model_error}
@@ -259,6 +308,12 @@ def parse_range(where: str, value, lo: float | None = None, hi: float | None = N
     return r
 
 
+def _one_of(where: str, value, allowed: tuple[str, ...]) -> str:
+    if value not in allowed:
+        raise InvalidParameterError(f"{where} must be one of {', '.join(allowed)}, got {value!r}")
+    return value
+
+
 def _choices(where: str, value, allowed: tuple[str, ...]) -> tuple[str, ...]:
     if not isinstance(value, list) or not value:
         raise InvalidParameterError(f"{where} must be a non-empty list, got {value!r}")
@@ -292,7 +347,20 @@ def _check_keys(data: dict) -> None:
             raise InvalidParameterError(f"missing section [{section}]")
 
 
-def _push(body: dict, steps: int) -> PushConfig:
+def _grid(where: str, value, lo: float, hi: float | None = None) -> tuple[float, ...]:
+    """An increasing, non-empty list of numbers within ``[lo, hi]``."""
+    if not isinstance(value, list) or not value:
+        raise InvalidParameterError(f"{where} must be a non-empty list of numbers, got {value!r}")
+    out = tuple(_number(where, v) for v in value)
+    if any(b <= a for a, b in zip(out, out[1:], strict=False)):
+        raise InvalidParameterError(f"{where} must be increasing, got {list(out)}")
+    if out[0] < lo or (hi is not None and out[-1] > hi):
+        bounds = f"in [{lo}, {hi}]" if hi is not None else f">= {lo}"
+        raise InvalidParameterError(f"{where} must be {bounds}, got {list(out)}")
+    return out
+
+
+def _push(body: dict, steps: int, design: str) -> PushConfig:
     step = _int("push.step", body["step"], 0)
     if step > steps - 2:
         raise InvalidParameterError(
@@ -301,12 +369,35 @@ def _push(body: dict, steps: int) -> PushConfig:
     duration = _number("push.duration_s", body.get("duration_s", 0.1))
     if duration <= 0.0:
         raise InvalidParameterError(f"push.duration_s must be > 0, got {duration}")
+    directions = _choices("push.directions", body["directions"], PUSH_DIRECTIONS)
+    wanted, refused = (GRID_KEYS, ("phase", "delta_v_mps"))[:: 1 if design == "grid" else -1]
+    for key in refused:
+        if key in body:
+            raise InvalidParameterError(
+                f"push.{key} does not apply to design = {design!r} (it takes push."
+                f"{wanted[0]} and push.{wanted[1]})"
+            )
+    for key in wanted:
+        if key not in body:
+            raise InvalidParameterError(f"missing key push.{key}")
+    if design != "grid":
+        return PushConfig(
+            step,
+            directions,
+            parse_range("push.delta_v_mps", body["delta_v_mps"], lo=0.0),
+            parse_range("push.phase", body["phase"], lo=0.0, hi=1.0),
+            duration,
+        )
+    phases = _grid("push.phase_grid", body["phase_grid"], 0.0, 1.0)
+    dvs = _grid("push.delta_v_grid_mps", body["delta_v_grid_mps"], 0.0)
     return PushConfig(
         step,
-        _choices("push.directions", body["directions"], PUSH_DIRECTIONS),
-        parse_range("push.delta_v_mps", body["delta_v_mps"], lo=0.0),
-        parse_range("push.phase", body["phase"], lo=0.0, hi=1.0),
+        directions,
+        Range(dvs[0], dvs[-1]),
+        Range(phases[0], phases[-1]),
         duration,
+        phase_grid=phases,
+        delta_v_grid_mps=dvs,
     )
 
 
@@ -354,32 +445,35 @@ def config_from_dict(data: dict, base_dir: str | Path | None = None) -> Campaign
         raise InvalidParameterError("a campaign config must be a table")
     _check_keys(data)
     c = data["campaign"]
-    simulator = c["simulator"]
-    if simulator not in SIMULATORS:
-        raise InvalidParameterError(
-            f"campaign.simulator must be one of {', '.join(SIMULATORS)}, got {simulator!r}"
-        )
-    planner = c.get("planner", "heuristic")
-    if planner not in PLANNERS:
-        raise InvalidParameterError(
-            f"campaign.planner must be one of {', '.join(PLANNERS)}, got {planner!r}"
-        )
+    simulator = _one_of("campaign.simulator", c["simulator"], SIMULATORS)
+    planner = _one_of("campaign.planner", c.get("planner", "heuristic"), PLANNERS)
+    design = _one_of("campaign.design", c.get("design", "random"), DESIGNS)
     steps = _int("campaign.steps", c["steps"], 2)
     speed = _number("campaign.speed_mps", c.get("speed_mps", 0.6))
     if speed <= 0.0:
         raise InvalidParameterError(f"campaign.speed_mps must be > 0, got {speed}")
-    return CampaignConfig(
+    t_seed = data["terrain"].get("seed")
+    config = CampaignConfig(
         simulator=simulator,
         trials=_int("campaign.trials", c["trials"], 1),
         seed=_int("campaign.seed", c["seed"], 0),
         steps=steps,
         terrain_kinds=_choices("terrain.kinds", data["terrain"]["kinds"], TERRAIN_KINDS),
-        push=_push(data["push"], steps) if "push" in data else None,
+        push=_push(data["push"], steps, design) if "push" in data else None,
         model_error=_model_errors(data.get("model_error", {}), simulator),
         planner=planner,
         speed_mps=speed,
         robot=_robot(data, None if base_dir is None else Path(base_dir)),
+        design=design,
+        terrain_seed=None if t_seed is None else _int("terrain.seed", t_seed, 0),
     )
+    n_cells = len(config.grid_cells())
+    if n_cells and config.trials % n_cells:
+        raise InvalidParameterError(
+            f"campaign.trials must be a multiple of the grid's {n_cells} cells (terrain kinds "
+            f"x push directions x phases x delta-v values), got {config.trials}"
+        )
+    return config
 
 
 def load_config(path: str | Path) -> CampaignConfig:

@@ -30,6 +30,7 @@ import numpy as np
 
 from psp_opt.campaign.config import MODEL_ERRORS
 from psp_opt.campaign.results import read_trials
+from psp_opt.campaign.runner import FALL_STAGES
 from psp_opt.files import atomic_path, write_text
 
 FIGURE_DPI = 130
@@ -141,8 +142,16 @@ def _columns(rows: list[dict]) -> dict[str, np.ndarray]:
     return {k: np.array([r[k] for r in rows]) for k in keys}
 
 
+def push_range(push: dict, key: str, default: list[float]) -> list[float]:
+    """``[lo, hi]`` of the canonical push section's random range ``key`` (``phase``,
+    ``delta_v_mps``), or of its grid (``phase_grid``, ``delta_v_grid_mps``: first and last
+    values), or ``default``."""
+    grid = push.get({"phase": "phase_grid", "delta_v_mps": "delta_v_grid_mps"}[key])
+    return list(push[key]) if key in push else ([grid[0], grid[-1]] if grid else default)
+
+
 def _phase_edges(meta: dict, n_bins: int) -> np.ndarray:
-    lo, hi = meta["config"].get("push", {}).get("phase", [0.5, 0.5])
+    lo, hi = push_range(meta["config"].get("push", {}), "phase", [0.5, 0.5])
     return np.array([lo, hi]) if hi <= lo else np.linspace(lo, hi, n_bins + 1)
 
 
@@ -155,7 +164,7 @@ def fragility_curves(
         return []
     c = _columns(rows)
     push = meta["config"].get("push", {})
-    lo, hi = push.get("delta_v_mps", [0.0, 1.0])
+    lo, hi = push_range(push, "delta_v_mps", [0.0, 1.0])
     dv_edges = _edges(np.array([lo, hi]), dv_bins)
     ph_edges = _phase_edges(meta, phase_bins)
     ok = c["outcome"] == "walked"
@@ -351,6 +360,11 @@ def summary_markdown(rows, meta, curves, rates, figures: list[Path]) -> str:
     if cons:
         top = ", ".join(f"{k or 'fall detected'} {v}" for k, v in cons.most_common(6))
         lines += [f"Failure constraints: {top}", ""]
+    stages = Counter(r.get("fall_stage") for r in rows if r["outcome"] == "fell")
+    if any(stages):
+        order = (*FALL_STAGES, None)
+        text = ", ".join(f"{k or 'not recorded'} {stages[k]}" for k in order if stages[k])
+        lines += [f"Falls by stage (Drake): {text}", ""]
     versions = ", ".join(f"{k} {v}" for k, v in meta.get("versions", {}).items() if v)
     lines += [f"Versions: {versions}", ""]
     lines += [f"![{p.stem}]({p.name})" for p in figures]

@@ -157,7 +157,9 @@ class ResultStore:
 
 
 def read_trials(out: str | Path) -> tuple[list[dict], dict]:
-    """``(rows, metadata)`` of a finished or stopped campaign directory.
+    """``(rows, metadata)`` of a finished or stopped campaign directory (every row with
+    every column of :func:`schema`: None where a file written before a column existed has
+    none).
 
     Raises:
         FileFormatError: no results in the directory, or not a campaign's files.
@@ -174,4 +176,5 @@ def read_trials(out: str | Path) -> tuple[list[dict], dict]:
     for path in files:
         for row in pq.read_table(path).to_pylist():
             seen.setdefault(int(row["trial"]), row)
-    return [seen[k] for k in sorted(seen)], meta
+    names = schema().names  # an earlier campaign's file lacks the newer columns: None
+    return [{n: None for n in names} | seen[k] for k in sorted(seen)], meta

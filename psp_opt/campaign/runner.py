@@ -8,7 +8,9 @@ Outcomes:
   :class:`~psp_opt.errors.InfeasiblePlanError` (no recovery within the robot's limits,
   a leg or friction-cone violation in the world, e.g. a slip on a floor with less friction
   than planned) or the world's run breaks a limit (``flywheel_torque``); ``constraint``
-  and ``failed_step`` name it. Drake: the fall detector fired.
+  and ``failed_step`` name it. Drake: the fall detector fired (:func:`drake_fall`:
+  ``constraint`` is the criterion, ``torso_tilt`` or ``com_height``; ``failed_step`` the
+  last plan step whose foot had landed; ``fall_stage`` and ``fall_time_s`` when).
 * ``infeasible``: the planner found no plan on the perceived terrain (nothing was run);
   ``constraint`` and ``failed_step`` are the planner's.
 * ``error``: anything else raised; ``message`` holds the exception. It never stops the
@@ -45,6 +47,10 @@ from psp_opt.errors import InfeasiblePlanError, PspError
 from psp_opt.terrain.blocks import Block, Terrain
 
 OUTCOMES = ("walked", "fell", "infeasible", "error")
+FALL_STAGES = ("walking", "last_step", "standing")
+"""Where a Drake fall came: before the plan's last step landed; after it landed (its
+stance, up to the closing touchdown beside it); after the closing touchdown (the final
+double support, standing)."""
 LOADED_CONTACT_FRACTION = 0.05
 """Contacts with a normal force below this fraction of the weight are left out of the
 friction ratio (as in the Drake log)."""
@@ -70,6 +76,8 @@ class TrialResult:
         wall_s: wall time of the trial (s).
         message: the failure's or error's message, or None.
         max_stance_slip_m: largest horizontal slide of a stance foot (Drake; NaN reduced).
+        fall_time_s: simulated time at which the fall detector fired (s; Drake falls only).
+        fall_stage: where a Drake fall came (:data:`FALL_STAGES`), or None.
     """
 
     spec: TrialSpec
@@ -87,6 +95,8 @@ class TrialResult:
     wall_s: float = 0.0
     message: str | None = None
     max_stance_slip_m: float = math.nan
+    fall_time_s: float = math.nan
+    fall_stage: str | None = None
 
     def row(self) -> dict:
         """The flat Parquet row (spec columns first)."""
@@ -263,6 +273,7 @@ def _run_drake(spec: TrialSpec, plan, truth: Terrain) -> TrialResult:
     touched = {int(td.step) for td in res.touchdowns}
     done = spec.steps if not res.fell else min(spec.steps, 1 + len(touched))
     ratio = np.asarray(res.friction_ratio_loaded, float)
+    fall = drake_fall(res, len(plan.steps)) if res.fell else {}
     return TrialResult(
         spec,
         "fell" if res.fell else "walked",
@@ -271,6 +282,52 @@ def _run_drake(spec: TrialSpec, plan, truth: Terrain) -> TrialResult:
         max_friction_ratio=float(np.nanmax(ratio)) if ratio.size else math.nan,
         wheel_saturated=bool(np.any(res.wheel_saturated_fraction > 0.0)),
         replaced_steps=sum(1 for td in res.touchdowns if td.replaced),
-        message="fall detected" if res.fell else None,
         max_stance_slip_m=float(res.stance_slip_m),
+        **fall,
     )
+
+
+def drake_fall(res, plan_steps: int, config=None) -> dict:
+    """The :class:`TrialResult` fields of a Drake run that fell: which criterion of the fall
+    detector fired (``constraint``), the last plan step whose foot had landed
+    (``failed_step``; 0 before any), ``fall_stage`` (:data:`FALL_STAGES`; the closing
+    touchdown is step ``plan_steps``), ``fall_time_s`` and a one-line ``message``.
+
+    Args:
+        res: the :class:`~psp_opt.sim.simulate.SimulationResult` (it ends at the fall).
+        plan_steps: the number of steps of the plan run.
+        config: the run's :class:`~psp_opt.sim.diagram.SimulationConfig` (default: the
+            default one, as :func:`_run_drake`'s), for the detector's thresholds.
+    """
+    from psp_opt.sim.diagram import SimulationConfig
+
+    config = config or SimulationConfig()
+    t = float(res.t_s[-1])
+    tilt = float(np.max(np.abs(res.torso_rpy[-1][:2])))
+    criterion = "torso_tilt" if tilt > config.fall_tilt_rad else "com_height"
+    landed = [td for td in res.touchdowns if td.t_s <= t + 1e-9]
+    plan_tds = [td for td in landed if int(td.step) < plan_steps]
+    last = max(plan_tds, key=lambda td: td.t_s, default=None)
+    if any(int(td.step) >= plan_steps for td in landed):
+        stage = "standing"
+    elif any(int(td.step) == plan_steps - 1 for td in plan_tds):
+        stage = "last_step"
+    else:
+        stage = "walking"
+    why = (
+        f"torso tilt {tilt:.2f} rad > {config.fall_tilt_rad:g}"
+        if criterion == "torso_tilt"
+        else f"CoM less than {config.fall_height_m:g} m above the stance ground"
+    )
+    after = (
+        "before any touchdown"
+        if last is None
+        else (f"{t - last.t_s:.2f} s after step {int(last.step)}'s touchdown")
+    )
+    return {
+        "constraint": criterion,
+        "failed_step": 0 if last is None else int(last.step),
+        "fall_stage": stage,
+        "fall_time_s": t,
+        "message": f"fall detected at t = {t:.2f} s ({why}), {after}; stage {stage}",
+    }

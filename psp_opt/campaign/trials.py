@@ -6,6 +6,10 @@ order (terrain kind, terrain seed, push direction, delta-v, phase, then the mode
 :data:`~psp_opt.campaign.config.MODEL_ERRORS` order but the CoM offset, then the perceived
 block heights, then the CoM offset's size and direction if one is configured: a config
 without it draws what it drew before the offset existed).
+A grid campaign (``design = "grid"``) draws the same way and then runs its cell's terrain
+kind and push (:meth:`~psp_opt.campaign.config.CampaignConfig.grid_cells`, cell
+``i mod N``); a fixed ``terrain.seed`` replaces the drawn terrain seed (still drawn, so the
+later draws do not move).
 A trial is therefore the same whichever trials run, in whichever order, on whichever
 cluster. Its ``seed`` (an unsigned 32-bit integer from the same sequence) seeds the
 estimation noise of the run.
@@ -106,12 +110,19 @@ def draw_trial(config: CampaignConfig, trial: int) -> TrialSpec:
     kinds = config.terrain_kinds
     kind = kinds[int(rng.integers(len(kinds)))]
     terrain_seed = int(rng.integers(0, 2**31 - 1))
+    if config.terrain_seed is not None:
+        terrain_seed = config.terrain_seed
     p = config.push
     if p is None:
         push = (-1, "none", 0.0, 0.5, 0.1)
     else:
         direction = p.directions[int(rng.integers(len(p.directions)))]
         push = (p.step, direction, _draw(rng, p.delta_v_mps), _draw(rng, p.phase), p.duration_s)
+    cells = config.grid_cells()
+    if cells:
+        kind, direction, phase, dv = cells[trial % len(cells)]
+        if p is not None:
+            push = (p.step, direction, dv, phase, p.duration_s)
     late = dict(config.model_error).get("com_offset_m")  # drawn last: earlier draws unchanged
     errors = {name: _draw(rng, r) for name, r in config.model_error if name != "com_offset_m"}
     noise = errors.get("terrain_height_noise_m", 0.0)
