@@ -10,20 +10,29 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from psp_opt.planning.multicontact import dual_support_moments, split_contact_forces
+from psp_opt.planning.multicontact import (
+    dual_support_moments,
+    split_contact_forces,
+    split_dual_support,
+)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_dual_support_moments_are_the_split_torques_bit_for_bit(seed):
+def _phases(seed: int, K: int = 5, S: int = 17):
+    """Random feet, normals (K + 1, 3) and CoM states (K, S, 3) of K dual-support phases."""
     rng = np.random.default_rng(seed)
-    K, S = 5, 17
     feet = rng.normal(size=(K + 1, 3)) * [0.4, 0.3, 0.1]
     normals = rng.normal(size=(K + 1, 3)) * 0.2 + [0.0, 0.0, 1.0]
     normals /= np.linalg.norm(normals, axis=1, keepdims=True)
     com = feet[:-1, None, :] + rng.normal(size=(K, S, 3)) * 0.2 + [0.0, 0.0, 0.9]
-    acc = rng.normal(size=(K, S, 3)) * 3.0
+    return feet, normals, com, rng.normal(size=(K, S, 3)) * 3.0
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_batched_splits_are_split_contact_forces_bit_for_bit(seed):
+    feet, normals, com, acc = _phases(seed)
+    K, S = com.shape[:2]
     rows = np.repeat(np.arange(K), S)
-    _, torque, _ = split_contact_forces(
+    forces, torque, lam = split_contact_forces(
         com.reshape(-1, 3),
         acc.reshape(-1, 3),
         feet[rows],
@@ -39,6 +48,11 @@ def test_dual_support_moments_are_the_split_torques_bit_for_bit(seed):
     got = np.stack([m.reshape(-1) for m in moment], axis=1)
     assert np.array_equal(got, -torque)
     assert np.abs(torque).max() > 0.0
+    f2, tq2, lam2 = split_dual_support(
+        com.reshape(-1, 3), acc.reshape(-1, 3), rows, feet, normals, 31.0, 9.81
+    )
+    assert np.array_equal(f2, forces) and np.array_equal(tq2, torque)
+    assert np.array_equal(lam2, lam) and 0.0 < lam.mean() < 1.0
 
 
 def test_polynomial_roots_are_numpy_eigvals_of_the_companion_matrix():

@@ -26,7 +26,7 @@ from psp_opt.planning.lateral import lateral_apex_offset
 from psp_opt.planning.multicontact import (
     quintic_coefficients,
     quintic_eval,
-    split_contact_forces,
+    split_dual_support,
 )
 from psp_opt.planning.options import PlannerOptions
 from psp_opt.planning.schedule import (
@@ -218,9 +218,7 @@ def _split_dual_support(
     ks = phase[dual] // 2
     feet = np.array([d.foot_W for d in designs])
     nrm = np.array(normals)
-    f2, fly[dual], lam[dual] = split_contact_forces(
-        com[dual], acc[dual], feet[ks], feet[ks + 1], nrm[ks], nrm[ks + 1], m, g
-    )
+    f2, fly[dual], lam[dual] = split_dual_support(com[dual], acc[dual], ks, feet, nrm, m, g)
     for j, f in zip(dual.tolist(), f2, strict=True):
         forces[j] = f
     return fly, lam

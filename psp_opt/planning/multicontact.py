@@ -176,28 +176,26 @@ def _cross_xyz(u, v):
     )
 
 
-def dual_support_moments(com_W, com_acc_W, feet_W, normals_W, mass_kg, gravity_mps2):
-    """The moment ``sum_i (p_i - p) x f_i`` (N m) of the first split of
-    :func:`split_contact_forces` at the samples of K dual-support phases at once.
-
-    ``com_W``, ``com_acc_W``: ``(x, y, z)``, each (K, S): the CoM positions (m) and
-    accelerations (m/s^2) of S samples of each phase; phase k joins step k (foot
-    ``feet_W[k]``, normal ``normals_W[k]``) to step k + 1; ``feet_W``, ``normals_W``:
-    (K + 1, 3). Returns the moment's ``(x, y, z)``, each (K, S): minus the flywheel torque of
-    :func:`split_contact_forces` on the same rows, the same numbers (the same operations,
-    element by element, in rows of one component, with what the feet of a phase share
-    computed once per phase; no forces are kept).
-    """
+def _phase_terms(feet_W: np.ndarray, normals_W: np.ndarray):
+    """What the feet of each of K dual-support phases share in :func:`_split_at`, from the
+    (K + 1, 3) feet and normals: ``(foot1, foot2, n1, n2, sep, d, t1d, t2d)``, each (K, 3),
+    and ``(q1, q2)``, each (K,): the numbers :func:`_split_at` computes on every row."""
     foot1, foot2 = feet_W[:-1], feet_W[1:]
     n1, n2 = normals_W[:-1], normals_W[1:]
-    sep = foot2 - foot1  # the per-phase terms of _split_at
+    sep = foot2 - foot1
     d = sep / np.sqrt(_dot(sep, sep))[:, None]
     t1d = d - _dot(d, n1)[:, None] * n1
     t2d = d - _dot(d, n2)[:, None] * n2
-    q1, q2 = _dot(t1d, t1d)[:, None], _dot(t2d, t2d)[:, None]
-    foot1, foot2, n1, n2, sep, d, t1d, t2d = (
-        tuple(x[:, j, None] for j in range(3)) for x in (foot1, foot2, n1, n2, sep, d, t1d, t2d)
-    )
+    return (foot1, foot2, n1, n2, sep, d, t1d, t2d), (_dot(t1d, t1d), _dot(t2d, t2d))
+
+
+def _split_xyz(com_W, com_acc_W, vectors, scalars, mass_kg: float, gravity_mps2: float):
+    """:func:`split_contact_forces`' first split with every vector as ``(x, y, z)`` arrays:
+    ``vectors``, ``scalars`` as :func:`_phase_terms` gives them, per component, broadcast to
+    the samples. Returns ``(f1, f2, moment, lam)``: the forces at both feet and the moment
+    of the feet (``(x, y, z)`` each; minus the flywheel torque) and the share ``lam``."""
+    foot1, foot2, n1, n2, sep, d, t1d, t2d = vectors
+    q1, q2 = scalars
     F = tuple(mass_kg * (a + e) for a, e in zip(com_acc_W, (0.0, 0.0, gravity_mps2), strict=True))
     r1 = tuple(f - p for f, p in zip(foot1, com_W, strict=True))
     A, B = _cross_xyz(r1, F), _cross_xyz(sep, F)
@@ -213,7 +211,48 @@ def dual_support_moments(com_W, com_acc_W, feet_W, normals_W, mass_kg, gravity_m
     f2 = tuple(lam * f - s * e for f, e in zip(F, d, strict=True))
     r2 = tuple(f - p for f, p in zip(foot2, com_W, strict=True))
     m1, m2 = _cross_xyz(r1, f1), _cross_xyz(r2, f2)
-    return tuple(x + y for x, y in zip(m1, m2, strict=True))
+    return f1, f2, tuple(x + y for x, y in zip(m1, m2, strict=True)), lam
+
+
+def dual_support_moments(com_W, com_acc_W, feet_W, normals_W, mass_kg, gravity_mps2):
+    """The moment ``sum_i (p_i - p) x f_i`` (N m) of the first split of
+    :func:`split_contact_forces` at the samples of K dual-support phases at once.
+
+    ``com_W``, ``com_acc_W``: ``(x, y, z)``, each (K, S): the CoM positions (m) and
+    accelerations (m/s^2) of S samples of each phase; phase k joins step k (foot
+    ``feet_W[k]``, normal ``normals_W[k]``) to step k + 1; ``feet_W``, ``normals_W``:
+    (K + 1, 3). Returns the moment's ``(x, y, z)``, each (K, S): minus the flywheel torque of
+    :func:`split_contact_forces` on the same rows, the same numbers (the same operations,
+    element by element, in rows of one component, with what the feet of a phase share
+    computed once per phase; no forces are kept).
+    """
+    vectors, scalars = _phase_terms(feet_W, normals_W)
+    vectors = tuple(tuple(x[:, j, None] for j in range(3)) for x in vectors)
+    scalars = tuple(q[:, None] for q in scalars)
+    return _split_xyz(com_W, com_acc_W, vectors, scalars, mass_kg, gravity_mps2)[2]
+
+
+def split_dual_support(com_W, com_acc_W, phase_k, feet_W, normals_W, mass_kg, gravity_mps2):
+    """:func:`split_contact_forces` (first split) of N dual-support samples, sample i in the
+    phase ``phase_k[i]`` that joins step k to step k + 1 (``feet_W``, ``normals_W``:
+    (K + 1, 3)): the same numbers, computed per component with what the feet of a phase
+    share computed once per phase.
+
+    Returns:
+        forces_W (N, 2, 3) (N), flywheel_torque_W (N, 3) (N m), lam (N,).
+    """
+    vectors, scalars = _phase_terms(feet_W, normals_W)
+    ks = np.asarray(phase_k)
+    vectors = tuple(tuple(x[ks, j] for j in range(3)) for x in vectors)
+    scalars = tuple(q[ks] for q in scalars)
+    com = tuple(com_W[:, j] for j in range(3))
+    acc = tuple(com_acc_W[:, j] for j in range(3))
+    f1, f2, moment, lam = _split_xyz(com, acc, vectors, scalars, mass_kg, gravity_mps2)
+    forces = np.empty((ks.size, 2, 3))
+    torque = np.empty((ks.size, 3))
+    for j in range(3):
+        forces[:, 0, j], forces[:, 1, j], torque[:, j] = f1[j], f2[j], -moment[j]
+    return forces, torque, lam
 
 
 def _rows(a: np.ndarray, idx: np.ndarray) -> np.ndarray:
