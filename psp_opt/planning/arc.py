@@ -92,28 +92,24 @@ def arc_states(
         Position (m), velocity (m/s), acceleration (m/s^2), each (N, 3).
     """
     t = np.asarray(t_local, dtype=float)
-    params = np.array(
+    table = np.array(
         [
             (*a.p0_W[:2] - a.foot_W[:2], *a.v0_W[:2], *a.foot_W[:2], a.omega, *a.surface.as_list())
             for a in arcs
         ]
-    )[arc_index]  # (N, 10): p0 - foot (2), v0 (2), foot (2), omega, a, b, c
-    d, v0, foot = params[:, 0:2], params[:, 2:4], params[:, 4:6]
-    w = params[:, 6]
-    a, b, c = params[:, 7], params[:, 8], params[:, 9]
-    ch = np.cosh(w * t)[:, None]
-    sh = np.sinh(w * t)[:, None]
-    w = w[:, None]
-    rel = d * ch + v0 / w * sh
-    vel = w * d * sh + v0 * ch
-    acc = w * w * rel
+    )  # per arc: p0 - foot (2), v0 (2), foot (2), omega, a, b, c
+    dx, dy, vx0, vy0, fx, fy, w, a, b, c = table.T[:, arc_index]  # one row per column
+    # one component at a time, the same operations as on the (N, 2) rows
+    ch, sh = np.cosh(w * t), np.sinh(w * t)
+    rx, ry = dx * ch + vx0 / w * sh, dy * ch + vy0 / w * sh
+    vx, vy = w * dx * sh + vx0 * ch, w * dy * sh + vy0 * ch
+    w2 = w * w
+    ax, ay = w2 * rx, w2 * ry
     p = np.empty((t.size, 3))
     v = np.empty((t.size, 3))
     acc3 = np.empty((t.size, 3))
-    p[:, :2] = rel + foot
+    p[:, 0], p[:, 1] = rx + fx, ry + fy
     p[:, 2] = a * p[:, 0] + b * p[:, 1] + c
-    v[:, :2] = vel
-    v[:, 2] = a * vel[:, 0] + b * vel[:, 1]
-    acc3[:, :2] = acc
-    acc3[:, 2] = a * acc[:, 0] + b * acc[:, 1]
+    v[:, 0], v[:, 1], v[:, 2] = vx, vy, a * vx + b * vy
+    acc3[:, 0], acc3[:, 1], acc3[:, 2] = ax, ay, a * ax + b * ay
     return p, v, acc3
