@@ -70,3 +70,28 @@ def test_polynomial_roots_are_numpy_eigvals_of_the_companion_matrix():
         want = np.linalg.eigvals(A).astype(complex).tolist()
         assert _polynomial_roots(c.tolist()) == want
     assert _polynomial_roots([2.0, 0.0]) == []
+
+
+@pytest.mark.parametrize("kind", ["stairs", "circular", "convex"])
+def test_block_index_at_is_the_highest_block_containing_the_point(kind):
+    from psp_opt.terrain.blocks import BOUNDS_FILTER_MIN_BLOCKS
+    from psp_opt.terrain.generators import make_terrain
+
+    terrain = make_terrain(kind, 25, 1)
+    assert len(terrain.blocks) > BOUNDS_FILTER_MIN_BLOCKS  # the filtered path
+    corners = np.concatenate([b.corners_W[:, :2] for b in terrain.blocks])
+    rng = np.random.default_rng(4)
+    pts = np.concatenate(
+        [
+            rng.uniform(corners.min(axis=0) - 0.2, corners.max(axis=0) + 0.2, size=(300, 2)),
+            corners + rng.normal(size=corners.shape) * 1e-9,  # on the edges
+        ]
+    )
+    hits = 0
+    for x, y in pts.tolist():
+        inside = [i for i, b in enumerate(terrain.blocks) if b.contains(x, y)]
+        heights = [terrain.blocks[i].height_at(x, y) for i in inside]
+        want = inside[int(np.argmax(heights))] if inside else None
+        assert terrain.block_index_at(x, y) == want
+        hits += want is not None
+    assert hits > 100

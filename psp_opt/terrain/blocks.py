@@ -9,6 +9,7 @@ A :class:`Terrain` is a list of blocks with height and normal queries.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -193,6 +194,10 @@ def box_block(
     return Block(corners, bottom_z_m)
 
 
+BOUNDS_FILTER_MIN_BLOCKS = 8
+"""A terrain of more blocks finds the blocks under a point from their bounding boxes first."""
+
+
 @dataclass(frozen=True)
 class Terrain:
     """A set of blocks.
@@ -214,10 +219,24 @@ class Terrain:
         if len(self.blocks) == 0:
             raise TerrainError("a terrain needs at least one block")
 
+    @cached_property
+    def _bounds_W(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Every block's bounding box with :meth:`Block.contains`' tolerance: the arrays
+        ``x_lo, x_hi, y_lo, y_hi`` (m), (B,) each."""
+        lo = np.array([b._bbox[0] for b in self.blocks])
+        hi = np.array([b._bbox[1] for b in self.blocks])
+        return lo[:, 0] - 1e-9, hi[:, 0] + 1e-9, lo[:, 1] - 1e-9, hi[:, 1] + 1e-9
+
     def block_index_at(self, x: float, y: float, margin_m: float = 0.0) -> int | None:
         """Index of the highest block whose top face contains (x, y), or ``None``."""
         best, best_z = None, -np.inf
-        for i, b in enumerate(self.blocks):
+        candidates = range(len(self.blocks))
+        if len(self.blocks) > BOUNDS_FILTER_MIN_BLOCKS:  # the blocks whose box may hold it
+            x_lo, x_hi, y_lo, y_hi = self._bounds_W
+            out = (x < x_lo) | (x > x_hi) | (y < y_lo) | (y > y_hi)  # contains' first test
+            candidates = np.flatnonzero(~out).tolist()
+        for i in candidates:
+            b = self.blocks[i]
             if b.contains(x, y, margin_m):
                 z = b.height_at(x, y)
                 if z > best_z:
