@@ -18,7 +18,7 @@ import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, KeyframeError
 from psp_opt.model.contact import Mode, Stance
-from psp_opt.model.frames import heading_frame
+from psp_opt.model.frames import heading_components
 from psp_opt.plan import Plan, PlanSamples, PlanStep
 from psp_opt.planning.arc import arc_states
 from psp_opt.planning.checks import check_plan_limits
@@ -59,9 +59,8 @@ def _achieved_apex(
     nan = (math.nan, math.nan, math.nan)
     if d.keyframe.turnaround_offset_m is not None or d.keyframe.is_stop:
         return nan
-    e, _ = heading_frame(d.keyframe.heading_rad)
-    s0 = float(e @ (d.arc.p0_W[:2] - d.foot_W[:2]))
-    sd0 = float(e @ d.arc.v0_W[:2])
+    c, s = heading_components(d.keyframe.heading_rad)
+    s0, sd0, _, _, _ = _heading_coordinates(d, c, s)
     T = (
         0.0
         if abs(s0) < 1e-12
@@ -77,7 +76,24 @@ def _achieved_apex(
     else:
         src = designs[i // 2].arc
         p, v, _ = src.state_at(t - src.t0_s)
-    return t, float(p[2] - d.foot_W[2]), float(e @ v[:2])
+    return t, float(p[2] - d.foot_W[2]), 0.0 + float(v[0]) * c + float(v[1]) * s
+
+
+def _heading_coordinates(d: StepDesign, c: float, s: float):
+    """``(s0, s0', l0, l0', l_f)``: the step's initial CoM relative to its foot along the
+    heading ``(c, s)`` (m) and its speed (m/s), its initial lateral position and speed, and
+    the foot's lateral coordinate (m); numpy's dot products of 2-vectors, as sums from 0.0."""
+    px, py = float(d.arc.p0_W[0]), float(d.arc.p0_W[1])
+    vx, vy = float(d.arc.v0_W[0]), float(d.arc.v0_W[1])
+    fx, fy = float(d.foot_W[0]), float(d.foot_W[1])
+    dx, dy = float(d.arc.p0_W[0] - d.foot_W[0]), float(d.arc.p0_W[1] - d.foot_W[1])
+    return (
+        0.0 + dx * c + dy * s,
+        0.0 + vx * c + vy * s,
+        0.0 + px * -s + py * c,
+        0.0 + vx * -s + vy * c,
+        0.0 + fx * -s + fy * c,
+    )
 
 
 def _check_keyed_apex(d: StepDesign, apex: tuple[float, float, float], k: int) -> None:
@@ -243,17 +259,10 @@ def _plan_step(
         tt, tp, tv = sched.switch_s[k], nxt.p0_W, d.arc.state_at(d.switch_local_s)[1]
     else:
         tt, tp, tv = math.nan, np.full(3, np.nan), np.full(3, np.nan)
-    e, nrm = heading_frame(d.keyframe.heading_rad)
-    s0 = float(e @ (d.arc.p0_W[:2] - d.foot_W[:2]))
+    s0, sd0, l0, ld0, lf = _heading_coordinates(d, *heading_components(d.keyframe.heading_rad))
     energy = d.keyframe.orbital_energy(d.omega)
-    T = time_to_apex(s0, float(e @ d.arc.v0_W[:2]), d.omega, energy)
-    off, _ = lateral_apex_offset(
-        float(nrm @ d.arc.p0_W[:2]),
-        float(nrm @ d.arc.v0_W[:2]),
-        float(nrm @ d.foot_W[:2]),
-        d.omega,
-        T if k > 0 else 0.0,
-    )
+    T = time_to_apex(s0, sd0, d.omega, energy)
+    off, _ = lateral_apex_offset(l0, ld0, lf, d.omega, T if k > 0 else 0.0)
     apex = _achieved_apex(d, sched.bounds_s, run.quintics, designs)
     if keyed and k < n - 1:
         _check_keyed_apex(d, apex, k)

@@ -183,14 +183,22 @@ def _polynomial_roots(c) -> list[complex]:
     n = len(c)
     if n < 2:
         return []
-    A = np.zeros((n - 1, n - 1))
-    A.flat[n - 1 :: n] = 1.0  # the ones below the diagonal
-    A[0, :] = [-x / c[0] for x in c[1:]]
-    if _eigvals_gufunc is not None and all(math.isfinite(x) for x in c):
-        w = _eigvals_gufunc(A, signature="d->D")
-        if all(math.isfinite(z.real) and math.isfinite(z.imag) for z in w.tolist()):
-            return w.tolist()
+    # the companion matrix: the ones below the diagonal, the first row -c[1:] / c[0]
+    m = n - 1
+    below = _SUBDIAGONAL_ROWS.get(m) or [[float(j == i) for j in range(m)] for i in range(m - 1)]
+    A = np.array([[-x / c[0] for x in c[1:]], *below])
+    if _eigvals_gufunc is not None and math.isfinite(sum(c)):  # sum: inf or nan if any is
+        roots = _eigvals_gufunc(A, signature="d->D").tolist()
+        z = sum(roots)
+        if math.isfinite(z.real) and math.isfinite(z.imag):
+            return roots
     return [complex(z) for z in np.linalg.eigvals(A).tolist()]
+
+
+_SUBDIAGONAL_ROWS = {
+    m: [[1.0 if j == i else 0.0 for j in range(m)] for i in range(m - 1)] for m in range(1, 5)
+}
+"""Rows 2.. of the companion matrix of a polynomial of degree m <= 4 (m -> m - 1 rows)."""
 
 
 def _polish_root(coeffs, u: float, iterations: int = 3) -> float:
