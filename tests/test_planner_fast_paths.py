@@ -43,7 +43,7 @@ def test_the_batched_splits_are_split_contact_forces_bit_for_bit(seed):
         9.81,
     )
     moment = dual_support_moments(
-        [com[..., j] for j in range(3)], [acc[..., j] for j in range(3)], feet, normals, 31.0, 9.81
+        np.moveaxis(com, -1, 0), np.moveaxis(acc, -1, 0), feet, normals, 31.0, 9.81
     )
     got = np.stack([m.reshape(-1) for m in moment], axis=1)
     assert np.array_equal(got, -torque)
@@ -95,3 +95,13 @@ def test_block_index_at_is_the_highest_block_containing_the_point(kind):
         assert terrain.block_index_at(x, y) == want
         hits += want is not None
     assert hits > 100
+
+
+def test_quintic_eval_rows_is_quintic_eval_bit_for_bit():
+    from psp_opt.planning.multicontact import quintic_eval, quintic_eval_rows
+
+    rng = np.random.default_rng(5)
+    coeffs = rng.normal(size=(40, 6, 3)) * 10.0 ** rng.integers(-2, 3, size=(40, 6, 1))
+    t = rng.uniform(0.0, 0.3, size=40)
+    for got, want in zip(quintic_eval_rows(coeffs, t), quintic_eval(coeffs, t), strict=True):
+        assert got.shape == (40, 3) and np.array_equal(got, want)

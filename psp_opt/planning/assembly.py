@@ -26,6 +26,7 @@ from psp_opt.planning.lateral import lateral_apex_offset
 from psp_opt.planning.multicontact import (
     quintic_coefficients,
     quintic_eval,
+    quintic_eval_rows,
     split_dual_support,
 )
 from psp_opt.planning.options import PlannerOptions
@@ -165,7 +166,7 @@ def _sample_run(
     if dual.size:
         i = phase[dual]
         coeffs = np.array([quintics[j][1] for j in range(1, len(bounds) - 1, 2)])[i // 2]
-        com[dual], vel[dual], acc[dual] = quintic_eval(coeffs, t[dual] - np.asarray(bounds)[i])
+        com[dual], vel[dual], acc[dual] = quintic_eval_rows(coeffs, t[dual] - np.asarray(bounds)[i])
     forces = list((m * (acc + np.array([0.0, 0.0, g])))[:, None, :])  # (1, 3) each
     fly, lam = _split_dual_support(dual, phase, com, acc, designs, normals, forces, m, g)
     samples = PlanSamples(t, com, vel, acc, tuple(contacts), tuple(forces), fly, lam)

@@ -98,6 +98,19 @@ def quintic_eval(coeffs: np.ndarray, t) -> tuple[np.ndarray, np.ndarray, np.ndar
     return p, v, a
 
 
+def quintic_eval_rows(coeffs: np.ndarray, t: np.ndarray):
+    """:func:`quintic_eval` of one quintic per time: ``coeffs`` (N, 6, D), ``t`` (N,) (s);
+    the same numbers, one component at a time (no broadcasting over rows of D)."""
+    t = np.asarray(t, dtype=float)
+    out = [np.empty((t.size, coeffs.shape[2])) for _ in range(3)]
+    for j in range(coeffs.shape[2]):
+        c0, c1, c2, c3, c4, c5 = (coeffs[:, i, j] for i in range(6))
+        out[0][:, j] = c0 + t * (c1 + t * (c2 + t * (c3 + t * (c4 + t * c5))))
+        out[1][:, j] = c1 + t * (2 * c2 + t * (3 * c3 + t * (4 * c4 + t * 5 * c5)))
+        out[2][:, j] = 2 * c2 + t * (6 * c3 + t * (12 * c4 + t * 20 * c5))
+    return tuple(out)
+
+
 def _dot(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.einsum("ij,ij->i", u, v)
 
@@ -190,27 +203,27 @@ def _phase_terms(feet_W: np.ndarray, normals_W: np.ndarray):
 
 
 def _split_xyz(com_W, com_acc_W, vectors, scalars, mass_kg: float, gravity_mps2: float):
-    """:func:`split_contact_forces`' first split with every vector as ``(x, y, z)`` arrays:
-    ``vectors``, ``scalars`` as :func:`_phase_terms` gives them, per component, broadcast to
-    the samples. Returns ``(f1, f2, moment, lam)``: the forces at both feet and the moment
-    of the feet (``(x, y, z)`` each; minus the flywheel torque) and the share ``lam``."""
+    """:func:`split_contact_forces`' first split with every vector's components along a
+    leading axis: ``com_W``, ``com_acc_W`` (3, ...); ``vectors``, ``scalars`` as
+    :func:`_phase_terms` gives them, (3, ...) and (...), broadcast to the samples. Returns
+    ``(f1, f2, moment, lam)``: the forces at both feet (3, ...), the moment of the feet
+    (minus the flywheel torque; its ``(x, y, z)``) and the share ``lam``."""
     foot1, foot2, n1, n2, sep, d, t1d, t2d = vectors
     q1, q2 = scalars
-    F = tuple(mass_kg * (a + e) for a, e in zip(com_acc_W, (0.0, 0.0, gravity_mps2), strict=True))
-    r1 = tuple(f - p for f, p in zip(foot1, com_W, strict=True))
+    gravity = np.array([0.0, 0.0, gravity_mps2]).reshape((3,) + (1,) * (np.ndim(com_acc_W) - 1))
+    F = mass_kg * (com_acc_W + gravity)
+    r1 = foot1 - com_W
     A, B = _cross_xyz(r1, F), _cross_xyz(sep, F)
     lam = np.clip(-_dot_xyz(A, B) / _dot_xyz(B, B), 0.0, 1.0)
-    fn1, fn2 = _dot_xyz(F, n1), _dot_xyz(F, n2)
-    t1F = tuple(f - fn1 * n for f, n in zip(F, n1, strict=True))
-    t2F = tuple(f - fn2 * n for f, n in zip(F, n2, strict=True))
+    t1F = F - _dot_xyz(F, n1) * n1
+    t2F = F - _dot_xyz(F, n2) * n2
     one_lam = 1.0 - lam
     num = one_lam * _dot_xyz(t2F, t2d) - lam * _dot_xyz(t1F, t1d)
     den = lam**2 * q1 + one_lam**2 * q2 + 1e-12
-    s = lam * one_lam * num / den
-    f1 = tuple(one_lam * f + s * e for f, e in zip(F, d, strict=True))
-    f2 = tuple(lam * f - s * e for f, e in zip(F, d, strict=True))
-    r2 = tuple(f - p for f, p in zip(foot2, com_W, strict=True))
-    m1, m2 = _cross_xyz(r1, f1), _cross_xyz(r2, f2)
+    sd = (lam * one_lam * num / den) * d
+    f1 = one_lam * F + sd
+    f2 = lam * F - sd
+    m1, m2 = _cross_xyz(r1, f1), _cross_xyz(foot2 - com_W, f2)
     return f1, f2, tuple(x + y for x, y in zip(m1, m2, strict=True)), lam
 
 
@@ -218,16 +231,16 @@ def dual_support_moments(com_W, com_acc_W, feet_W, normals_W, mass_kg, gravity_m
     """The moment ``sum_i (p_i - p) x f_i`` (N m) of the first split of
     :func:`split_contact_forces` at the samples of K dual-support phases at once.
 
-    ``com_W``, ``com_acc_W``: ``(x, y, z)``, each (K, S): the CoM positions (m) and
+    ``com_W``, ``com_acc_W``: (3, K, S), components first: the CoM positions (m) and
     accelerations (m/s^2) of S samples of each phase; phase k joins step k (foot
     ``feet_W[k]``, normal ``normals_W[k]``) to step k + 1; ``feet_W``, ``normals_W``:
     (K + 1, 3). Returns the moment's ``(x, y, z)``, each (K, S): minus the flywheel torque of
     :func:`split_contact_forces` on the same rows, the same numbers (the same operations,
-    element by element, in rows of one component, with what the feet of a phase share
+    element by element, on rows of one component, with what the feet of a phase share
     computed once per phase; no forces are kept).
     """
     vectors, scalars = _phase_terms(feet_W, normals_W)
-    vectors = tuple(tuple(x[:, j, None] for j in range(3)) for x in vectors)
+    vectors = tuple(x.T[:, :, None] for x in vectors)
     scalars = tuple(q[:, None] for q in scalars)
     return _split_xyz(com_W, com_acc_W, vectors, scalars, mass_kg, gravity_mps2)[2]
 
@@ -243,15 +256,15 @@ def split_dual_support(com_W, com_acc_W, phase_k, feet_W, normals_W, mass_kg, gr
     """
     vectors, scalars = _phase_terms(feet_W, normals_W)
     ks = np.asarray(phase_k)
-    vectors = tuple(tuple(x[ks, j] for j in range(3)) for x in vectors)
+    vectors = tuple(x.T[:, ks] for x in vectors)
     scalars = tuple(q[ks] for q in scalars)
-    com = tuple(com_W[:, j] for j in range(3))
-    acc = tuple(com_acc_W[:, j] for j in range(3))
+    com, acc = np.ascontiguousarray(com_W.T), np.ascontiguousarray(com_acc_W.T)
     f1, f2, moment, lam = _split_xyz(com, acc, vectors, scalars, mass_kg, gravity_mps2)
     forces = np.empty((ks.size, 2, 3))
+    forces[:, 0], forces[:, 1] = f1.T, f2.T
     torque = np.empty((ks.size, 3))
     for j in range(3):
-        forces[:, 0, j], forces[:, 1, j], torque[:, j] = f1[j], f2[j], -moment[j]
+        torque[:, j] = -moment[j]
     return forces, torque, lam
 
 

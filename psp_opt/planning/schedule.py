@@ -85,15 +85,16 @@ def _ds_residuals(
     rhs = np.stack([x1 - (x0 + v0 * T + 0.5 * a0 * T**2), v1 - (v0 + a0 * T), a1 - a0], axis=1)
     c345 = np.linalg.solve(Mx, rhs)  # (K M, 3, 3)
     tau = np.linspace(0.0, 1.0, n_pts)[None, :] * dur[:, None]  # (K M, P)
-    p, a = [], []  # per component (K, M P): the quintics at the points, one row per phase
+    p, a = np.empty((3, K * M, n_pts)), np.empty((3, K * M, n_pts))  # components first
     for j in range(3):
         x0j, v0j, a0j = x0[:, j, None], v0[:, j, None], a0[:, j, None]
         c3, c4, c5 = (c345[:, i, j, None] for i in range(3))
-        pj = x0j + tau * (v0j + tau * (0.5 * a0j + tau * (c3 + tau * (c4 + tau * c5))))
-        aj = a0j + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
-        p.append(pj.reshape(K, M * n_pts))
-        a.append(aj.reshape(K, M * n_pts))
-    moment = dual_support_moments(p, a, ends.feet_W, ends.normals_W, m, g)
+        p[j] = x0j + tau * (v0j + tau * (0.5 * a0j + tau * (c3 + tau * (c4 + tau * c5))))
+        a[j] = a0j + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
+    shape = (3, K, M * n_pts)  # one row per phase: its candidates' points
+    moment = dual_support_moments(
+        p.reshape(shape), a.reshape(shape), ends.feet_W, ends.normals_W, m, g
+    )
     return np.maximum.reduce([np.abs(x).reshape(K, M, n_pts).max(axis=2) for x in moment])
 
 
