@@ -9,7 +9,7 @@ from plan_checks import check_plan_document
 
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError, KeyframeError
 from psp_opt.model import orbital_energy
-from psp_opt.model.frames import heading_frame
+from psp_opt.model.frames import heading_frame, heading_frame_3d
 from psp_opt.plan import Plan
 from psp_opt.planning import (
     Keyframe,
@@ -109,7 +109,30 @@ def test_explicit_keyframes_file(tmp_path):
     f.write_text(rows)
     kfs = load_keyframes(f)
     plan = plan_walk(t, keyframes=kfs)
-    assert [s.apex_velocity_mps for s in plan.steps] == [0.5, 0.6, 0.7, 0.6, 0.0]
+    crossings = [_sampled_apex_velocities(plan, step) for step in plan.steps]
+    # step 0 starts at its apex; steps 1-3 pass over their feet at the keyed velocity; the
+    # last one is a stop: its CoM never passes over the foot
+    assert crossings[0] == []
+    v0 = float(plan.samples.com_velocity_W[0] @ heading_frame_3d(plan.steps[0].heading_rad)[0])
+    assert v0 == pytest.approx(0.5, abs=1e-3)
+    for got, keyed in zip(crossings[1:4], (0.6, 0.7, 0.6), strict=True):
+        assert got == [pytest.approx(keyed, abs=1e-3)]
+    assert crossings[4] == []
+
+
+def _sampled_apex_velocities(plan, step) -> list[float]:
+    """Sagittal CoM velocities (m/s) where the samples in contact with ``step`` cross the line
+    over its foot forwards (linear interpolation between samples)."""
+    samples = plan.samples
+    e = heading_frame_3d(step.heading_rad)[0]
+    rows = np.array([i for i, c in enumerate(samples.contacts) if step.index in c])
+    s = (samples.com_W[rows] - step.foot_W) @ e
+    v = samples.com_velocity_W[rows] @ e
+    out = []
+    for j in np.nonzero((s[:-1] < 0) & (s[1:] >= 0))[0]:
+        a = -s[j] / (s[j + 1] - s[j])
+        out.append(float(v[j] + a * (v[j + 1] - v[j])))
+    return out
 
 
 def test_unjoinable_keyframes_name_the_step():

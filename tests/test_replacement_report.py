@@ -15,20 +15,20 @@ from fuzz_support import run_cli
 from psp_opt.cli.sim import print_sim_replacements, touchdown_summary
 from psp_opt.sim.replacements import (
     MOVE_TOLERANCE_M,
+    along_across_heading,
     binding_warnings,
     format_moves,
-    heading_components,
     moves_from_feet,
     moves_from_touchdowns,
 )
 from psp_opt.sim.result import SimulationResult
 
 
-def test_heading_components_split_a_move_along_and_across_the_heading():
-    assert heading_components((1.0, 0.0, 0.0), 0.0) == pytest.approx((1.0, 0.0))
+def test_along_across_heading_splits_a_move_along_and_across_the_heading():
+    assert along_across_heading((1.0, 0.0, 0.0), 0.0) == pytest.approx((1.0, 0.0))
     # heading +90 degrees: +y is forward, -x is to the left
-    assert heading_components((0.0, 1.0), math.pi / 2) == pytest.approx((1.0, 0.0))
-    assert heading_components((-1.0, 0.0), math.pi / 2) == pytest.approx((0.0, 1.0))
+    assert along_across_heading((0.0, 1.0), math.pi / 2) == pytest.approx((1.0, 0.0))
+    assert along_across_heading((-1.0, 0.0), math.pi / 2) == pytest.approx((0.0, 1.0))
 
 
 def _event(step, kind, before, after, binding=()):

@@ -16,7 +16,7 @@ with the plan step's index and the move split along and across that step's headi
   ``len(plan.steps)`` and is reported as the closing touchdown
   (:meth:`psp_opt.sim.result.SimulationResult.is_closing`), never as a plan step.
 
-Pure Python: no numpy, no Drake.
+No Drake; scalar arithmetic (the heading's components from :mod:`psp_opt.model.frames`).
 """
 
 from __future__ import annotations
@@ -24,6 +24,8 @@ from __future__ import annotations
 import math
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+
+from psp_opt.model.frames import heading_components
 
 MOVE_TOLERANCE_M = 1e-3
 """A foothold counts as moved when it is this far (m) from the plan's, horizontally."""
@@ -56,9 +58,10 @@ class FootholdMove:
         return f"{self.step} (sagittal {self.along_m:+.3f} m, lateral {self.across_m:+.3f} m{why})"
 
 
-def heading_components(delta_W: Sequence[float], heading_rad: float) -> tuple[float, float]:
-    """``(along, across)`` (m) of the horizontal part of ``delta_W`` for a heading (rad)."""
-    c, s = math.cos(heading_rad), math.sin(heading_rad)
+def along_across_heading(delta_W: Sequence[float], heading_rad: float) -> tuple[float, float]:
+    """``(along, across)`` (m): the horizontal part of ``delta_W`` in the heading frame
+    (``e . d``, ``n . d``; :mod:`psp_opt.model.frames`) of a heading (rad)."""
+    c, s = heading_components(heading_rad)
     dx, dy = float(delta_W[0]), float(delta_W[1])
     return c * dx + s * dy, -s * dx + c * dy
 
@@ -72,7 +75,7 @@ def _by_step(events: Iterable[dict]) -> dict[int, list[dict]]:
 
 
 def _move(step: int, delta, heading: float, events: list[dict]) -> FootholdMove:
-    along, across = heading_components(delta, heading)
+    along, across = along_across_heading(delta, heading)
     causes = tuple(dict.fromkeys(REPLACEMENT_KINDS[e["kind"]] for e in events))
     binding = tuple(dict.fromkeys(b for e in events for b in e.get("binding", ())))
     return FootholdMove(step, along, across, causes, binding)
