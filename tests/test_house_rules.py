@@ -22,7 +22,7 @@ PACKAGE = ROOT / "psp_opt"
 MAX_MODULE_LINES = 500
 MAX_FUNCTION_LINES = 80
 
-SPLITTING = ("psp_opt/control/robust_controller.py",)
+SPLITTING: tuple[str, ...] = ()
 """Files (or folders, ending in ``/``) being split in other issues: exempt from the sizes."""
 
 LAYERS = {

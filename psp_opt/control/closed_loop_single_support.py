@@ -35,7 +35,8 @@ import numpy as np
 
 from psp_opt.control.closed_loop_run import ClosedLoopRun
 from psp_opt.control.closed_loop_types import EVENT_GAP_S
-from psp_opt.control.robust_controller import ControllerState, _Step
+from psp_opt.control.live_walk import LiveStep
+from psp_opt.control.robust_types import ControllerState
 from psp_opt.errors import InfeasiblePlanError
 from psp_opt.model.pendulum import CoMSurface, propagate_1d, time_to_crossing, time_to_position
 
@@ -57,7 +58,7 @@ class _PeriodMotion:
         force_W: the external force acting over the period (3,) (N, world frame).
     """
 
-    step: _Step
+    step: LiveStep
     surface: CoMSurface
     s_m: float
     sd_mps: float
@@ -90,7 +91,7 @@ class _PeriodMotion:
 
 
 def _period_motion(
-    run: ClosedLoopRun, k: int, st: _Step, surface: CoMSurface, t: float, p, v
+    run: ClosedLoopRun, k: int, st: LiveStep, surface: CoMSurface, t: float, p, v
 ) -> tuple[_PeriodMotion, float]:
     """The controls of the period starting at ``t`` s with the CoM at ``p``, ``v`` (3,)
     (m, m/s), and the motion they give; returns it and the swing foot's lift-off time (s)."""
@@ -119,7 +120,7 @@ def _period_motion(
 
 
 def _stance_end_event(
-    run: ClosedLoopRun, st: _Step, motion: _PeriodMotion, lift: float, t: float
+    run: ClosedLoopRun, st: LiveStep, motion: _PeriodMotion, lift: float, t: float
 ) -> tuple[float, str | None]:
     """Time (s, from ``t``) to the end of the stance within a control period and its event:
     ``"ds"`` (the next dual support starts), ``"end"`` (the final stop) or None (beyond)."""
@@ -146,7 +147,7 @@ def _stance_end_event(
 
 
 def _next_event(
-    run: ClosedLoopRun, k: int, st: _Step, motion: _PeriodMotion, lift: float, t: float
+    run: ClosedLoopRun, k: int, st: LiveStep, motion: _PeriodMotion, lift: float, t: float
 ) -> tuple[float, str | tuple[str, int] | None]:
     """Length (s) of the period starting at ``t`` and the event that ends it: None (a full
     control period), ``"ds"``, ``"end"``, ``"pulse_end"`` or ``("push", i)``."""
@@ -170,7 +171,7 @@ def _next_event(
     return dt, ev
 
 
-def _check_final_stop(run: ClosedLoopRun, k: int, st: _Step, p, v) -> None:
+def _check_final_stop(run: ClosedLoopRun, k: int, st: LiveStep, p, v) -> None:
     """:class:`InfeasiblePlanError` when the CoM (``p``, ``v`` (3,), m, m/s) reaches the
     final stop faster than the capture orbit of the last foot allows."""
     s_end, sd_end = run.controller.frame_state(st, p, v)[:2]

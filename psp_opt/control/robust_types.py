@@ -1,0 +1,173 @@
+"""The robust controller's interface: its options, the state it is told, the command and events.
+
+:class:`~psp_opt.control.robust_controller.RobustController` takes a :class:`ControllerState`
+every control period and returns a :class:`Command`; its decisions and failures are
+:class:`ControllerEvent` items.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from psp_opt.control.dp import DPParameters
+from psp_opt.errors import InvalidParameterError
+from psp_opt.validation import finite, positive
+
+
+@dataclass(frozen=True)
+class ControllerOptions:
+    """Tuning of :func:`simulate_plan_closed_loop`.
+
+    Attributes:
+        control_period_s: policy lookup period (s).
+        torque_share: share of the robot's flywheel limit given to the DP's own torque
+            range (the rest covers the moment omega modulation costs at fixed height).
+        omega_span: half-width of the DP's omega range around each step's omega (1/s).
+        replacement: enable the second stage (foot re-placement).
+        lateral_dp: enable the lateral DP policies (else tau_x = 0; the lateral rule alone).
+        lateral_targeting: two-step lateral apex targeting (restores the planned lateral
+            quasi-limit cycle); False: the planner's one-step rule (zero lateral velocity at
+            the next apex).
+        lateral_tolerance_m: the lateral rule moves a planned foot only when its foot
+            differs from the planned one by more than this (m), the step is re-placed, or
+            the previous foot was moved.
+        max_recovery_steps: largest number of consecutive steps whose re-placed foot may be
+            clipped by a limit before the push counts as unrecoverable (Eq. 16 fallback).
+        recovery_steps: horizon N of the terrain-aware re-placement
+            (:mod:`psp_opt.control.stepping`): the walk is back on its planned orbit N steps
+            after the push.
+        lateral_recovery_m: the state also counts as outside R when the lateral capture point
+            predicted at the next switch is this far from the planned one (m).
+        lateral_prediction_max_s: ... with the error's growth counted over at most this time
+            (s): a loop that tracks the plan (Drake's QP) corrects small lateral errors itself,
+            so that their free-pendulum growth until a distant switch (up to 12x before a
+            stop) overstates them.
+        sagittal_recovery_mps: with a value > 0, a state outside R sagittally counts only when
+            the speed it reaches the transition with is this far from the plan's (m/s): a
+            whole-body loop tracks the plan with errors that leave the thin bundle B(eps).
+        recovery_half_ds_s: half duration of the dual-support phases of a recovery horizon (s)
+            (their retiming is limited to +- half of it).
+        recovery_torque_share: share of the flywheel limit the horizon may use as a pivot
+            shift in single support (the DP is off on recovery stances).
+        replan_position_m, replan_velocity_mps: the horizon is re-solved when the CoM is
+            this far (m, m/s) from where its first stance predicts it.
+        retime_dual_support: pick the duration of a perturbed dual-support phase by the
+            least flywheel moment (else ``tau_guard + half`` plus the plan's stretch).
+        stop_distance_m: the final stop ends this close to its foot (m).
+        stop_speed_tolerance_mps: the run fails (``final_stop``) if the CoM arrives there
+            faster than its capture orbit ``w |s - s_f|`` by more than this (m/s).
+        base: DP parameters moved to each step (default: Table I).
+    """
+
+    control_period_s: float = 0.002
+    torque_share: float = 0.5
+    omega_span: float = 0.15
+    replacement: bool = True
+    lateral_dp: bool = True
+    lateral_targeting: bool = True
+    lateral_tolerance_m: float = 0.01
+    max_recovery_steps: int = 3
+    recovery_steps: int = 3
+    lateral_recovery_m: float = 0.03
+    lateral_prediction_max_s: float = math.inf
+    sagittal_recovery_mps: float = 0.0
+    recovery_half_ds_s: float = 0.1
+    recovery_torque_share: float = 0.6
+    replan_position_m: float = 0.005
+    replan_velocity_mps: float = 0.02
+    retime_dual_support: bool = True
+    stop_distance_m: float = 0.02
+    stop_speed_tolerance_mps: float = 0.1
+    base: DPParameters | None = None
+
+    def __post_init__(self) -> None:
+        positive("control_period_s", self.control_period_s)
+        if self.control_period_s > 0.05:
+            raise InvalidParameterError(
+                f"control_period_s must be <= 0.05 s, got {self.control_period_s}"
+            )
+        if not 0.0 < self.torque_share <= 1.0:
+            raise InvalidParameterError(f"torque_share must be in (0, 1], got {self.torque_share}")
+        for name in ("omega_span", "lateral_tolerance_m"):
+            if finite(name, getattr(self, name)) < 0.0:
+                raise InvalidParameterError(f"{name} must be >= 0")
+        positive("stop_distance_m", self.stop_distance_m)
+        if int(self.max_recovery_steps) != self.max_recovery_steps or self.max_recovery_steps < 1:
+            raise InvalidParameterError("max_recovery_steps must be an integer >= 1")
+
+
+DEFAULT_OPTIONS = ControllerOptions()
+"""The default :class:`ControllerOptions`."""
+
+
+@dataclass(frozen=True, eq=False)
+class ControllerState:
+    """What the controller is told every control period.
+
+    Attributes:
+        t_s: time (s).
+        step: plan index of the stance step (single support).
+        com_W, com_velocity_W: (3,) CoM position (m) and velocity (m/s), world frame.
+        swing_liftoff_s: time the swinging foot (of step ``step + 1``) lifted off (s).
+    """
+
+    t_s: float
+    step: int
+    com_W: np.ndarray
+    com_velocity_W: np.ndarray
+    swing_liftoff_s: float = -math.inf
+
+
+@dataclass(frozen=True)
+class ControllerEvent:
+    """A decision or a failure of the controller.
+
+    Attributes:
+        t_s: time (s).
+        step: plan step the event is about.
+        kind: ``outside_R`` (the state left the recoverability bundle), ``recovery`` (a
+            horizon of footholds and switch times was planned), ``replanned`` (re-solved from
+            a new state), ``replaced`` / ``lateral_rule`` (a foothold moved at a switch),
+            ``no_recovery`` (no admissible horizon: ``detail["constraint"]`` names the most
+            violated constraint), ``fallback`` (Eq. 16 and the lateral rule used instead).
+        detail: JSON-ready numbers of the decision.
+    """
+
+    t_s: float
+    step: int
+    kind: str
+    detail: dict = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        """``{"t", "step", "kind", **detail}`` (the psp-plan/1 ``recovery`` entries)."""
+        return {"t": float(self.t_s), "step": int(self.step), "kind": self.kind, **self.detail}
+
+
+@dataclass(frozen=True, eq=False)
+class Command:
+    """The controller's output for one control period.
+
+    Attributes:
+        step: stance step.
+        omega: commanded phase-space slope (1/s) of the sagittal pendulum.
+        tau_sagittal_nm, tau_lateral_nm: flywheel moments (N m, paper sign convention:
+            ``tau_y`` along the heading's lateral axis, ``tau_x`` along the heading).
+        sigma: sagittal manifold value w.r.t. the orbit steered to (m^4/s^2).
+        recovering: a re-placement horizon is being executed.
+        next_foothold_W: (3,) foothold of step ``step + 1`` decided so far (m).
+        next_switch_time_s: planned time of the next switch (s); NaN when position-driven.
+        events: the events of this period.
+    """
+
+    step: int
+    omega: float
+    tau_sagittal_nm: float
+    tau_lateral_nm: float
+    sigma: float
+    recovering: bool
+    next_foothold_W: np.ndarray | None
+    next_switch_time_s: float
+    events: tuple[ControllerEvent, ...] = ()
