@@ -432,9 +432,10 @@ def test_a_failed_re_solve_keeps_the_horizon_it_had(monkeypatch):
     tries again."""
     from dataclasses import replace
 
+    import psp_opt.control.recovery_horizon as horizon
     import psp_opt.control.robust_controller as rc
 
-    solve, feet, failed_at = rc.solve_recovery, [], []
+    solve, feet, failed_at = horizon.solve_recovery, [], []
 
     def failing_first_re_solve(problem, *args, **kwargs):
         sol = solve(problem, *args, **kwargs)
@@ -446,7 +447,7 @@ def test_a_failed_re_solve_keeps_the_horizon_it_had(monkeypatch):
             return replace(sol, feasible=False, violations={"flywheel_torque": 0.01})
         return sol
 
-    monkeypatch.setattr(rc, "solve_recovery", failing_first_re_solve)
+    monkeypatch.setattr(horizon, "solve_recovery", failing_first_re_solve)
     plan = _plan("flat")
     # a second, small push moves the state off the horizon within its stance: a re-solve
     pushes = [Disturbance(0.4, "sagittal", step=2), Disturbance(0.025, "sagittal", t_s=1.5)]
@@ -464,6 +465,46 @@ def test_a_failed_re_solve_keeps_the_horizon_it_had(monkeypatch):
     ]
     assert retry and retry[0]["t"] >= failed["t"] + rc.RETRY_S - 1e-9
     assert {3, 4, 5} <= set(r.replaced_steps)
+    for piece in split_at_disturbances(r.to_dict()):
+        check_plan_document(piece, nominal=False)
+
+
+def test_a_failed_re_solve_at_a_touchdown_keeps_the_horizon_s_remainder(monkeypatch):
+    """At the touchdown of a re-placed foot the horizon is re-solved from the new stance. If
+    that finds nothing (here the solver's answers are marked infeasible), the controller keeps
+    what is left of the horizon it had (its next switches and footholds: ``replan_failed``
+    with ``kept = "remainder"``), not the Eq. (16) fallback, and tries again RETRY_S later."""
+    from dataclasses import replace
+
+    import psp_opt.control.recovery_horizon as horizon
+    import psp_opt.control.robust_controller as rc
+
+    solve, stances, failed_at = horizon.solve_recovery, [], []
+
+    def failing_first_touchdown_re_solve(problem, *args, **kwargs):
+        sol = solve(problem, *args, **kwargs)
+        new_stance = bool(stances) and not np.allclose(stances[0], problem.stance_foot_W)
+        stances.append(problem.stance_foot_W)
+        if new_stance and not failed_at:
+            failed_at.append(problem.t0_s)
+        if failed_at and problem.t0_s == failed_at[0]:
+            return replace(sol, feasible=False, violations={"terminal_orbit": 0.02})
+        return sol
+
+    monkeypatch.setattr(horizon, "solve_recovery", failing_first_touchdown_re_solve)
+    plan = _plan("flat")
+    r = simulate_plan_closed_loop(plan, [Disturbance(0.6, "sagittal", step=2)])
+    kinds = [e["kind"] for e in r.events]
+    assert "fallback" not in kinds and "no_recovery" not in kinds
+    first = next(e for e in r.events if e["kind"] == "recovery")
+    failed = next(e for e in r.events if e["kind"] == "replan_failed")
+    assert failed["kept"] == "remainder" and failed["t"] == failed_at[0]
+    assert failed["constraint"] == "terminal_orbit"
+    # the first re-placed foot landed where the first horizon put it; then the remainder
+    landed = next(e for e in r.events if e["kind"] == "replaced" and e["t"] <= failed["t"])
+    assert np.allclose(landed["foot_after"], first["footholds"][0])
+    retry = [e for e in r.events if e["kind"] == "replanned" and e["t"] > failed["t"]]
+    assert retry and retry[0]["t"] >= failed["t"] + rc.RETRY_S - 1e-9
     for piece in split_at_disturbances(r.to_dict()):
         check_plan_document(piece, nominal=False)
 

@@ -28,7 +28,6 @@ class ActiveRecovery:
     com_W: np.ndarray
     com_velocity_W: np.ndarray
     plan: RecoveryPlan
-    t_shift_s: float = -math.inf  # the pivot shift acts from here (the swing's lift-off)
     stale: bool = False  # a re-solve failed: followed from the state then, retried regularly
 
 

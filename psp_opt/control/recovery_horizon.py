@@ -37,19 +37,30 @@ class RecoveryHorizon:
             and np.linalg.norm(vv - v[:2]) < self.opt.replan_velocity_mps
         )
 
+    def shift_window(self, k: int) -> tuple[float, float, np.ndarray]:
+        """(start s, end s, (2,) world xy shift m) of the horizon's pivot shift on stance k:
+        from :attr:`~psp_opt.control.stepping.RecoveryPlan.shift_start_s` to the stance's
+        dual-support start; (inf, inf, 0) when no horizon acts on stance k."""
+        rec = self.recovery
+        if rec is None or rec.stance != k or rec.plan.pivot_shifts_m is None:
+            return math.inf, math.inf, np.zeros(2)
+        st = self.steps[k]
+        r_s, r_l = rec.plan.pivot_shifts_m[0]
+        t_ds = float(rec.plan.switch_times_s[0]) - self.half[k]
+        return rec.plan.shift_start_s, t_ds, r_s * st.e + r_l * st.n
+
+    def pivot_shift_at(self, k: int, t: float) -> np.ndarray:
+        """(2,) world xy pivot shift (m) the horizon applies on stance k at time ``t`` (s)."""
+        t_on, t_ds, shift = self.shift_window(k)
+        return shift if t_on <= t < t_ds else np.zeros(2)
+
     def _predict(self, k: int, t0: float, p, v, t: float):
         """Horizontal (P, V) at ``t`` of stance k from (p, v) at ``t0`` under the horizon's
-        pivot shift up to its dual-support start, unforced after it (closed form)."""
+        pivot shift (:meth:`shift_window`), unforced outside it (closed form)."""
         st = self.steps[k]
         w, u = st.omega, st.foot[:2]
-        shift = np.zeros(2)
-        t_ds, t_on = math.inf, t0
-        rec = self.recovery
-        if rec is not None and rec.stance == k and rec.plan.pivot_shifts_m is not None:
-            r_s, r_l = rec.plan.pivot_shifts_m[0]
-            shift = r_s * st.e + r_l * st.n
-            t_ds = float(rec.plan.switch_times_s[0]) - self.half[k]
-            t_on = min(max(t0, rec.t_shift_s), t_ds)
+        t_shift, t_ds, shift = self.shift_window(k)
+        t_on = t0 if math.isinf(t_ds) else min(max(t0, t_shift), t_ds)
         P, V = np.asarray(p[:2], float), np.asarray(v[:2], float)
         segments = (
             (u, min(t, t_on) - t0),
@@ -108,8 +119,8 @@ class RecoveryHorizon:
             last.transition_com_W.copy() if end < len(nom) - 1 else None,
         )
 
-    def _plan_recovery(self, state: ControllerState, k: int, p, v, kind: str) -> bool:
-        """Solve the horizon from this state and apply it; False if none is admissible."""
+    def _solve_horizon(self, state: ControllerState, k: int, p, v):
+        """(solution, terminal step, half dual support s) of the horizon from this state."""
         n = len(self.steps)
         end = self.recovery.end if self.recovery is not None else k + self.opt.recovery_steps
         end = min(max(end, k + 1), n - 1)
@@ -130,59 +141,92 @@ class RecoveryHorizon:
                     continue
                 alt = solve_recovery(self._problem(state, k, e, p, v, h), self.robot, self.terrain)
                 if alt.feasible:
-                    sol, end, half = alt, e, h
-                    break
-        if not sol.feasible and kind == "replanned" and old is not None and old.stance == k:
-            # the state drifted off the horizon within its stance and no new one fits: keep
-            # following the one solved before (re-solved again at the next touchdown)
+                    return alt, e, h
+        return sol, end, half
+
+    def _plan_recovery(self, state: ControllerState, k: int, p, v, kind: str) -> bool:
+        """Solve the horizon from this state and apply it; False if none is admissible.
+
+        A re-solve that finds nothing keeps the horizon solved before: within its stance as
+        it was, after a touchdown its remainder (the next switches and footholds); it is
+        re-solved again every ``RETRY_S``. Only without one is it ``no_recovery`` and the
+        Eq. (16) fallback.
+        """
+        old = self.recovery
+        sol, end, half = self._solve_horizon(state, k, p, v)
+        if sol.feasible:
+            self._apply_horizon(state, k, p, v, sol, end, half)
             self._event(
                 state.t_s,
                 k + 1,
-                "replan_failed",
-                constraint=sol.worst_constraint,
-                violations={a: float(b) for a, b in sol.violations.items()},
+                kind,
+                footholds=sol.footholds_W.tolist(),
+                switch_times=sol.switch_times_s.tolist(),
+                blocks=list(sol.blocks),
+                terminal_step=end,
+                approach=[float(a) for a in (sol.approach or ())],
             )
+            return True
+        failure = {
+            "constraint": sol.worst_constraint,
+            "violations": {a: float(b) for a, b in sol.violations.items()},
+        }
+        rest = self._remainder(old, state, k) if kind == "replanned" else None
+        if kind == "replanned" and old is not None and old.stance == k:
+            # the state drifted off the horizon within its stance and no new one fits: keep
+            # following the one solved before (re-solved again at the next touchdown)
+            self._event(state.t_s, k + 1, "replan_failed", **failure)
             self.recovery = replace(
                 old, t_solved=state.t_s, com_W=p.copy(), com_velocity_W=v.copy(), stale=True
             )
             return False
-        if not sol.feasible:
-            self._event(
-                state.t_s,
-                k + 1,
-                "no_recovery",
-                constraint=sol.worst_constraint,
-                violations={a: float(b) for a, b in sol.violations.items()},
-                solver=sol.status,
-            )
-            self.recovery = None
-            self.steps[k].recovery_dp = True
-            self.steps[k].approach = 1.0
-            self._fallback(state, k, p, v)
+        if rest is not None:
+            self._event(state.t_s, k + 1, "replan_failed", kept="remainder", **failure)
+            self._apply_horizon(state, k, p, v, rest, old.end, self.half[k])
+            self.recovery.stale = True
             return False
+        self._event(state.t_s, k + 1, "no_recovery", **failure, solver=sol.status)
+        self.recovery = None
+        self.steps[k].recovery_dp = True
+        self.steps[k].approach = 1.0
+        self._fallback(state, k, p, v)
+        return False
+
+    def _remainder(self, old: ActiveRecovery | None, state: ControllerState, k: int):
+        """What is left of ``old`` for stance k after its first touchdown (a
+        :class:`~psp_opt.control.stepping.RecoveryPlan`), or None: no horizon, no switch
+        left, or its next dual support would have had to start already."""
+        if old is None or old.stance != k - 1 or len(old.plan.switch_times_s) < 2:
+            return None
+        plan = old.plan
+        if float(plan.switch_times_s[1]) - self.half[k] <= state.t_s + self.opt.control_period_s:
+            return None
         lift = state.swing_liftoff_s if math.isfinite(state.swing_liftoff_s) else state.t_s
-        self.recovery = ActiveRecovery(k, end, state.t_s, p.copy(), v.copy(), sol, lift)
-        self._event(
-            state.t_s,
-            k + 1,
-            kind,
-            footholds=sol.footholds_W.tolist(),
-            switch_times=sol.switch_times_s.tolist(),
-            blocks=list(sol.blocks),
-            terminal_step=end,
-            approach=[float(a) for a in (sol.approach or ())],
+        return replace(
+            plan,
+            switch_times_s=plan.switch_times_s[1:],
+            footholds_W=plan.footholds_W[1:],
+            blocks=plan.blocks[1:],
+            pivot_shifts_m=None if plan.pivot_shifts_m is None else plan.pivot_shifts_m[1:],
+            surfaces=None if plan.surfaces is None else plan.surfaces[1:],
+            approach=None if plan.approach is None else plan.approach[1:],
+            shift_start_s=max(state.t_s, lift),
         )
+
+    def _apply_horizon(self, state: ControllerState, k: int, p, v, sol, end: int, half: float):
+        """Execute horizon ``sol`` (stance k to terminal step ``end``) from this state."""
+        self.recovery = ActiveRecovery(k, end, state.t_s, p.copy(), v.copy(), sol)
         st = self.steps[k]
         st.recovery_dp = False
         for j in range(k, end):
             self.half[j] = min(self.half[j], half)
             self.steps[j].recovery_timing = True
         self._set_switch_time(k, state.t_s, p, v, float(sol.switch_times_s[0]))
+        st.approach = float(sol.approach[0]) if sol.approach else 1.0
         for j, idx in enumerate(range(k + 1, end + 1)):
             self.steps[idx].recovery_foot = sol.footholds_W[j].copy()
             self.steps[idx].recovery_block = int(sol.blocks[j])
             self.steps[idx].replaced = True
-        return True
 
     def _fallback(self, state, k, p, v) -> None:
         """Eq. (16) at the transition and the lateral rule (the earlier second stage)."""
@@ -204,10 +248,9 @@ class RecoveryHorizon:
     def _set_switch_time(self, k: int, t: float, p, v, T: float) -> None:
         """Transition and dual-support start positions of step k for a switch at time T."""
         st = self.steps[k]
-        P_T, V_T = self._predict(k, t, p, v, max(T, t))
+        P_T, _ = self._predict(k, t, p, v, max(T, t))
         st.s_trans = float(st.e @ P_T)
         st.s_ds = float(st.e @ self._predict(k, t, p, v, max(T - self.half[k], t))[0])
-        st.approach = 1.0 if float(st.e @ V_T) >= 0.0 else -1.0
 
     def _switch_recovery(self, k: int, P, V, t) -> bool:
         """Step k+1 lands on the foothold the horizon chose; re-solve what is left of it."""

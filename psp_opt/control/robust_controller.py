@@ -195,7 +195,7 @@ class RobustController(FirstStage, FootPlacement, RecoveryHorizon):
             rec is not None
             and rec.stance == k
             and rec.plan.pivot_shifts_m is not None
-            and state.t_s >= rec.t_shift_s - 1e-9
+            and state.t_s >= rec.plan.shift_start_s - 1e-9
         ):
             r_s, r_l = rec.plan.pivot_shifts_m[0]
             ts, tl = self.m * self.g * r_s, -self.m * self.g * r_l

@@ -130,9 +130,12 @@ class ControllerEvent:
         step: plan step the event is about.
         kind: ``outside_R`` (the state left the recoverability bundle), ``recovery`` (a
             horizon of footholds and switch times was planned), ``replanned`` (re-solved from
-            a new state), ``replaced`` / ``lateral_rule`` (a foothold moved at a switch),
-            ``no_recovery`` (no admissible horizon: ``detail["constraint"]`` names the most
-            violated constraint), ``fallback`` (Eq. 16 and the lateral rule used instead).
+            a new state), ``replan_failed`` (a re-solve found nothing admissible: the horizon
+            solved before is kept, or with ``detail["kept"] == "remainder"`` what is left of it
+            after a touchdown, and re-solved again every ``RETRY_S``), ``replaced`` /
+            ``lateral_rule`` (a foothold moved at a switch), ``no_recovery`` (no admissible
+            horizon: ``detail["constraint"]`` names the most violated constraint),
+            ``fallback`` (Eq. 16 and the lateral rule used instead).
         detail: JSON-ready numbers of the decision.
     """
 

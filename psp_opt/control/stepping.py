@@ -193,6 +193,12 @@ class RecoveryProblem:
             if a.shape != (3,) or not np.all(np.isfinite(a)):
                 raise InvalidParameterError(f"{name} must be 3 finite numbers, got {a}")
 
+    @property
+    def shift_start_s(self) -> float:
+        """Time (s) the first stance's pivot shift starts: the decision, or the swing's
+        lift-off if later (the dual support before it runs unforced in both loops)."""
+        return max(self.t0_s, self.swing_liftoff_s)
+
 
 @dataclass(frozen=True, eq=False)
 class RecoveryPlan:
@@ -211,6 +217,8 @@ class RecoveryPlan:
         surfaces: (N, 3) CoM surfaces ``(a, b, c)`` of the horizon's steps.
         approach: (N,) direction of the CoM along the stance's heading at each switch (+1
             forward, -1 backward: a step back).
+        shift_start_s: time (s) the first stance's pivot shift starts
+            (:attr:`RecoveryProblem.shift_start_s`); it acts until that stance's dual support.
     """
 
     switch_times_s: np.ndarray
@@ -223,6 +231,7 @@ class RecoveryPlan:
     pivot_shifts_m: np.ndarray | None = None
     surfaces: np.ndarray | None = None
     approach: tuple[float, ...] | None = None
+    shift_start_s: float = -math.inf
 
     @property
     def worst_constraint(self) -> str:
@@ -350,4 +359,6 @@ def solve_recovery(
     prm = parameters(problem, robot, terrain, blocks, margin_m, approach)
     _, out, _ = chain(np, list(T), [list(u) for u in U], [list(r) for r in R], prm)
     surfaces = np.array([[float(x) for x in sf] for sf in out["surfaces"]])
-    return RecoveryPlan(T, feet, blocks, cost, ok, viol, status, R, surfaces, approach)
+    return RecoveryPlan(
+        T, feet, blocks, cost, ok, viol, status, R, surfaces, approach, problem.shift_start_s
+    )

@@ -314,7 +314,7 @@ def parameters(
         "e0": heading_frame(problem.stance_heading_rad)[0],
         "t0": problem.t0_s,
         "t_lo": problem.swing_liftoff_s,
-        "t_free0": max(problem.t0_s, problem.swing_liftoff_s),
+        "t_free0": problem.shift_start_s,
         "t_swing": robot.min_swing_time_s,
         "t_first": problem.earliest_switch_s,
         "lmin": robot.leg_length_min_m + _LEG_MARGIN_M,

@@ -289,10 +289,10 @@ class RobustLayer:
         dur = max(t_sw + half - t_a, 0.05)
         return t_a, dur, quintic_coefficients(p, v, a_a, pb, vb, ab, dur)
 
-    def _pendulum_acceleration(self, st, p, shift=(0.0, 0.0)) -> np.ndarray:
+    def _pendulum_acceleration(self, st, p, shift_W=(0.0, 0.0)) -> np.ndarray:
         """CoM acceleration (3,) of stance ``st``'s pendulum at ``p`` (pivot shifted by
-        ``shift`` = (sagittal, lateral) m), tangent to its CoM surface."""
-        u = st.foot[:2] + shift[0] * st.e + shift[1] * st.n
+        ``shift_W``, (2,) world xy m), tangent to its CoM surface."""
+        u = st.foot[:2] + np.asarray(shift_W, float)
         a = np.zeros(3)
         a[:2] = st.omega**2 * (np.asarray(p, float)[:2] - u)
         a[2] = st.surface.a * a[0] + st.surface.b * a[1]
@@ -305,14 +305,11 @@ class RobustLayer:
         if rec is None or rec.stance != k:
             return None
         P2, V2 = ctl._predict(k, rec.t_solved, rec.com_W, rec.com_velocity_W, t_s)
-        shift = (0.0, 0.0)
-        t_ds = float(rec.plan.switch_times_s[0]) - ctl.half[k]
-        if rec.plan.pivot_shifts_m is not None and rec.t_shift_s <= t_s < t_ds:
-            shift = tuple(float(x) for x in rec.plan.pivot_shifts_m[0])
+        shift_W = ctl.pivot_shift_at(k, t_s)
         sf = st.surface
         p = np.array([P2[0], P2[1], sf.height(P2[0], P2[1])])
         v = np.array([V2[0], V2[1], sf.a * V2[0] + sf.b * V2[1]])
-        return ComTarget(p, v, self._pendulum_acceleration(st, p, shift))
+        return ComTarget(p, v, self._pendulum_acceleration(st, p, shift_W))
 
     def _dual_target(self, t_s: float) -> ComTarget:
         t_a, dur, coeffs = self._ds
