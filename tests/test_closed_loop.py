@@ -18,10 +18,12 @@ from psp_opt.control.closed_loop import (
 )
 from psp_opt.control.stepping import CONSTRAINT_NAMES
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.model.frames import heading_frame_3d
 from psp_opt.plan import Plan
 from psp_opt.planning import plan_walk
 from psp_opt.terrain.generators import TERRAIN_KINDS, make_terrain
 from tests.plan_checks import check_plan_document
+from tests.png_checks import check_png
 
 
 @pytest.fixture(scope="module")
@@ -86,8 +88,15 @@ def test_small_push_is_absorbed_by_the_first_stage(flat_plan):
     np.testing.assert_allclose(r.plan.steps[3].foot_W, flat_plan.steps[3].foot_W, atol=1e-12)
     # the push moved sigma out of B(eps); by the transition it is back inside
     assert abs(r.sigma_at_transitions[2]) <= r.epsilon
+    # the samples jump by the push, 0.03 m/s along the heading, once, in step 2's single support
+    smp = r.plan.samples
+    jumps = np.diff(smp.com_velocity_W, axis=0)
+    gaps = np.diff(smp.t_s)
+    (j,) = np.nonzero((gaps < 1e-6) & (np.linalg.norm(jumps, axis=1) > 1e-6))[0]
+    assert smp.contacts[j] == smp.contacts[j + 1] == (2,)
+    e3 = heading_frame_3d(flat_plan.steps[2].heading_rad)[0]
+    np.testing.assert_allclose(jumps[j], 0.03 * e3, atol=1e-9)
     d = r.to_dict()
-    assert d["disturbances"][0]["delta_velocity"][0] == pytest.approx(0.03)
     for piece in split_at_disturbances(d):
         check_plan_document(piece, nominal=False)
 
@@ -271,6 +280,16 @@ def _check_external_force_rule(doc):
         assert np.abs(mom).max() < 1e-6
 
 
+def _check_pulse_momentum(r, t0, t1, impulse_Ns):
+    s = r.plan.samples
+    m, g = r.plan.robot.mass_kg, r.plan.robot.gravity_mps2
+    a, b = int(np.searchsorted(s.t_s, t0)), int(np.searchsorted(s.t_s, t1, side="right")) - 1
+    net = [np.asarray(f).reshape(-1, 3).sum(axis=0) - [0.0, 0.0, m * g] for f in s.forces_W]
+    contact = np.trapezoid(np.array(net[a : b + 1]), s.t_s[a : b + 1], axis=0)
+    gained = m * (s.com_velocity_W[b] - s.com_velocity_W[a]) - contact
+    np.testing.assert_allclose(gained, impulse_Ns, atol=1e-3)
+
+
 def _pieces_outside(doc, t0, t1):
     t = np.asarray(doc["samples"]["t"])
     out = []
@@ -290,8 +309,10 @@ def test_force_pulse_is_integrated_exactly_and_logged(flat_plan):
     r = simulate_plan_closed_loop(flat_plan, [dist])
     d = r.to_dict()
     (log,) = d["disturbances"]
-    assert log["force"] == pytest.approx([120.0, 0.0, 0.0]) and log["duration"] == 0.1
     assert "delta_velocity" not in log
+    # the momentum the pulse adds over its window: m dv minus the contact forces' and
+    # gravity's impulse (trapezoid over the samples) is F T = 12 N s along the heading
+    _check_pulse_momentum(r, log["t"], log["t"] + 0.1, [120.0 * 0.1, 0.0, 0.0])
     ext = np.array(d["samples"]["external_force"])
     t = np.array(d["samples"]["t"])
     on = (t > log["t"]) & (t < log["t"] + 0.1)
@@ -360,7 +381,9 @@ def test_cli_push(tmp_path, capsys):
             str(png),
         ]
     )
-    assert rc == 0 and out.is_file() and png.is_file()
+    assert rc == 0
+    # the figure: phase portrait (C0), omega (tab:green), the re-placed foot (tab:red)
+    check_png(png, None, colors=("tab:blue", "tab:green", "tab:red"))
 
     doc = json.loads(out.read_text())
     assert doc["format"] == "psp-plan/1" and len(doc["disturbances"]) == 1

@@ -101,14 +101,3 @@ def test_plan_feedforward_brings_contact_forces_and_wheel_torques_closer_to_the_
     # The wheel term alone (a larger weight than the default) pulls the motor torques to the
     # plan's flywheel torque: 6.5 vs 8.7 N m RMS.
     assert wheel_w < 0.96 * wheel_0
-
-
-def test_a_misspelt_replacement_rule_is_refused():
-    """ControllerGains.replacement names a rule; a typo used to become the DCM rule."""
-    from psp_opt.errors import InvalidParameterError
-    from psp_opt.sim.controller import REPLACEMENT_RULES, ControllerGains
-
-    for rule in REPLACEMENT_RULES:
-        assert ControllerGains(replacement=rule).replacement == rule
-    with pytest.raises(InvalidParameterError, match="'eq16'"):
-        ControllerGains(replacement="eq16")

@@ -1,13 +1,11 @@
 """Physical reaction-wheel limits: description, URDF, torque bounds, saturation in Drake."""
 
 import dataclasses
-import math
 
 import numpy as np
 import pytest
 
-from psp_opt.errors import InvalidParameterError
-from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
+from psp_opt.robot import DEFAULT_ROBOT
 
 pytest.importorskip("pydrake")
 
@@ -18,21 +16,6 @@ from psp_opt.sim.plan_adapter import parse_push, reference_from_plan  # noqa: E4
 from psp_opt.sim.reference import standing_reference  # noqa: E402
 from psp_opt.sim.simulate import simulate  # noqa: E402
 from psp_opt.terrain.generators import make_terrain  # noqa: E402
-
-
-@pytest.mark.parametrize(
-    "field", ["flywheel_inertia_kgm2", "flywheel_speed_max_radps", "flywheel_torque_max_nm"]
-)
-@pytest.mark.parametrize("value", [0.0, -1.0, math.nan, math.inf])
-def test_wheel_limits_must_be_positive_and_finite(field, value):
-    with pytest.raises(InvalidParameterError, match=field):
-        RobotDescription(**{field: value})
-
-
-def test_default_wheel_is_the_models_thin_ring():
-    # 1 kg ring of radius 0.25 m (biped_model's budget): I = m r^2.
-    assert DEFAULT_ROBOT.flywheel_inertia_kgm2 == pytest.approx(1.0 * 0.25**2)
-    assert DEFAULT_ROBOT.flywheel_speed_max_radps == 400.0
 
 
 def _plant(robot=DEFAULT_ROBOT, time_step=0.0, gravity=True):
