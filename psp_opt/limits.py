@@ -74,16 +74,38 @@ def contact_samples(plan: Plan, normals=None) -> ContactSamples:
     :func:`contact_normals`)."""
     s = plan.samples
     nrm = contact_normals(plan) if normals is None else np.asarray(normals, dtype=float)
-    n_contacts = np.fromiter(map(len, s.contacts), dtype=int, count=len(s.contacts))
-    si = np.repeat(np.arange(len(s.contacts)), n_contacts)
-    ki = np.fromiter(chain.from_iterable(s.contacts), dtype=int, count=int(n_contacts.sum()))
-    f = np.concatenate(s.forces_W, axis=0)
+    si, ki, f = _contact_rows(s)
     feet = np.array([st.foot_W for st in plan.steps])
     n_k = nrm[ki]
     fn = np.einsum("ij,ij->i", f, n_k)
     ft = np.linalg.norm(f - fn[:, None] * n_k, axis=1)
     legs = np.linalg.norm(s.com_W[si] - feet[ki], axis=1)
     return ContactSamples(si, ki, f, n_k, fn, ft, legs)
+
+
+_ROWS = "_contact_rows"
+"""The attribute of a ``PlanSamples`` under which :func:`store_contact_rows` keeps its rows."""
+
+
+def store_contact_rows(samples, sample: np.ndarray, step: np.ndarray, force_W: np.ndarray) -> None:
+    """Keep with ``samples`` (a ``PlanSamples``) the rows :func:`contact_samples` would join:
+    ``sample``, ``step`` (M,) and ``force_W`` (M, 3), every (sample, contact) in sample order,
+    ``samples.forces_W`` being views of ``force_W`` (so that a change to them is a change to
+    the rows). For the planner, which makes them in one piece; they are used while
+    ``samples.contacts`` and ``samples.forces_W`` are the objects they were made with."""
+    object.__setattr__(samples, _ROWS, (samples.contacts, samples.forces_W, sample, step, force_W))
+
+
+def _contact_rows(s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(sample, step, force_W)`` of every (sample, contact) of ``s`` in sample order:
+    copies of the stored rows (:func:`store_contact_rows`) or joined from the samples."""
+    stored = getattr(s, _ROWS, None)
+    if stored is not None and stored[0] is s.contacts and stored[1] is s.forces_W:
+        return tuple(x.copy() for x in stored[2:])
+    n_contacts = np.fromiter(map(len, s.contacts), dtype=int, count=len(s.contacts))
+    si = np.repeat(np.arange(len(s.contacts)), n_contacts)
+    ki = np.fromiter(chain.from_iterable(s.contacts), dtype=int, count=int(n_contacts.sum()))
+    return si, ki, np.concatenate(s.forces_W, axis=0)
 
 
 def plan_margins(plan: Plan) -> dict[str, float]:

@@ -95,3 +95,22 @@ def test_check_names_the_violated_limit(inclined):
     with pytest.raises(InfeasiblePlanError) as info:
         check_plan_limits(dataclasses.replace(inclined, robot=slippery))
     assert info.value.constraint == "friction_cone"
+
+
+def test_the_planners_stored_rows_are_the_joined_ones(inclined):
+    """The rows a planned plan keeps (limits.store_contact_rows) give what joining its
+    samples' forces gives, bit for bit, and follow a change made to a sample's forces."""
+    plan = plan_walk(make_terrain("inclined", 6, 3), 6)
+    joined = dataclasses.replace(plan, samples=dataclasses.replace(plan.samples))
+    assert getattr(joined.samples, "_contact_rows", None) is None
+    stored, fresh = contact_samples(plan), contact_samples(joined)
+    for f in dataclasses.fields(stored):
+        a, b = getattr(stored, f.name), getattr(fresh, f.name)
+        assert a.dtype == b.dtype and a.shape == b.shape, f.name
+        np.testing.assert_array_equal(a, b, err_msg=f.name)
+    stored.force_W[:] = 0.0  # a caller's change to the result leaves the plan alone
+    j = next(i for i, c in enumerate(plan.samples.contacts) if len(c) == 2)
+    plan.samples.forces_W[j][1] += 5.0
+    row = int(np.flatnonzero(contact_samples(plan).sample == j)[1])
+    np.testing.assert_array_equal(contact_samples(plan).force_W, contact_samples(joined).force_W)
+    assert contact_samples(plan).force_W[row].tolist() == plan.samples.forces_W[j][1].tolist()

@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, KeyframeError
+from psp_opt.limits import store_contact_rows
 from psp_opt.model.contact import Mode, Stance
 from psp_opt.model.frames import heading_components
 from psp_opt.plan import Plan, PlanSamples, PlanStep
@@ -154,7 +155,7 @@ def _sample_run(
     t = np.arange(n_samples) * dt_s
     bounds = sched.bounds_s
     phase = np.clip(np.searchsorted(bounds, t, side="right") - 1, 0, len(bounds) - 2)
-    modes, contacts = _modes_and_contacts(bounds, phase, first_stance)
+    modes, contacts, starts = _modes_and_contacts(bounds, phase, first_stance)
     com, vel, acc = (np.empty((n_samples, 3)) for _ in range(3))
     single = phase % 2 == 0
     arcs = [d.arc for d in designs]
@@ -167,15 +168,18 @@ def _sample_run(
         i = phase[dual]
         coeffs = np.array([quintics[j][1] for j in range(1, len(bounds) - 1, 2)])[i // 2]
         com[dual], vel[dual], acc[dual] = quintic_eval_rows(coeffs, t[dual] - np.asarray(bounds)[i])
-    forces = list((m * (acc + np.array([0.0, 0.0, g])))[:, None, :])  # (1, 3) each
-    fly, lam = _split_dual_support(dual, phase, com, acc, designs, normals, forces, m, g)
-    samples = PlanSamples(t, com, vel, acc, tuple(contacts), tuple(forces), fly, lam)
+    total = m * (acc + np.array([0.0, 0.0, g]))  # the force of every single-support sample
+    fly, lam, f2 = _split_dual_support(dual, phase, com, acc, designs, normals, m, g)
+    forces = _contact_forces(phase, single, dual, starts, total, f2)
+    samples = PlanSamples(t, com, vel, acc, tuple(contacts), forces[0], fly, lam)
+    store_contact_rows(samples, *forces[1:])
     return SampledRun(samples, tuple(modes), quintics)
 
 
 def _modes_and_contacts(bounds: list[float], phase: np.ndarray, first_stance: str):
     """The mode sequence ``(mode, t_start_s, t_end_s, steps)`` of the phases between
-    ``bounds`` (s), and the steps in contact at each sample (``phase``: (N,) its phase)."""
+    ``bounds`` (s), the steps in contact at each sample (``phase``: (N,) its phase), and the
+    first sample of every phase (and N)."""
     n_phases = len(bounds) - 1
     # the bounds are in order, so phase i holds the samples starts[i]:starts[i + 1]
     starts = np.searchsorted(phase, np.arange(n_phases + 1), side="left").tolist()
@@ -189,7 +193,31 @@ def _modes_and_contacts(bounds: list[float], phase: np.ndarray, first_stance: st
             mode, steps = Mode.DUAL, (k, k + 1)
         modes.append((mode.value, bounds[i], bounds[i + 1], steps))
         contacts[starts[i] : starts[i + 1]] = [steps] * (starts[i + 1] - starts[i])
-    return modes, contacts
+    return modes, contacts, starts
+
+
+def _contact_forces(phase, single, dual, starts, total, f2):
+    """The forces of every sample, ``(forces_W, sample, step, rows)``: ``forces_W`` one
+    (contacts, 3) array per sample, views of ``rows`` (M, 3), the forces of every (sample,
+    contact) in sample order (``sample``, ``step``: (M,) their sample and step). ``total``:
+    (N, 3) the samples' total force (that of a single-support sample's foot); ``f2``: the
+    (D, 2, 3) forces of the dual-support samples ``dual``."""
+    n_contacts = np.where(single, 1, 2)
+    offsets = np.zeros(phase.size + 1, dtype=int)
+    np.cumsum(n_contacts, out=offsets[1:])
+    rows, step = np.empty((offsets[-1], 3)), np.empty(offsets[-1], dtype=int)
+    at = offsets[:-1]
+    rows[at[single]], step[at[single]] = total[single], phase[single] // 2
+    if dual.size:
+        rows[at[dual]], rows[at[dual] + 1] = f2[:, 0], f2[:, 1]
+        step[at[dual]] = phase[dual] // 2
+        step[at[dual] + 1] = phase[dual] // 2 + 1
+    sample = np.repeat(np.arange(phase.size), n_contacts)
+    forces: list[np.ndarray] = []
+    for i in range(len(starts) - 1):  # one phase at a time: its samples all have 1 or 2 feet
+        block = rows[offsets[starts[i]] : offsets[starts[i + 1]]]
+        forces += list(block.reshape(-1, 1 + i % 2, 3))
+    return tuple(forces), sample, step, rows
 
 
 def _dual_support_quintics(
@@ -217,28 +245,25 @@ def _split_dual_support(
     acc: np.ndarray,
     designs: list[StepDesign],
     normals,
-    forces: list[np.ndarray],
     m: float,
     g: float,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Split the force of every dual-support sample between its two feet, all at once.
 
     ``dual``: indices of the dual-support samples; ``phase``: (N,) phase of every sample;
-    ``com``, ``acc``: (N, 3) sampled CoM (m) and acceleration (m/s^2). Puts the (2, 3)
-    forces (N) of those samples in ``forces`` and returns the flywheel torque (N, 3) (N m)
-    and the leading foot's share (N,) (1 in single support).
+    ``com``, ``acc``: (N, 3) sampled CoM (m) and acceleration (m/s^2). Returns the flywheel
+    torque (N, 3) (N m), the leading foot's share (N,) (1 in single support) and the (D, 2,
+    3) forces (N) of the dual-support samples.
     """
     n = com.shape[0]
     fly, lam = np.zeros((n, 3)), np.ones(n)
     if dual.size == 0:
-        return fly, lam
+        return fly, lam, np.empty((0, 2, 3))
     ks = phase[dual] // 2
     feet = np.array([d.foot_W for d in designs])
     nrm = np.array(normals)
     f2, fly[dual], lam[dual] = split_dual_support(com[dual], acc[dual], ks, feet, nrm, m, g)
-    for j, f in zip(dual.tolist(), f2, strict=True):
-        forces[j] = f
-    return fly, lam
+    return fly, lam, f2
 
 
 def _plan_step(
