@@ -19,7 +19,7 @@ import numpy as np
 from psp_opt.errors import FileFormatError, InvalidParameterError
 from psp_opt.files import loads_json, read_text, write_json
 from psp_opt.limits import plan_margins
-from psp_opt.model.contact import Stance
+from psp_opt.model.contact import Mode, Stance, parse_mode, parse_stance
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.robot import RobotDescription
 from psp_opt.terrain.blocks import Terrain
@@ -83,11 +83,7 @@ class PlanStep:
 
     def __post_init__(self) -> None:
         if not isinstance(self.stance, Stance):
-            if self.stance not in tuple(Stance):
-                raise InvalidParameterError(
-                    f"stance must be 'left' or 'right', got {self.stance!r}"
-                )
-            object.__setattr__(self, "stance", Stance(self.stance))
+            object.__setattr__(self, "stance", parse_stance(self.stance))
 
     def to_dict(self) -> dict:
         def _f(x):
@@ -261,6 +257,14 @@ class PlanSamples:
         )
 
 
+def _file_mode(value) -> Mode:
+    """A psp-plan/1 ``modes[].mode`` as a :class:`Mode` (:class:`FileFormatError` if none)."""
+    try:
+        return parse_mode(value)
+    except InvalidParameterError as exc:
+        raise FileFormatError(f"modes: {exc}") from exc
+
+
 @dataclass(frozen=True)
 class Plan:
     """A complete CoM and footstep plan (a run of the hybrid automaton).
@@ -271,7 +275,8 @@ class Plan:
         steps: the steps.
         samples: the sampled trajectories.
         modes: the automaton's mode sequence as ``(mode, t_start_s, t_end_s, steps)`` tuples,
-            mode in ``{"left", "right", "dual"}``.
+            mode a :class:`~psp_opt.model.contact.Mode` (psp-plan/1 writes ``"left"``,
+            ``"right"`` or ``"dual"``; strings given here are parsed).
         warnings: binding limits and other things the planner wants the user to know.
         extra: additional JSON fields (e.g. ``"optimizer"``, ``"disturbances"``).
     """
@@ -280,9 +285,14 @@ class Plan:
     terrain: Terrain
     steps: tuple[PlanStep, ...]
     samples: PlanSamples
-    modes: tuple[tuple[str, float, float, tuple[int, ...]], ...] = ()
+    modes: tuple[tuple[Mode, float, float, tuple[int, ...]], ...] = ()
     warnings: tuple[str, ...] = ()
     extra: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        if not all(isinstance(m[0], Mode) for m in self.modes):
+            modes = tuple((parse_mode(m), a, b, k) for m, a, b, k in self.modes)
+            object.__setattr__(self, "modes", modes)
 
     @property
     def duration_s(self) -> float:
@@ -353,7 +363,7 @@ class Plan:
             steps = tuple(PlanStep.from_dict(s) for s in d["steps"])
             samples = PlanSamples.from_dict(d["samples"])
             modes = tuple(
-                (m["mode"], float(m["t_start"]), float(m["t_end"]), tuple(m["steps"]))
+                (_file_mode(m["mode"]), float(m["t_start"]), float(m["t_end"]), tuple(m["steps"]))
                 for m in d.get("modes", [])
             )
         except (KeyError, TypeError, ValueError) as exc:

@@ -26,6 +26,7 @@ import numpy as np
 from psp_opt.control.closed_loop_run import ClosedLoopRun
 from psp_opt.control.closed_loop_types import PlanClosedLoopResult
 from psp_opt.errors import InfeasiblePlanError
+from psp_opt.model.contact import Mode
 from psp_opt.plan import Plan, PlanSamples, PlanStep
 
 
@@ -130,9 +131,9 @@ def _steps_and_modes(run: ClosedLoopRun, feet_W: np.ndarray, C, t_end: float):
         )
         ss_start = 0.0 if k == 0 else run.steps[k - 1].t_end
         ss_end = t_end if last else run.dual_support_log[k]["t_start"]
-        modes.append((st.plan.stance, ss_start, ss_end, (k,)))
+        modes.append((st.plan.stance.mode, ss_start, ss_end, (k,)))
         if not last:
-            modes.append(("dual", ss_end, st.t_end, (k, k + 1)))
+            modes.append((Mode.DUAL, ss_end, st.t_end, (k, k + 1)))
     return steps, modes
 
 

@@ -20,6 +20,7 @@ from psp_opt.control.robust_controller import RobustController
 from psp_opt.control.world import WorldErrors, WorldState
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.limits import step_normal
+from psp_opt.model.contact import Mode
 from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan
 
@@ -112,7 +113,7 @@ class ClosedLoopRun:
         if d.step is None:
             return math.nan
         nom = self.nominal
-        ss = [(a, b) for m, a, b, ks in nom.modes if m != "dual" and tuple(ks) == (d.step,)]
+        ss = [(a, b) for m, a, b, ks in nom.modes if m != Mode.DUAL and tuple(ks) == (d.step,)]
         st = nom.steps[d.step]
         e = heading_frame(st.heading_rad)[0]
         if not ss:

@@ -44,6 +44,7 @@ from psp_opt.control.robust_types import (
     ControllerState,
 )
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.model.contact import Mode
 from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import time_to_position
 from psp_opt.plan import Plan
@@ -83,7 +84,7 @@ class RobustController(FirstStage, FootPlacement, RecoveryHorizon):
         self.half = [0.1] * (n - 1)
         self.ds_plan: list[float | None] = [None] * (n - 1)
         for mode, ta, tb, ks in plan.modes:
-            if mode == "dual" and len(ks) == 2 and ks[1] == ks[0] + 1 and ks[0] < n - 1:
+            if mode == Mode.DUAL and len(ks) == 2 and ks[1] == ks[0] + 1 and ks[0] < n - 1:
                 k = ks[0]
                 tt = plan.steps[k].transition_time_s
                 if math.isfinite(tt) and ta < tt < tb:

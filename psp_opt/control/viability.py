@@ -58,6 +58,7 @@ from psp_opt.control.contact_cones import leg_cone, transfer_cone
 from psp_opt.control.viability_blocks import combinations, project
 from psp_opt.control.viability_push import DIRECTIONS, check_push, lip_propagate, push_state
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
+from psp_opt.model.contact import Mode
 from psp_opt.model.frames import heading_frames
 from psp_opt.plan import Plan
 from psp_opt.validation import finite, non_negative, positive
@@ -172,7 +173,7 @@ def _setup(plan: Plan, k: int, opt: ViabilityOptions) -> SimpleNamespace:
     steps, rob, n = plan.steps, plan.robot, opt.n_steps
     if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k < len(steps):
         raise InvalidParameterError(f"step must be an index in [0, {len(steps)}), got {k!r}")
-    ss = [(a, b) for m, a, b, s in plan.modes if m != "dual" and tuple(s) == (k,)]
+    ss = [(a, b) for m, a, b, s in plan.modes if m != Mode.DUAL and tuple(s) == (k,)]
     if not ss:
         raise InvalidParameterError(f"step {k} has no single-support phase in plan.modes")
     last, tol = len(steps) - 1, opt.energy_tol_mps

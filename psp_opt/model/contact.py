@@ -11,6 +11,8 @@ from __future__ import annotations
 
 from enum import StrEnum
 
+from psp_opt.errors import InvalidParameterError
+
 
 class Mode(StrEnum):
     """Discrete modes q_l, q_r and q_d of the hybrid automaton (paper Def. 3)."""
@@ -44,3 +46,23 @@ class Stance(StrEnum):
         """The stance of step ``k`` of a walk whose step 0 stands on this foot (feet
         alternate)."""
         return self if k % 2 == 0 else self.other
+
+
+def parse_stance(value, what: str = "stance") -> Stance:
+    """``value`` (a :class:`Stance` or its string) as a :class:`Stance`;
+    :class:`~psp_opt.errors.InvalidParameterError` naming ``what`` for anything else."""
+    if isinstance(value, Stance):
+        return value
+    if not isinstance(value, str) or value not in tuple(Stance):
+        raise InvalidParameterError(f"{what} must be 'left' or 'right', got {value!r}")
+    return Stance(value)
+
+
+def parse_mode(value) -> Mode:
+    """``value`` (a :class:`Mode` or its string) as a :class:`Mode`;
+    :class:`~psp_opt.errors.InvalidParameterError` for anything else."""
+    if isinstance(value, Mode):
+        return value
+    if not isinstance(value, str) or value not in tuple(Mode):
+        raise InvalidParameterError(f"mode must be 'left', 'right' or 'dual', got {value!r}")
+    return Mode(value)

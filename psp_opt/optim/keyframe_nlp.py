@@ -101,6 +101,7 @@ from functools import partial
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError, SolverError
+from psp_opt.model.contact import Stance, parse_stance
 from psp_opt.optim.keyframe.closed_forms import (
     apex_orbit_state,
     orbit_time,
@@ -351,7 +352,7 @@ def optimize_plan_details(
     robot: RobotDescription = DEFAULT_ROBOT,
     options: PlannerOptions = DEFAULT_PLANNER_OPTIONS,
     nlp_options: KeyframeNlpOptions = DEFAULT_NLP_OPTIONS,
-    first_stance: str = "right",
+    first_stance: Stance | str = Stance.RIGHT,
     hints: list[FootholdHint] | None = None,
     allow_fallback: bool = True,
 ) -> OptimizationResult:
@@ -365,7 +366,8 @@ def optimize_plan_details(
         robot: robot description (limits).
         options: planner options (dual-support half duration, foot margin, sampling).
         nlp_options: weights, margins and solver settings.
-        first_stance: stance foot of step 0.
+        first_stance: stance foot of step 0, a :class:`~psp_opt.model.contact.Stance` or
+            ``"right"`` / ``"left"`` (:class:`~psp_opt.errors.InvalidParameterError` for others).
         hints: explicit foothold hints (default: the terrain's path).
         allow_fallback: when IPOPT stops without success but its last point violates no
             constraint, use that point (the plan check still applies); False raises
@@ -382,6 +384,7 @@ def optimize_plan_details(
         InvalidParameterError: bad arguments.
         SolverError: IPOPT did not succeed and ``allow_fallback`` is False.
     """
+    first_stance = parse_stance(first_stance, "first_stance")
     hints = _foothold_hints(terrain, n_steps, hints)
     nlp = get_nlp(len(hints), robot, options, nlp_options)
     heuristic, data, warm = _starting_point(

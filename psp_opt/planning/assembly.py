@@ -136,7 +136,7 @@ class SampledRun:
     """
 
     samples: PlanSamples
-    modes: tuple[tuple[str, float, float, tuple[int, ...]], ...]
+    modes: tuple[tuple[Mode, float, float, tuple[int, ...]], ...]
     quintics: dict[int, tuple[float, np.ndarray]]
 
 
@@ -144,7 +144,7 @@ def _sample_run(
     designs: list[StepDesign],
     normals,
     sched: PhaseSchedule,
-    first_stance: str,
+    first_stance: Stance,
     dt_s: float,
     m: float,
     g: float,
@@ -176,7 +176,7 @@ def _sample_run(
     return SampledRun(samples, tuple(modes), quintics)
 
 
-def _modes_and_contacts(bounds: list[float], phase: np.ndarray, first_stance: str):
+def _modes_and_contacts(bounds: list[float], phase: np.ndarray, first_stance: Stance):
     """The mode sequence ``(mode, t_start_s, t_end_s, steps)`` of the phases between
     ``bounds`` (s), the steps in contact at each sample (``phase``: (N,) its phase), and the
     first sample of every phase (and N)."""
@@ -191,7 +191,7 @@ def _modes_and_contacts(bounds: list[float], phase: np.ndarray, first_stance: st
             mode, steps = Stance(first_stance).at_step(k).mode, (k,)
         else:
             mode, steps = Mode.DUAL, (k, k + 1)
-        modes.append((mode.value, bounds[i], bounds[i + 1], steps))
+        modes.append((mode, bounds[i], bounds[i + 1], steps))
         contacts[starts[i] : starts[i + 1]] = [steps] * (starts[i + 1] - starts[i])
     return modes, contacts, starts
 
@@ -271,7 +271,7 @@ def _plan_step(
     designs: list[StepDesign],
     sched: PhaseSchedule,
     run: SampledRun,
-    first_stance: str,
+    first_stance: Stance,
     keyed: bool,
 ) -> PlanStep:
     """The :class:`PlanStep` of step ``k``: its phase times, transition, lateral and
@@ -324,7 +324,7 @@ def assemble_plan(
     designs: list[StepDesign],
     robot: RobotDescription,
     opt: PlannerOptions,
-    first_stance: str,
+    first_stance: Stance,
     keyed: bool = False,
 ) -> Plan:
     """Schedule, sample and check the run of ``designs`` (module docstring).

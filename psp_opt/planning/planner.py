@@ -31,7 +31,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError, KeyframeError
-from psp_opt.model.contact import Stance
+from psp_opt.model.contact import Stance, parse_stance
 from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.plan import Plan
@@ -75,7 +75,7 @@ def plan_walk(
     options: PlannerOptions = DEFAULT_PLANNER_OPTIONS,
     stop_at_end: bool = True,
     backward: bool = False,
-    first_stance: str = "right",
+    first_stance: Stance | str = Stance.RIGHT,
 ) -> Plan:
     """Plan a walk over ``terrain``.
 
@@ -96,7 +96,8 @@ def plan_walk(
         stop_at_end: heuristic keyframes stop on the last step.
         backward: walk backward (negative apex velocities, facing along the path); with the
             default hints the footholds retrace the path from step ``n_steps - 1`` to 0.
-        first_stance: ``"right"`` or ``"left"``, stance foot of step 0.
+        first_stance: stance foot of step 0, a :class:`~psp_opt.model.contact.Stance` or
+            ``"right"`` / ``"left"``.
 
     Raises:
         InvalidParameterError: bad arguments.
@@ -104,6 +105,7 @@ def plan_walk(
             :class:`~psp_opt.errors.KeyframeError` for explicit keyframes.
         TerrainError: a foothold is on no block.
     """
+    first_stance = parse_stance(first_stance, "first_stance")
     hints = _walk_hints(terrain, n_steps, keyframes, hints, backward, first_stance)
     heuristic = keyframes is None
     if heuristic:
@@ -129,11 +131,9 @@ def _walk_hints(
     keyframes: list[Keyframe] | None,
     hints: list[FootholdHint] | None,
     backward: bool,
-    first_stance: str,
+    first_stance: Stance,
 ) -> list[FootholdHint]:
     """The checked arguments' foothold hints of :func:`plan_walk`, ``n_steps`` of them."""
-    if first_stance not in ("left", "right"):
-        raise InvalidParameterError(f"first_stance must be 'left' or 'right', got {first_stance!r}")
     if n_steps is not None and (
         isinstance(n_steps, bool) or not isinstance(n_steps, int) or n_steps < 1
     ):
@@ -160,7 +160,7 @@ def _plan_with_apex_repair(
     keyframes: list[Keyframe],
     robot: RobotDescription,
     options: PlannerOptions,
-    first_stance: str,
+    first_stance: Stance,
 ) -> Plan:
     """Plan heuristic keyframes; a leg too long at a step (after a big step down) is repaired
     by a lower apex there (:data:`HEURISTIC_APEX_STEP_M`, at most
@@ -247,7 +247,7 @@ def plan_from_steps(
     *,
     robot: RobotDescription = DEFAULT_ROBOT,
     options: PlannerOptions = DEFAULT_PLANNER_OPTIONS,
-    first_stance: str = "right",
+    first_stance: Stance | str = Stance.RIGHT,
     height_tolerance_m: float = 1e-6,
     start_com_W: np.ndarray | None = None,
     lateral_rule: bool = True,
@@ -267,13 +267,14 @@ def plan_from_steps(
     rounding of the design by ``e^{w T}`` per step. ``lateral_rule=False`` takes the feet
     as given.
     """
+    first_stance = parse_stance(first_stance, "first_stance")
     if not specs:
         raise InvalidParameterError("give at least one step")
     _check_keyframe_sequence([sp.keyframe for sp in specs])
     g = robot.gravity_mps2
     designs = [_first_spec_design(specs, options, first_stance, start_com_W, g)]
     for k in range(1, len(specs)):
-        stance = Stance(first_stance).at_step(k)
+        stance = first_stance.at_step(k)
         prev, design = _next_spec_design(
             terrain, designs[-1], specs[k], k, stance, robot, options, lateral_rule
         )
@@ -286,7 +287,7 @@ def plan_from_steps(
 def _first_spec_design(
     specs: list[StepSpec],
     options: PlannerOptions,
-    first_stance: str,
+    first_stance: Stance,
     start_com_W: np.ndarray | None,
     g: float,
 ) -> StepDesign:
@@ -302,7 +303,7 @@ def _first_spec_design(
         d0 = 0.5 * options.step_width_m / math.cosh(w0 * tau)
     else:
         d0 = 0.5 * options.step_width_m
-    side = 1.0 if first_stance == "right" else -1.0
+    side = 1.0 if first_stance == Stance.RIGHT else -1.0
     xy = sp0.foot_W[:2] + side * d0 * n0
     if start_com_W is not None:
         xy = np.asarray(start_com_W, dtype=float)[:2]

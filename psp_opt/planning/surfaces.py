@@ -132,7 +132,7 @@ def first_step(
     targets: np.ndarray,
     robot: RobotDescription,
     opt: PlannerOptions,
-    first_stance: str,
+    first_stance: Stance,
 ) -> StepDesign:
     """Step 0, started at its apex: the CoM over the hint at the keyed height, the foot
     offset laterally for the quasi-limit cycle, the plane aimed midway to the next apex."""
@@ -148,7 +148,7 @@ def first_step(
     else:
         d0 = 0.5 * opt.step_width_m
         tgt = targets[0]
-    side = 1.0 if first_stance == "right" else -1.0  # CoM left of a right foot
+    side = 1.0 if first_stance == Stance.RIGHT else -1.0  # CoM left of a right foot
     hint_xy = np.array([h0.x_m, h0.y_m])
     foot_xy = hint_xy - side * d0 * n0
     z_f = foot_height(terrain, h0, foot_xy, opt.foot_margin_m, 0)
@@ -341,7 +341,7 @@ def design_keyed_steps(
     kfs: list[Keyframe],
     robot: RobotDescription,
     opt: PlannerOptions,
-    first_stance: str,
+    first_stance: Stance,
     slope_weight: float = SLOPE_WEIGHT,
 ) -> list[StepDesign]:
     """Steps whose CoM surfaces pass through the keyframes' apex points (module docstring)."""

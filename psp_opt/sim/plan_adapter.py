@@ -22,6 +22,7 @@ from dataclasses import replace
 import numpy as np
 
 from psp_opt.errors import InvalidParameterError
+from psp_opt.model.contact import Mode
 from psp_opt.model.frames import heading_frame_3d
 from psp_opt.sim.reference import ContactInterval, SampledReference
 from psp_opt.sim.simulate import Push, SimulationConfig, simulate
@@ -191,7 +192,7 @@ def single_support_window(plan, k: int) -> tuple[float, float]:
     to the next step's touchdown (the plan's end for the last step).
     """
     for mode, t0, t1, steps in plan.modes:
-        if mode in ("left", "right") and tuple(steps) == (k,):
+        if mode in (Mode.LEFT, Mode.RIGHT) and tuple(steps) == (k,):
             return float(t0), float(t1)
     steps = plan.steps
     t0 = steps[k - 1].liftoff_time_s if k > 0 else 0.0

@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from psp_opt.model.contact import Mode
 from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan
 from psp_opt.viz.plan_style import DUAL_COLOR
@@ -96,7 +97,7 @@ def local_heading_series(plan: Plan) -> np.ndarray:
             last = heads[max(c)]
         out[i] = last
     for mode, ta, tb, ks in plan.modes:
-        if mode != "dual" or len(ks) != 2 or tb <= ta:
+        if mode != Mode.DUAL or len(ks) != 2 or tb <= ta:
             continue
         h0, h1 = heads[ks[0]], heads[ks[1]]
         d = (h1 - h0 + math.pi) % (2 * math.pi) - math.pi
@@ -107,7 +108,7 @@ def local_heading_series(plan: Plan) -> np.ndarray:
 
 
 def _dual_intervals(plan: Plan) -> list[tuple[float, float]]:
-    iv = [(a, b) for m, a, b, _ in plan.modes if m == "dual"]
+    iv = [(a, b) for m, a, b, _ in plan.modes if m == Mode.DUAL]
     if iv:
         return iv
     smp = plan.samples

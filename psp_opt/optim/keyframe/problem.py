@@ -13,6 +13,7 @@ import casadi as ca
 import numpy as np
 
 from psp_opt.errors import InvalidParameterError
+from psp_opt.model.contact import Stance
 from psp_opt.optim.ipopt import solve_opti
 from psp_opt.optim.keyframe import constraints as C
 from psp_opt.optim.keyframe.closed_forms import recoverable_push
@@ -122,7 +123,7 @@ class KeyframeNlp:
         *,
         speed_mps: float = 0.6,
         robustness_weight: float = DEFAULT_ROBUSTNESS_WEIGHT,
-        first_stance: str = "right",
+        first_stance: Stance | str = Stance.RIGHT,
         stretch_s: np.ndarray | None = None,
         leg_extra_m: np.ndarray | None = None,
         mu_scale: np.ndarray | None = None,
@@ -132,7 +133,7 @@ class KeyframeNlp:
         Args:
             speed_mps: mean apex speed goal (m/s, > 0: forward walking only).
             robustness_weight: weight of the recoverability term (>= 0).
-            first_stance: stance foot of step 0.
+            first_stance: stance foot of step 0 (a ``Stance`` or ``"right"`` / ``"left"``).
             stretch_s: (N,) dual-support retiming before each step (s) (default 0.005).
             leg_extra_m: (N-1,) extra leg margins per transition (m) (default 0).
             mu_scale: (N-1,) friction-cone scale per transition (default 1).

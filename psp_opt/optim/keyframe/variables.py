@@ -16,9 +16,9 @@ import casadi as ca
 import numpy as np
 
 from psp_opt.errors import InvalidParameterError
+from psp_opt.model.contact import Stance, parse_stance
 from psp_opt.model.frames import heading_frame
 from psp_opt.optim.keyframe.options import KeyframeNlpOptions, ProblemData
-from psp_opt.planning.automaton import Stance
 from psp_opt.planning.keyframes import FootholdHint
 from psp_opt.terrain.blocks import Terrain
 from psp_opt.validation import finite, non_negative
@@ -204,7 +204,7 @@ def problem_data(
     *,
     speed_mps: float,
     robustness_weight: float,
-    first_stance: str,
+    first_stance: Stance,
     stretch_s: np.ndarray | None,
     leg_extra_m: np.ndarray | None,
     mu_scale: np.ndarray | None,
@@ -217,8 +217,7 @@ def problem_data(
             f"speed_mps must be in 0.05..2 m/s (forward walking), got {speed_mps}"
         )
     w_rob = non_negative("robustness_weight", robustness_weight)
-    if first_stance not in tuple(Stance):
-        raise InvalidParameterError(f"first_stance must be 'left' or 'right', got {first_stance!r}")
+    first_stance = parse_stance(first_stance, "first_stance")
     left0 = 1.0 if first_stance == Stance.LEFT else -1.0
     left = np.array([left0 * (1.0 if k % 2 == 0 else -1.0) for k in range(N)])
     params = _terrain_parameters(terrain, hints)

@@ -125,7 +125,7 @@ def make_exact(
     specs: list[StepSpec],
     start_com_W: np.ndarray,
     robot: RobotDescription,
-    first_stance: str,
+    first_stance: Stance,
     max_iterations: int = 50,
 ) -> list[StepSpec]:
     """Re-derive each surface's offset so it passes exactly through the actual transition.
