@@ -64,18 +64,24 @@ class SingleSupportArc:
             w * dy * sh + vy0 * ch,
         )
 
-    def state_at(self, t_local: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Single-time version of :meth:`state`: three (3,) arrays (scalar fast path)."""
+    def state_floats(self, t_local: float) -> tuple[float, ...]:
+        """:meth:`state_at`'s nine numbers as floats: position (m), velocity (m/s) and
+        acceleration (m/s^2), x, y, z each."""
         rx, ry, vx, vy = self.horizontal_state_at(t_local)
         a, b = self.surface.a, self.surface.b
         fx, fy = self.start_floats[4:]
         x, y = rx + fx, ry + fy
         w2 = self.omega * self.omega
         return (
-            np.array([x, y, a * x + b * y + self.surface.c]),
-            np.array([vx, vy, a * vx + b * vy]),
-            np.array([w2 * rx, w2 * ry, w2 * (a * rx + b * ry)]),
+            *(x, y, a * x + b * y + self.surface.c),
+            *(vx, vy, a * vx + b * vy),
+            *(w2 * rx, w2 * ry, w2 * (a * rx + b * ry)),
         )
+
+    def state_at(self, t_local: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Single-time version of :meth:`state`: three (3,) arrays (scalar fast path)."""
+        q = self.state_floats(t_local)
+        return np.array(q[:3]), np.array(q[3:6]), np.array(q[6:])
 
 
 def arc_states(
@@ -93,10 +99,7 @@ def arc_states(
     """
     t = np.asarray(t_local, dtype=float)
     table = np.array(
-        [
-            (*a.p0_W[:2] - a.foot_W[:2], *a.v0_W[:2], *a.foot_W[:2], a.omega, *a.surface.as_list())
-            for a in arcs
-        ]
+        [(*a.start_floats, a.omega, a.surface.a, a.surface.b, a.surface.c) for a in arcs]
     )  # per arc: p0 - foot (2), v0 (2), foot (2), omega, a, b, c
     dx, dy, vx0, vy0, fx, fy, w, a, b, c = table.T[:, arc_index]  # one row per column
     # one component at a time, the same operations as on the (N, 2) rows

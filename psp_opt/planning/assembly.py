@@ -185,10 +185,12 @@ def _modes_and_contacts(bounds: list[float], phase: np.ndarray, first_stance: St
     starts = np.searchsorted(phase, np.arange(n_phases + 1), side="left").tolist()
     modes = []
     contacts: list[tuple[int, ...]] = [()] * phase.size
+    stance = Stance(first_stance)
+    stance_modes = (stance.mode, stance.other.mode)  # steps 0, 2, ... and 1, 3, ...
     for i in range(n_phases):
         k = i // 2
         if i % 2 == 0:
-            mode, steps = Stance(first_stance).at_step(k).mode, (k,)
+            mode, steps = stance_modes[k % 2], (k,)
         else:
             mode, steps = Mode.DUAL, (k, k + 1)
         modes.append((mode, bounds[i], bounds[i + 1], steps))
@@ -229,11 +231,13 @@ def _dual_support_quintics(
     for i in range(1, len(bounds) - 1, 2):
         d0, d1 = designs[i // 2], designs[i // 2 + 1]
         ta, tb = bounds[i], bounds[i + 1]
-        ends.append((*d0.arc.state_at(ta - d0.arc.t0_s), *d1.arc.state_at(tb - d1.arc.t0_s)))
+        ends.append(
+            (*d0.arc.state_floats(ta - d0.arc.t0_s), *d1.arc.state_floats(tb - d1.arc.t0_s))
+        )
         durations.append(tb - ta)
     if not ends:
         return {}
-    E = np.array(ends)  # (K, 6, 3)
+    E = np.array(ends).reshape(-1, 6, 3)  # (K, 6, 3)
     C = quintic_coefficients(*(E[:, j] for j in range(6)), durations)
     return {i: (bounds[i], C[i // 2]) for i in range(1, len(bounds) - 1, 2)}
 

@@ -14,7 +14,6 @@ by :func:`~psp_opt.planning.surfaces.design_keyed_steps`.
 from __future__ import annotations
 
 import math
-from dataclasses import replace
 
 import numpy as np
 
@@ -25,7 +24,7 @@ from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.arc import SingleSupportArc
 from psp_opt.planning.keyframes import FootholdHint, Keyframe
 from psp_opt.planning.options import PlannerOptions
-from psp_opt.planning.step_design import StepDesign
+from psp_opt.planning.step_design import StepDesign, replaced
 from psp_opt.planning.surfaces import (
     first_step,
     foot_height,
@@ -144,7 +143,7 @@ def design_heuristic_steps(terrain, hints, kfs, robot, opt, first_stance) -> lis
             t_full = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
             if abs(t_full - t_star) < 1e-9:
                 break
-        designs[-1] = replace(prev, switch_local_s=t_star)
+        designs[-1] = replaced(prev, switch_local_s=t_star)
         p_new, v_new = P.copy(), V.copy()
         v_new[2] = surf.a * V[0] + surf.b * V[1]
         arc = SingleSupportArc(prev.arc.t0_s + t_star, p_new, v_new, foot, surf, w)

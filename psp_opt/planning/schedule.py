@@ -12,7 +12,7 @@ to minimise the flywheel moment that the two point feet leave over
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -20,7 +20,7 @@ from psp_opt.errors import InfeasiblePlanError
 from psp_opt.model.frames import heading_frame
 from psp_opt.planning.multicontact import dual_support_moments
 from psp_opt.planning.options import PlannerOptions
-from psp_opt.planning.step_design import StepDesign
+from psp_opt.planning.step_design import StepDesign, replaced
 from psp_opt.planning.transition import time_to_apex
 from psp_opt.robot import RobotDescription
 
@@ -47,12 +47,11 @@ class _PhaseEnds:
 def _phase_ends(designs: list[StepDesign], normals, half: np.ndarray) -> _PhaseEnds:
     """The :class:`_PhaseEnds` of ``designs`` with dual-support halves ``half`` (s)."""
     ends = []
-    for k in range(len(designs) - 1):
-        pa, va, aa = designs[k].arc.state_at(designs[k].switch_local_s - half[k])
-        pb, vb, ab = designs[k + 1].arc.state_at(half[k])
-        ends.append((pa, va, aa, pb, vb, ab))
+    for k, h in enumerate(half.tolist()):  # arc.state_at's numbers, as floats
+        a, b = designs[k], designs[k + 1]
+        ends.append((*a.arc.state_floats(a.switch_local_s - h), *b.arc.state_floats(h)))
     feet = np.array([d.foot_W for d in designs])
-    return _PhaseEnds(np.array(ends), feet, np.array(normals))
+    return _PhaseEnds(np.array(ends).reshape(-1, 6, 3), feet, np.array(normals))
 
 
 def _ds_residuals(
@@ -147,7 +146,7 @@ def retime_dual_support(
     for k in range(1, len(designs)):
         prev = out[-1]
         t0 = prev.arc.t0_s + prev.switch_local_s + float(stretch[k - 1])
-        out.append(replace(designs[k], arc=replace(designs[k].arc, t0_s=t0)))
+        out.append(replaced(designs[k], arc=replaced(designs[k].arc, t0_s=t0)))
     return out
 
 

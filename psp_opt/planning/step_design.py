@@ -24,3 +24,15 @@ class StepDesign:
     arc: SingleSupportArc
     binding: tuple[str, ...]
     switch_local_s: float = math.nan  # local arc time of the guard crossing onto the next step
+
+
+def replaced(obj, **changes):
+    """``dataclasses.replace(obj, **changes)`` for the planner's frozen dataclasses whose
+    ``__init__`` only stores the fields (:class:`StepDesign`,
+    :class:`~psp_opt.planning.arc.SingleSupportArc`), without running it: a copy of the
+    instance's attributes with ``changes``. Cached properties are copied too, so only for
+    changes they do not depend on (an arc's ``start_floats`` does not depend on ``t0_s``)."""
+    new = object.__new__(type(obj))
+    new.__dict__.update(obj.__dict__)
+    new.__dict__.update(changes)
+    return new
