@@ -57,7 +57,9 @@ def _solve_step(
     g: float,
     use_guess: bool,
 ):
-    """Transition, lateral foot and CoM surface of step k, solved together (fixed point)."""
+    """Transition, lateral foot and CoM surface of step k, solved together (fixed point);
+    also whether a transition was solved from a guess (``use_guess`` and more than one
+    iteration)."""
     # scalar arithmetic in the loop; the dot products are sums from 0.0, as numpy's
     e0, e1 = heading_components(kf.heading_rad)
     hint_xy = np.array([hint.x_m, hint.y_m])
@@ -68,10 +70,11 @@ def _solve_step(
     hint_pair = (float(hint_xy[0]), float(hint_xy[1]))
     prev_foot = (float(prev.foot_W[0]), float(prev.foot_W[1]))
     w = math.sqrt(g / kf.apex_height_m)
-    t_guess = None
+    t_guess, guessed = None, False
     for _it in range(opt.max_iterations):
         energy = kf.orbital_energy(w)
         nxt = NextOrbit(kf.heading_rad, s_hint, w, energy)
+        guessed = guessed or t_guess is not None
         t_star = find_transition(arc, nxt, prev.keyframe.heading_rad, step=k, guess_s=t_guess)
         t_guess = t_star if use_guess else None
         rx, ry, vx, vy = arc.horizontal_state_at(t_star)
@@ -114,9 +117,8 @@ def _solve_step(
             constraint="surface_fixed_point",
             step=k,
         )
-    P, V, _ = arc.state_at(t_star)
     foot = np.array([foot_xy[0], foot_xy[1], z_f])
-    return t_star, P, V, foot, CoMSurface(sa, sb, sc), w, binding
+    return t_star, foot, CoMSurface(sa, sb, sc), w, binding, guessed
 
 
 def design_heuristic_steps(terrain, hints, kfs, robot, opt, first_stance) -> list[StepDesign]:
@@ -135,17 +137,19 @@ def design_heuristic_steps(terrain, hints, kfs, robot, opt, first_stance) -> lis
         hint_xy = np.array([hint.x_m, hint.y_m])
         stance = Stance(first_stance).at_step(k)
         for use_guess in (True, False):
-            t_star, P, V, foot, surf, w, binding = _solve_step(
+            t_star, foot, surf, w, binding, guessed = _solve_step(
                 terrain, prev, hint, kf, targets, k, n, stance, robot, opt, g, use_guess
             )
+            if not guessed:  # solved without a guess: the pass without one would be this one
+                break
             # confirm that Newton from the previous iterate kept the first valid root
             nxt = NextOrbit(kf.heading_rad, float(e @ hint_xy), w, kf.orbital_energy(w))
             t_full = find_transition(prev.arc, nxt, prev.keyframe.heading_rad, step=k)
             if abs(t_full - t_star) < 1e-9:
                 break
         designs[-1] = replaced(prev, switch_local_s=t_star)
-        p_new, v_new = P.copy(), V.copy()
-        v_new[2] = surf.a * V[0] + surf.b * V[1]
+        q = prev.arc.state_floats(t_star)  # the CoM there, its velocity along surf
+        p_new, v_new = np.array(q[:3]), np.array([q[3], q[4], surf.a * q[3] + surf.b * q[4]])
         arc = SingleSupportArc(prev.arc.t0_s + t_star, p_new, v_new, foot, surf, w)
         designs.append(StepDesign(hint, kf, foot, surf, w, arc, binding))
     return designs
