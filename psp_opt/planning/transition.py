@@ -130,7 +130,7 @@ def find_transition(
         t = _newton_from_guess(arc, nxt, heading_rad, cf, guess_s)
         if t is not None:
             return t
-    scale = max(abs(x) for x in cf)
+    scale = max(map(abs, cf))
     if scale == 0.0:
         raise InfeasiblePlanError("degenerate orbits", constraint="orbit_intersection", step=step)
     c = [x / scale for x in cf]
@@ -183,12 +183,12 @@ def _polynomial_roots(c) -> list[complex]:
     n = len(c)
     if n < 2:
         return []
-    # the companion matrix: the ones below the diagonal, the first row -c[1:] / c[0]
+    # the companion matrix: the first row -c[1:] / c[0], the ones below the diagonal
     m = n - 1
-    below = _SUBDIAGONAL_ROWS.get(m) or [[float(j == i) for j in range(m)] for i in range(m - 1)]
-    A = np.array([[-x / c[0] for x in c[1:]], *below])
+    below = _SUBDIAGONAL_ROWS.get(m) or [float(j == i) for i in range(m - 1) for j in range(m)]
+    A = np.array([-x / c[0] for x in c[1:]] + below).reshape(m, m)
     if _eigvals_gufunc is not None and math.isfinite(sum(c)):  # sum: inf or nan if any is
-        roots = _eigvals_gufunc(A, signature="d->D").tolist()
+        roots = _eigvals_gufunc(A).tolist()  # float64 in: its "d->D" loop
         z = sum(roots)
         if math.isfinite(z.real) and math.isfinite(z.imag):
             return roots
@@ -196,9 +196,10 @@ def _polynomial_roots(c) -> list[complex]:
 
 
 _SUBDIAGONAL_ROWS = {
-    m: [[1.0 if j == i else 0.0 for j in range(m)] for i in range(m - 1)] for m in range(1, 5)
+    m: [1.0 if j == i else 0.0 for i in range(m - 1) for j in range(m)] for m in range(1, 5)
 }
-"""Rows 2.. of the companion matrix of a polynomial of degree m <= 4 (m -> m - 1 rows)."""
+"""Rows 2.. of the companion matrix of a polynomial of degree m <= 4, one after the other
+(m -> (m - 1) m entries)."""
 
 
 def _polish_root(coeffs, u: float, iterations: int = 3) -> float:

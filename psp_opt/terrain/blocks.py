@@ -104,7 +104,7 @@ class Block:
 
     def signed_margin(self, x: float, y: float) -> float:
         """Horizontal distance (m) from (x, y) to the face's boundary: > 0 inside, < 0 outside."""
-        return min(ix * x + iy * y - o for ix, iy, o in self._edges)
+        return min([ix * x + iy * y - o for ix, iy, o in self._edges])
 
     def contains(self, x: float, y: float, margin_m: float = 0.0) -> bool:
         """True if (x, y) lies on the top face at least ``margin_m`` (m) from its edges."""
