@@ -93,3 +93,13 @@ def test_malformed_terrain_file(tmp_path):
     p.write_text("{not json")
     with pytest.raises(FileFormatError, match="malformed"):
         load_terrain(p)
+
+
+def test_path_block_index_is_block_index_at_of_the_path_points():
+    for kind in TERRAIN_KINDS:
+        terrain = make_terrain(kind, 12, 1)
+        got = [terrain.path_block_index(i) for i in range(len(terrain.path_W))]
+        want = [terrain.block_index_at(float(x), float(y)) for x, y, _ in terrain.path_W]
+        assert got == want, kind
+        assert [terrain.path_block_index(i) for i in range(len(got))] == want, kind  # remembered
+        assert any(i is not None for i in got), kind

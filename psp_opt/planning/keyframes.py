@@ -117,7 +117,7 @@ def footholds_from_terrain(
         if not 0 <= i < len(path):
             raise TerrainError(f"step {k}: path point {i} does not exist")
         x, y, th = (float(v) for v in path[i])
-        bi = terrain.block_index_at(x, y)
+        bi = terrain.block_index_at(x, y) if terrain.path_W is None else terrain.path_block_index(i)
         if bi is None:
             raise TerrainError(f"step {k}: foothold ({x:.3f}, {y:.3f}) m is on no block")
         hints.append(FootholdHint(x, y, th, bi))
@@ -152,7 +152,7 @@ def heuristic_keyframes(
     kfs = []
     for k, h in enumerate(hints):
         dh = 0.0 if k == 0 else z[k] - z[k - 1]
-        scale = float(np.clip(1.0 - height_gain_per_m * dh, 0.6, 1.4))
+        scale = float(min(max(1.0 - height_gain_per_m * dh, 0.6), 1.4))  # np.clip's number
         v = sign * abs(speed) * scale
         if stop_at_end and k == len(hints) - 1 and k > 0:
             v = 0.0

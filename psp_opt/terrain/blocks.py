@@ -227,6 +227,20 @@ class Terrain:
         hi = np.array([b._bbox[1] for b in self.blocks])
         return lo[:, 0] - 1e-9, hi[:, 0] + 1e-9, lo[:, 1] - 1e-9, hi[:, 1] + 1e-9
 
+    @cached_property
+    def _path_blocks(self) -> dict[int, int | None]:
+        """Path point index -> :meth:`path_block_index`, filled as they are asked for."""
+        return {}
+
+    def path_block_index(self, i: int) -> int | None:
+        """:meth:`block_index_at` of path point ``i``'s ``(x, y)`` (``path_W[i]``),
+        remembered per terrain (its blocks and path are not changed once it is made)."""
+        known = self._path_blocks
+        if i not in known:
+            x, y = (float(v) for v in self.path_W[i][:2])
+            known[i] = self.block_index_at(x, y)
+        return known[i]
+
     def block_index_at(self, x: float, y: float, margin_m: float = 0.0) -> int | None:
         """Index of the highest block whose top face contains (x, y), or ``None``."""
         best, best_z = None, -np.inf
