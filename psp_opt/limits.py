@@ -92,7 +92,8 @@ def store_contact_rows(samples, sample: np.ndarray, step: np.ndarray, force_W: n
     ``sample``, ``step`` (M,) and ``force_W`` (M, 3), every (sample, contact) in sample order,
     ``samples.forces_W`` being views of ``force_W`` (so that a change to them is a change to
     the rows). For the planner, which makes them in one piece; they are used while
-    ``samples.contacts`` and ``samples.forces_W`` are the objects they were made with."""
+    ``samples.contacts`` and ``samples.forces_W`` are the objects they were made with and
+    the forces still views of them (not in a pickled or deep copy)."""
     object.__setattr__(samples, _ROWS, (samples.contacts, samples.forces_W, sample, step, force_W))
 
 
@@ -100,7 +101,12 @@ def _contact_rows(s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(sample, step, force_W)`` of every (sample, contact) of ``s`` in sample order:
     copies of the stored rows (:func:`store_contact_rows`) or joined from the samples."""
     stored = getattr(s, _ROWS, None)
-    if stored is not None and stored[0] is s.contacts and stored[1] is s.forces_W:
+    if (
+        stored is not None
+        and stored[0] is s.contacts
+        and stored[1] is s.forces_W
+        and (not s.forces_W or s.forces_W[0].base is stored[4])  # not a pickled/deep copy
+    ):
         return tuple(x.copy() for x in stored[2:])
     n_contacts = np.fromiter(map(len, s.contacts), dtype=int, count=len(s.contacts))
     si = np.repeat(np.arange(len(s.contacts)), n_contacts)

@@ -114,3 +114,19 @@ def test_the_planners_stored_rows_are_the_joined_ones(inclined):
     row = int(np.flatnonzero(contact_samples(plan).sample == j)[1])
     np.testing.assert_array_equal(contact_samples(plan).force_W, contact_samples(joined).force_W)
     assert contact_samples(plan).force_W[row].tolist() == plan.samples.forces_W[j][1].tolist()
+
+
+def test_a_copied_plan_joins_its_own_forces():
+    """A pickled or deep-copied plan's forces are arrays of their own: its contact rows are
+    joined from them (a change to them shows), not read from the copied stored rows."""
+    import copy
+    import pickle
+
+    plan = plan_walk(make_terrain("convex", 5, 0), 5)
+    for other in (pickle.loads(pickle.dumps(plan)), copy.deepcopy(plan)):
+        j = next(i for i, c in enumerate(other.samples.contacts) if len(c) == 2)
+        other.samples.forces_W[j][0] += 7.0
+        row = int(np.flatnonzero(contact_samples(other).sample == j)[0])
+        assert contact_samples(other).force_W[row].tolist() == other.samples.forces_W[j][0].tolist()
+        assert contact_samples(plan).force_W[row].tolist() == plan.samples.forces_W[j][0].tolist()
+        assert contact_samples(other).force_W[row].tolist() != plan.samples.forces_W[j][0].tolist()
