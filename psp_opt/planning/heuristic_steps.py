@@ -32,7 +32,7 @@ from psp_opt.planning.surfaces import (
     surface_through,
     target_apex_points,
 )
-from psp_opt.planning.transition import NextOrbit, find_transition
+from psp_opt.planning.transition import NextOrbit, find_transition, guard_terms
 from psp_opt.robot import RobotDescription
 
 
@@ -70,12 +70,15 @@ def _solve_step(
     hint_pair = (float(hint_xy[0]), float(hint_xy[1]))
     prev_foot = (float(prev.foot_W[0]), float(prev.foot_W[1]))
     w = math.sqrt(g / kf.apex_height_m)
+    terms = guard_terms(arc, kf.heading_rad, s_hint)  # the same for every omega
     t_guess, guessed = None, False
     for _it in range(opt.max_iterations):
         energy = kf.orbital_energy(w)
         nxt = NextOrbit(kf.heading_rad, s_hint, w, energy)
         guessed = guessed or t_guess is not None
-        t_star = find_transition(arc, nxt, prev.keyframe.heading_rad, step=k, guess_s=t_guess)
+        t_star = find_transition(
+            arc, nxt, prev.keyframe.heading_rad, step=k, guess_s=t_guess, terms=terms
+        )
         t_guess = t_star if use_guess else None
         rx, ry, vx, vy = arc.horizontal_state_at(t_star)
         px, py = rx + fx, ry + fy  # the CoM at the transition, as arc.state_at gives it

@@ -77,17 +77,29 @@ def _branch_ok(arc: SingleSupportArc, nxt: NextOrbit, heading_rad: float, t: flo
     return away and toward
 
 
-def _guard_coefficients(
-    arc: SingleSupportArc, nxt: NextOrbit
-) -> tuple[float, float, float, float, float]:
-    """The guard quartic's coefficients in ``u = e^{w t}``, highest first, as floats."""
+def guard_terms(
+    arc: SingleSupportArc, heading_rad: float, foot_sagittal_m: float
+) -> tuple[float, float, float]:
+    """``(alpha, beta, delta)`` of the guard quartic (module docstring) from ``arc`` onto an
+    orbit of heading ``heading_rad`` (rad) whose foot is at ``foot_sagittal_m`` along it
+    (m), as floats: what every omega and energy of that orbit share."""
     # A, B of arc.coefficients() and their dot products with e' (sums from 0.0 as numpy's)
     dx, dy, vx0, vy0, fx, fy = arc.start_floats
     vwx, vwy = vx0 / arc.omega, vy0 / arc.omega
-    c, s = heading_components(nxt.heading_rad)
+    c, s = heading_components(heading_rad)
     al = 0.0 + 0.5 * (dx + vwx) * c + 0.5 * (dy + vwy) * s
     be = 0.0 + 0.5 * (dx - vwx) * c + 0.5 * (dy - vwy) * s
-    de = (0.0 + fx * c + fy * s) - nxt.foot_sagittal_m
+    return al, be, (0.0 + fx * c + fy * s) - foot_sagittal_m
+
+
+def _guard_coefficients(
+    arc: SingleSupportArc, nxt: NextOrbit, terms: tuple[float, float, float] | None = None
+) -> tuple[float, float, float, float, float]:
+    """The guard quartic's coefficients in ``u = e^{w t}``, highest first, as floats
+    (``terms``: :func:`guard_terms` of ``nxt``'s heading and foot, if known)."""
+    if terms is None:
+        terms = guard_terms(arc, nxt.heading_rad, nxt.foot_sagittal_m)
+    al, be, de = terms
     w2, v2 = arc.omega**2, nxt.omega**2
     return (
         (w2 - v2) * al * al,
@@ -109,6 +121,7 @@ def find_transition(
     heading_rad: float,
     step: int | None = None,
     guess_s: float | None = None,
+    terms: tuple[float, float, float] | None = None,
 ) -> float:
     """Local time (s) of the first valid transition from ``arc`` onto ``nxt`` (closed form).
 
@@ -121,11 +134,13 @@ def find_transition(
             Newton steps on the quartic from it replace the eigenvalue solve when they
             converge onto a valid branch. The caller must confirm the final root without a
             guess, since Newton could land on a later root.
+        terms: :func:`guard_terms` of ``nxt``'s heading and foot, if the caller has them
+            (a fixed-point iteration over the next step's omega).
 
     Raises:
         InfeasiblePlanError: the two orbits never meet on a valid branch.
     """
-    cf = _guard_coefficients(arc, nxt)
+    cf = _guard_coefficients(arc, nxt, terms)
     if guess_s is not None:
         t = _newton_from_guess(arc, nxt, heading_rad, cf, guess_s)
         if t is not None:
