@@ -1,9 +1,11 @@
 """The robot-limit quantities of a plan's contacts, computed in one place.
 
 Every limit check of a :class:`~psp_opt.plan.Plan` (the planner's
-:func:`psp_opt.planning.checks.check_plan_limits`, :meth:`Plan.margins`, the figures and
-the closed loop) reads them from :func:`contact_samples`: per loaded contact (sample, step)
-the force, the contact normal, its normal and tangential parts and the leg length.
+:func:`psp_opt.planning.checks.check_plan_limits`, :meth:`Plan.margins` and the figures)
+reads them from :func:`contact_samples`: per loaded contact (sample, step) the force, the
+contact normal, its normal and tangential parts and the leg length. The closed loop, whose
+run is not yet a plan, makes the same rows with :func:`contact_rows`, and every check
+applies the same limits: :func:`leg_outside` and :func:`cone_outside`.
 
 The contact normal of a step is that of its block. A step whose ``block_index`` is -1 (a
 psp-plan/1 file without ``"block"``) or out of range takes the normal of the highest block
@@ -26,6 +28,28 @@ if TYPE_CHECKING:
 
 VERTICAL = np.array([0.0, 0.0, 1.0])
 """The normal used for a foot on no block."""
+
+LEG_TOLERANCE_M = 1e-9
+"""A leg counts as in range up to this far (m) outside ``[leg_length_min, leg_length_max]``."""
+PULL_TOLERANCE_N = 1e-9
+"""A contact counts as pushing down to this normal force (N) below 0."""
+CONE_TOLERANCE_N = 1e-6
+"""A contact force counts as inside its friction cone up to this tangential excess (N)."""
+
+
+def leg_outside(leg_m, robot):
+    """True where a leg length (m; a number or an array) leaves the robot's leg range (NaN
+    counts as outside)."""
+    lo, hi = robot.leg_length_min_m - LEG_TOLERANCE_M, robot.leg_length_max_m + LEG_TOLERANCE_M
+    return np.logical_not((leg_m >= lo) & (leg_m <= hi))
+
+
+def cone_outside(normal_force_n, tangential_force_n, mu: float):
+    """True where a contact force (its normal and tangential parts, N) pulls or leaves the
+    friction cone of coefficient ``mu``."""
+    return (normal_force_n < -PULL_TOLERANCE_N) | (
+        tangential_force_n > mu * normal_force_n + CONE_TOLERANCE_N
+    )
 
 
 def step_normal(terrain, block_index: int, foot_W) -> np.ndarray:
@@ -74,13 +98,29 @@ def contact_samples(plan: Plan, normals=None) -> ContactSamples:
     :func:`contact_normals`)."""
     s = plan.samples
     nrm = contact_normals(plan) if normals is None else np.asarray(normals, dtype=float)
-    si, ki, f = _contact_rows(s)
     feet = np.array([st.foot_W for st in plan.steps])
-    n_k = nrm[ki]
-    fn = np.einsum("ij,ij->i", f, n_k)
-    ft = np.linalg.norm(f - fn[:, None] * n_k, axis=1)
-    legs = np.linalg.norm(s.com_W[si] - feet[ki], axis=1)
-    return ContactSamples(si, ki, f, n_k, fn, ft, legs)
+    return contact_rows(s.com_W, feet, nrm, *_contact_rows(s))
+
+
+def contact_rows(com_W, feet_W, normals, sample, step, force_W) -> ContactSamples:
+    """The :class:`ContactSamples` of contact rows ``sample``, ``step`` (M,) and ``force_W``
+    (M, 3) N (:func:`join_contact_rows`), with the CoM ``com_W`` (N, 3) m per sample and the
+    feet ``feet_W`` (K, 3) m and ``normals`` (K, 3) per step."""
+    n_k = normals[step]
+    fn = np.einsum("ij,ij->i", force_W, n_k)
+    ft = np.linalg.norm(force_W - fn[:, None] * n_k, axis=1)
+    legs = np.linalg.norm(com_W[sample] - feet_W[step], axis=1)
+    return ContactSamples(sample, step, force_W, n_k, fn, ft, legs)
+
+
+def join_contact_rows(contacts, forces_W) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(sample, step, force_W)`` rows, every (sample, contact) in sample order, of the
+    steps in contact per sample (``contacts``) and their forces (``forces_W``: per sample
+    (n_contacts, 3), N)."""
+    n_contacts = np.fromiter(map(len, contacts), dtype=int, count=len(contacts))
+    si = np.repeat(np.arange(len(contacts)), n_contacts)
+    ki = np.fromiter(chain.from_iterable(contacts), dtype=int, count=int(n_contacts.sum()))
+    return si, ki, np.concatenate(forces_W, axis=0)
 
 
 _ROWS = "_contact_rows"
@@ -108,10 +148,7 @@ def _contact_rows(s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         and (not s.forces_W or s.forces_W[0].base is stored[4])  # not a pickled/deep copy
     ):
         return tuple(x.copy() for x in stored[2:])
-    n_contacts = np.fromiter(map(len, s.contacts), dtype=int, count=len(s.contacts))
-    si = np.repeat(np.arange(len(s.contacts)), n_contacts)
-    ki = np.fromiter(chain.from_iterable(s.contacts), dtype=int, count=int(n_contacts.sum()))
-    return si, ki, np.concatenate(s.forces_W, axis=0)
+    return join_contact_rows(s.contacts, s.forces_W)
 
 
 def plan_margins(plan: Plan) -> dict[str, float]:

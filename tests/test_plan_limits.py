@@ -2,14 +2,16 @@
 
 import dataclasses
 import json
+import math
 
 import numpy as np
 import pytest
 
 from psp_opt.errors import InfeasiblePlanError
-from psp_opt.limits import contact_normals, contact_samples
+from psp_opt.limits import cone_outside, contact_normals, contact_samples, leg_outside
 from psp_opt.plan import Plan
 from psp_opt.planning import check_plan_limits, plan_walk
+from psp_opt.robot import DEFAULT_ROBOT
 from psp_opt.terrain.generators import make_terrain
 
 
@@ -130,3 +132,52 @@ def test_a_copied_plan_joins_its_own_forces():
         assert contact_samples(other).force_W[row].tolist() == other.samples.forces_W[j][0].tolist()
         assert contact_samples(plan).force_W[row].tolist() == plan.samples.forces_W[j][0].tolist()
         assert contact_samples(other).force_W[row].tolist() != plan.samples.forces_W[j][0].tolist()
+
+
+def test_the_figures_friction_angles_use_the_block_under_a_foot_without_block(inclined):
+    """The friction-angle figure's data (viz.plan_data) with block_index -1 equal those with
+    the explicit block, and their largest angle is Plan.margins' (a vertical normal for -1,
+    as the figures once assumed, reads a different angle on the inclined blocks)."""
+    from psp_opt.viz.plan_data import friction_cone_angles_deg
+
+    d = inclined.to_dict()
+    for s in d["steps"]:
+        del s["block"]
+    unknown = Plan.from_dict(json.loads(json.dumps(d)))
+    known = friction_cone_angles_deg(inclined)
+    blind = friction_cone_angles_deg(unknown)
+    for side in ("left", "right"):
+        np.testing.assert_array_equal(blind[side], known[side])
+    largest = max(np.nanmax(known["left"]), np.nanmax(known["right"]))
+    assert largest == pytest.approx(inclined.margins()["max_friction_angle_deg"], abs=1e-9)
+    assert largest == pytest.approx(unknown.margins()["max_friction_angle_deg"], abs=1e-9)
+    # independently, per sample: the angle from the step's own block normal
+    s = inclined.samples
+    vertical = []
+    for i, (contacts, forces) in enumerate(zip(s.contacts, s.forces_W, strict=True)):
+        for k, f in zip(contacts, forces, strict=True):
+            n = inclined.terrain.blocks[inclined.steps[k].block_index].normal_W
+            fn = f @ n
+            ft = np.linalg.norm(f - fn * n)
+            side = inclined.steps[k].stance
+            assert known[side][i] == pytest.approx(np.degrees(np.arctan2(ft, fn)), abs=1e-9)
+            vertical.append(np.degrees(np.arctan2(np.linalg.norm(f[:2]), f[2])))
+    assert abs(max(vertical) - largest) > 1.0
+
+
+def test_the_limit_rules_agree_on_numbers_and_arrays():
+    """leg_outside and cone_outside, used by the planner's check (arrays) and the closed loop
+    (numbers and arrays), against the rules written out."""
+    r = DEFAULT_ROBOT
+    lo, hi = r.leg_length_min_m, r.leg_length_max_m
+    legs = [lo - 1e-3, lo, 0.5 * (lo + hi), hi, hi + 1e-8, math.nan]
+    want = [True, False, False, False, True, True]
+    assert [bool(leg_outside(x, r)) for x in legs] == want
+    assert leg_outside(np.array(legs), r).tolist() == want
+    mu = 0.5
+    forces = [(100.0, 10.0), (100.0, 50.0), (100.0, 50.1), (-1.0, 0.0), (0.0, 0.0)]
+    want = [ft > mu * fn + 1e-6 or fn < -1e-9 for fn, ft in forces]
+    assert want == [False, False, True, True, False]
+    assert [bool(cone_outside(fn, ft, mu)) for fn, ft in forces] == want
+    fn, ft = np.array(forces).T
+    assert cone_outside(fn, ft, mu).tolist() == want

@@ -26,6 +26,7 @@ import numpy as np
 from psp_opt.control.closed_loop_run import ClosedLoopRun
 from psp_opt.control.closed_loop_types import PlanClosedLoopResult
 from psp_opt.errors import InfeasiblePlanError
+from psp_opt.limits import cone_outside, contact_rows, join_contact_rows, leg_outside
 from psp_opt.model.contact import Mode
 from psp_opt.plan import Plan, PlanSamples, PlanStep
 
@@ -68,20 +69,22 @@ def _check_contacts(run: ClosedLoopRun, T, P, C, forces, feet_W) -> None:
     foot of ``feet_W``) leaves the robot's range or whose contact force leaves the friction
     cone of its foot's face."""
     mu = run.mu
-    for i, c in enumerate(C):
-        for j, kk in enumerate(c):
-            run.check_leg(P[i], feet_W[kk], int(kk), T[i])
-            f = forces[i][j]
-            nrm = run.normal(kk)
-            fn = float(f @ nrm)
-            ft = float(np.linalg.norm(f - fn * nrm))
-            if fn < -1e-9 or ft > mu * fn + 1e-6:
-                raise InfeasiblePlanError(
-                    f"contact force {np.round(f, 2).tolist()} N of foot {kk} at "
-                    f"t = {T[i]:.3f} s leaves the friction cone (mu = {mu})",
-                    constraint="friction_cone",
-                    step=int(kk),
-                )
+    normals = np.array([run.normal(k) for k in range(len(feet_W))])
+    c = contact_rows(P, feet_W, normals, *join_contact_rows(C, forces))
+    leg_bad = leg_outside(c.leg_length_m, run.robot)
+    bad = np.nonzero(leg_bad | cone_outside(c.normal_force_n, c.tangential_force_n, mu))[0]
+    if not bad.size:
+        return
+    j = bad[0]  # the first (sample, contact) in time order; its leg is checked first
+    i, kk = int(c.sample[j]), int(c.step[j])
+    if leg_bad[j]:
+        raise run.leg_error(float(c.leg_length_m[j]), kk, T[i])
+    raise InfeasiblePlanError(
+        f"contact force {np.round(c.force_W[j], 2).tolist()} N of foot {kk} at "
+        f"t = {T[i]:.3f} s leaves the friction cone (mu = {mu})",
+        constraint="friction_cone",
+        step=kk,
+    )
 
 
 def _check_swing_times(run: ClosedLoopRun) -> None:

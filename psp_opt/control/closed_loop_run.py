@@ -19,7 +19,7 @@ from psp_opt.control.closed_loop_types import ClosedLoopOptions, Disturbance
 from psp_opt.control.robust_controller import RobustController
 from psp_opt.control.world import WorldErrors, WorldState
 from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
-from psp_opt.limits import step_normal
+from psp_opt.limits import leg_outside, step_normal
 from psp_opt.model.contact import Mode
 from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan
@@ -148,14 +148,18 @@ class ClosedLoopRun:
         """:class:`InfeasiblePlanError` when the leg of step ``k`` from its foot ``foot_W``
         to the CoM ``p`` ((3,) m, world frame) leaves the robot's range at ``t`` s."""
         leg = float(np.linalg.norm(p - foot_W))
+        if leg_outside(leg, self.robot):
+            raise self.leg_error(leg, k, t)
+
+    def leg_error(self, leg_m: float, k: int, t: float) -> InfeasiblePlanError:
+        """The error of step ``k``'s leg of ``leg_m`` m, outside the robot's range at ``t`` s."""
         r = self.robot
-        if not r.leg_length_min_m - 1e-9 <= leg <= r.leg_length_max_m + 1e-9:
-            raise InfeasiblePlanError(
-                f"leg length {leg:.3f} m at t = {t:.3f} s is outside "
-                f"[{r.leg_length_min_m}, {r.leg_length_max_m}] m",
-                constraint="leg_length",
-                step=k,
-            )
+        return InfeasiblePlanError(
+            f"leg length {leg_m:.3f} m at t = {t:.3f} s is outside "
+            f"[{r.leg_length_min_m}, {r.leg_length_max_m}] m",
+            constraint="leg_length",
+            step=k,
+        )
 
     def trigger(self, i: int, t: float, k: int, p, v) -> np.ndarray:
         """Apply disturbance i at time t during step k; returns the new velocity (3,) m/s

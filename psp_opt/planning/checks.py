@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from psp_opt.errors import InfeasiblePlanError
-from psp_opt.limits import contact_samples
+from psp_opt.limits import cone_outside, contact_samples, leg_outside
 from psp_opt.plan import Plan
 
 
@@ -26,7 +26,7 @@ def check_plan_limits(plan: Plan, normals: list[np.ndarray] | None = None) -> No
     mu = r.friction_coefficient
     c = contact_samples(plan, normals)
     si, ki, leg = c.sample, c.step, c.leg_length_m
-    bad = np.nonzero((leg < r.leg_length_min_m - 1e-9) | (leg > r.leg_length_max_m + 1e-9))[0]
+    bad = np.nonzero(leg_outside(leg, r))[0]
     if bad.size:
         j = bad[0]
         raise InfeasiblePlanError(
@@ -36,7 +36,7 @@ def check_plan_limits(plan: Plan, normals: list[np.ndarray] | None = None) -> No
             step=int(ki[j]),
         )
     fn, ft = c.normal_force_n, c.tangential_force_n
-    bad = np.nonzero((fn < -1e-9) | (ft > mu * fn + 1e-6))[0]
+    bad = np.nonzero(cone_outside(fn, ft, mu))[0]
     if bad.size:
         j = bad[0]
         raise InfeasiblePlanError(

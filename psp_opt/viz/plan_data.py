@@ -14,6 +14,7 @@ import math
 
 import numpy as np
 
+from psp_opt.limits import contact_samples
 from psp_opt.model.contact import Mode
 from psp_opt.model.frames import heading_frame
 from psp_opt.plan import Plan
@@ -41,16 +42,6 @@ def step_phase_states(plan: Plan, k: int) -> dict[str, np.ndarray]:
     return {"idx": idx, "s": rel @ e, "sd": vel @ e, "l": rel @ n, "ld": vel @ n, "dual": dual}
 
 
-def _block_normals(plan: Plan) -> list[np.ndarray]:
-    out = []
-    for st in plan.steps:
-        if 0 <= st.block_index < len(plan.terrain.blocks):
-            out.append(plan.terrain.blocks[st.block_index].normal_W)
-        else:
-            out.append(np.array([0.0, 0.0, 1.0]))
-    return out
-
-
 def leg_forces_local(plan: Plan) -> dict[str, np.ndarray]:
     """Ground reaction force of each leg in its step's heading frame, (N, 3), NaN in swing.
 
@@ -70,18 +61,17 @@ def leg_forces_local(plan: Plan) -> dict[str, np.ndarray]:
 def friction_cone_angles_deg(plan: Plan) -> dict[str, np.ndarray]:
     """Angle of each leg's force from its contact normal, ``atan(|f_t| / f_n)`` (deg), NaN in swing.
 
-    The normal is that of the terrain block under the foot.
+    The normals and the force split are the limit checks' (:func:`psp_opt.limits.contact_samples`,
+    as :meth:`Plan.margins`): a step's block, the block under the foot for ``block_index`` -1.
     """
-    smp = plan.samples
-    n = len(smp)
-    normals = _block_normals(plan)
-    out = {side: np.full(n, np.nan) for side in ("left", "right")}
-    for i in range(n):
-        for k, f in zip(smp.contacts[i], smp.forces_W[i], strict=True):
-            nrm = normals[k]
-            fn = float(f @ nrm)
-            ft = float(np.linalg.norm(f - fn * nrm))
-            out[plan.steps[k].stance][i] = math.degrees(math.atan2(ft, fn))
+    c = contact_samples(plan)
+    angles = c.friction_angle_deg()
+    stance = np.array([st.stance.value for st in plan.steps])[c.step]
+    out = {}
+    for side in ("left", "right"):
+        out[side] = np.full(len(plan.samples), np.nan)
+        on = stance == side
+        out[side][c.sample[on]] = angles[on]
     return out
 
 
