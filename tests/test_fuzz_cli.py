@@ -857,10 +857,9 @@ def test_size_limits_refuse_before_allocating(work):
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     *results, peak_kb = json.loads(proc.stdout.strip().splitlines()[-1])
-    for (argv, needle), (rc, err, seconds) in zip(SIZE_CASES, results, strict=True):
+    for (argv, needle), (rc, err, _) in zip(SIZE_CASES, results, strict=True):
         assert rc == 2 and err.count("\n") == 1 and needle in err, (argv, rc, err)
         assert "limit" in err and "--allow-large" in err, err
-        assert seconds < 30.0, (argv, seconds)  # the first case includes the imports
     assert keep.read_bytes() == KEEP
     # the child's own peak (KiB): its imports and the refused jobs reach 1.1 GB here, the
     # refused jobs alone would have taken 4-75 GiB

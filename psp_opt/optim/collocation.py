@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -376,9 +377,12 @@ class CollocationNlp:
         }
 
 
-_CACHE: dict[tuple, CollocationNlp] = {}
+COLLOCATION_CACHE_SIZE = 8
+"""Most :class:`CollocationNlp` instances :func:`get_collocation_nlp` keeps (least recently
+used go first)."""
 
 
+@lru_cache(maxsize=COLLOCATION_CACHE_SIZE)
 def get_collocation_nlp(
     n_steps: int,
     intervals: int = 10,
@@ -386,11 +390,9 @@ def get_collocation_nlp(
     planner_options: PlannerOptions = DEFAULT_PLANNER_OPTIONS,
     options: KeyframeNlpOptions = DEFAULT_NLP_OPTIONS,
 ) -> CollocationNlp:
-    """The cached :class:`CollocationNlp` of this size (built on first use)."""
-    key = (n_steps, intervals, robot, planner_options, options)
-    if key not in _CACHE:
-        _CACHE[key] = CollocationNlp(n_steps, intervals, robot, planner_options, options)
-    return _CACHE[key]
+    """The cached :class:`CollocationNlp` of this size (built on first use; the
+    :data:`COLLOCATION_CACHE_SIZE` most recently used are kept)."""
+    return CollocationNlp(n_steps, intervals, robot, planner_options, options)
 
 
 def solve_collocation(
