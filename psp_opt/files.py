@@ -21,15 +21,14 @@ the temporary one; two processes writing the same output leave the last complete
 **Strict reading.** :func:`read_text` refuses missing files, folders, files above
 :data:`MAX_INPUT_BYTES`, and anything that is not UTF-8 text (binary data, NUL bytes);
 :func:`read_document` parses TOML (``.toml``) or JSON (anything else) and refuses JSON's
-non-standard ``NaN`` / ``Infinity`` literals. :func:`json_safe` turns non-finite numbers
-into ``null``, so no output JSON ever holds a bare ``NaN``.
+non-standard ``NaN`` / ``Infinity`` literals. :func:`json_bytes` writes non-finite numbers
+as ``null``, so no output JSON ever holds a bare ``NaN``.
 """
 
 from __future__ import annotations
 
 import contextlib
 import json
-import math
 import os
 from collections.abc import Iterator
 from pathlib import Path
@@ -186,28 +185,38 @@ def write_text(path, text: str) -> Path:
     return write_bytes(path, text.encode("utf-8"))
 
 
-def json_safe(obj):
-    """``obj`` with every non-finite float (NaN, +-inf) replaced by ``None`` (JSON null)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [json_safe(v) for v in obj]
-    return obj
+def json_bytes(obj, indent: int | None = None) -> bytes:
+    """``obj`` as standard JSON, UTF-8 bytes, written by orjson.
+
+    Non-finite numbers (NaN, +-inf) become ``null``; numpy arrays and scalars are written as
+    numbers; dict keys that are not strings become strings, as :func:`json.dumps` does. Floats
+    are written in their shortest round-trip form, so reading the file back gives the same
+    float64 values. A 25-step plan (about 1 MB) is written about ten times faster than by
+    :func:`json.dumps` (``bench/bench_cli_startup.py``'s ``psp plan`` case).
+
+    Args:
+        obj: dicts, lists, tuples, strings, numbers, booleans, None, numpy arrays.
+        indent: None for the compact form; any other value indents by two spaces.
+
+    Raises:
+        TypeError: an object that is none of the above (orjson's ``JSONEncodeError``).
+    """
+    import orjson
+
+    option = orjson.OPT_SERIALIZE_NUMPY | orjson.OPT_NON_STR_KEYS
+    if indent is not None:
+        option |= orjson.OPT_INDENT_2
+    return orjson.dumps(obj, option=option)
 
 
-def dumps_json(obj, **kwargs) -> str:
-    """``json.dumps(obj, **kwargs)``, standard JSON only: non-finite numbers become null."""
-    try:
-        return json.dumps(obj, allow_nan=False, **kwargs)
-    except ValueError:  # a NaN or infinity somewhere: write null there
-        return json.dumps(json_safe(obj), allow_nan=False, **kwargs)
+def dumps_json(obj, indent: int | None = None) -> str:
+    """:func:`json_bytes` as text."""
+    return json_bytes(obj, indent).decode("utf-8")
 
 
-def write_json(path, obj, **kwargs) -> Path:
-    """Write ``obj`` as standard JSON (:func:`dumps_json`) to ``path`` atomically."""
-    return write_text(path, dumps_json(obj, **kwargs))
+def write_json(path, obj, indent: int | None = None) -> Path:
+    """Write ``obj`` as standard JSON (:func:`json_bytes`) to ``path`` atomically."""
+    return write_bytes(path, json_bytes(obj, indent))
 
 
 def read_bytes(path, what: str = "input file", max_bytes: int = MAX_INPUT_BYTES) -> bytes:

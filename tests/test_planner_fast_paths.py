@@ -105,3 +105,67 @@ def test_quintic_eval_rows_is_quintic_eval_bit_for_bit():
     t = rng.uniform(0.0, 0.3, size=40)
     for got, want in zip(quintic_eval_rows(coeffs, t), quintic_eval(coeffs, t), strict=True):
         assert got.shape == (40, 3) and np.array_equal(got, want)
+
+
+def _ds_residuals_by_solve(ends, half, stretches, m, g, n_pts=12):
+    """The dual-support phases' largest flywheel moments with the quintic solved by
+    ``np.linalg.solve`` (what :func:`psp_opt.planning.schedule._ds_residuals` writes in
+    closed form) and evaluated by :func:`split_contact_forces`, row by row."""
+    from psp_opt.planning.multicontact import quintic_coefficients, quintic_eval
+
+    E = ends.states
+    K, M = E.shape[0], stretches.shape[1]
+    out = np.empty((K, M))
+    for k in range(K):
+        for i in range(M):
+            T = 2 * half[k] + stretches[k, i]
+            coeffs = quintic_coefficients(*E[k], T)
+            tau = np.linspace(0.0, 1.0, n_pts) * T
+            p, _, a = quintic_eval(coeffs, tau)
+            f1, f2 = ends.feet_W[k], ends.feet_W[k + 1]
+            n1, n2 = ends.normals_W[k], ends.normals_W[k + 1]
+            _, torque, _ = split_contact_forces(p, a, f1, f2, n1, n2, m, g)
+            out[k, i] = np.abs(torque).max()
+    return out
+
+
+@pytest.mark.parametrize("kind", ["convex", "inclined", "circular"])
+def test_the_retiming_costs_are_the_solved_quintics_moments(kind):
+    """The retiming's batch of candidate dual supports (closed-form quintics) gives the
+    largest flywheel moment of each candidate as a quintic solved by LU and split sample by
+    sample does, to 1e-9 relative."""
+    from psp_opt.model.contact import Stance
+    from psp_opt.planning.heuristic_steps import design_heuristic_steps
+    from psp_opt.planning.keyframes import footholds_from_terrain, heuristic_keyframes
+    from psp_opt.planning.options import PlannerOptions
+    from psp_opt.planning.schedule import DS_STRETCH_CANDIDATES, _ds_residuals, _phase_ends
+    from psp_opt.robot import RobotDescription
+    from psp_opt.terrain.generators import make_terrain
+
+    robot, opt = RobotDescription(), PlannerOptions()
+    terrain = make_terrain(kind, 6, 3)
+    hints = footholds_from_terrain(terrain, 6)
+    kfs = heuristic_keyframes(terrain, hints)
+    designs = design_heuristic_steps(terrain, hints, kfs, robot, opt, Stance.RIGHT)
+    normals = [terrain.blocks[d.hint.block_index].normal_W for d in designs]
+    half = np.full(len(designs) - 1, opt.dual_support_half_s)
+    ends = _phase_ends(designs, normals, half)
+    stretches = DS_STRETCH_CANDIDATES[None, :] * half[:, None]
+    fast = _ds_residuals(ends, half, stretches, robot.mass_kg, robot.gravity_mps2)
+    ref = _ds_residuals_by_solve(ends, half, stretches, robot.mass_kg, robot.gravity_mps2)
+    np.testing.assert_allclose(fast, ref, rtol=1e-9, atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["convex", "concave", "inclined", "circular"])
+def test_every_step_s_omega_is_the_fixed_point_of_its_surface(kind):
+    """The secant-accelerated fixed point: each designed step's omega is sqrt(g / h) with h
+    the height of its own CoM surface above its foot, to 1e-11 1/s."""
+    from psp_opt.planning import plan_walk
+    from psp_opt.terrain.generators import make_terrain
+
+    plan = plan_walk(make_terrain(kind, 12, 5), 12)
+    g = plan.robot.gravity_mps2
+    for s in plan.steps[1:]:
+        x, y, z = s.foot_W.tolist()
+        h = s.surface.a * x + s.surface.b * y + s.surface.c - z
+        assert abs(s.omega - np.sqrt(g / h)) < 1e-11, (s.index, s.omega, np.sqrt(g / h))

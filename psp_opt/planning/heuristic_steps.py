@@ -6,8 +6,9 @@ lateral foot is placed (:func:`~psp_opt.planning.surfaces.place_lateral`) and th
 surface is designed: it passes through the transition point, has no lateral slope, and
 rises along the heading towards the midpoint of the next two target apex points (the target
 apex height above each foothold). The surface fixes the apex height and hence ``omega``,
-which moves the transition: the three are solved together by a fixed-point iteration
-(converged to 1e-12 1/s in a few iterations). Explicit keyframes are met exactly instead,
+which moves the transition: the three are solved together by a fixed-point iteration,
+accelerated by secant steps (converged to 1e-12 1/s in four to five evaluations off flat
+ground, one on level ground). Explicit keyframes are met exactly instead,
 by :func:`~psp_opt.planning.surfaces.design_keyed_steps`.
 """
 
@@ -43,6 +44,38 @@ def _surface_target(targets: np.ndarray, j: int) -> np.ndarray:
     return targets[j]
 
 
+def _next_omega(w, w_new, residual, w_last, residual_last) -> float:
+    """The next iterate of the fixed point ``w = F(w)`` (1/s): the secant root of
+    ``F(w) - w`` through this iterate and the last one, or the plain step ``F(w)``.
+
+    ``F`` is a contraction (about 3e-3 on rough ground), so the plain step gains two to three
+    digits per iteration; the secant step converges superlinearly and saves about half of the
+    iterations (each a transition, a lateral placement and a terrain query). The secant step
+    is taken only when it stays within half a residual of the plain step (``F`` is piecewise
+    smooth: a lateral limit that starts binding, or a foot that changes block, bends it);
+    the convergence test (``|F(w) - w| < 1e-12``) is the same for both.
+    """
+    if w_last is None or residual == residual_last:
+        return w_new
+    w_secant = w - residual * (w - w_last) / (residual - residual_last)
+    if abs(w_secant - w_new) <= 0.5 * abs(residual):
+        return w_secant
+    return w_new
+
+
+def _apex_height_in_leg_range(h: float, robot: RobotDescription, k: int) -> float:
+    """``h``, the apex height (m) of step k's CoM surface above its foot, if the legs reach
+    it; else an :class:`InfeasiblePlanError` (``apex_height``) naming the step."""
+    if not robot.leg_length_min_m < h < robot.leg_length_max_m:
+        raise InfeasiblePlanError(
+            f"the CoM surface puts the apex {h:.3f} m above the foot, outside the leg "
+            f"range ({robot.leg_length_min_m}, {robot.leg_length_max_m}) m",
+            constraint="apex_height",
+            step=k,
+        )
+    return h
+
+
 def _solve_step(
     terrain,
     prev: StepDesign,
@@ -72,6 +105,7 @@ def _solve_step(
     w = math.sqrt(g / kf.apex_height_m)
     terms = guard_terms(arc, kf.heading_rad, s_hint)  # the same for every omega
     t_guess, guessed = None, False
+    w_last = residual_last = None  # the previous iterate and its residual, for the secant
     for _it in range(opt.max_iterations):
         energy = kf.orbital_energy(w)
         nxt = NextOrbit(kf.heading_rad, s_hint, w, energy)
@@ -101,19 +135,14 @@ def _solve_step(
         sc = pz - sa * px - sb * py
         if not (math.isfinite(sa) and math.isfinite(sb) and math.isfinite(sc)):
             surface_through((px, py, pz), kf.heading_rad, slope)  # raises, naming it
-        h = sa * fx_new + sb * fy_new + sc - z_f
-        if not robot.leg_length_min_m < h < robot.leg_length_max_m:
-            raise InfeasiblePlanError(
-                f"the CoM surface puts the apex {h:.3f} m above the foot, outside the leg "
-                f"range ({robot.leg_length_min_m}, {robot.leg_length_max_m}) m",
-                constraint="apex_height",
-                step=k,
-            )
+        h = _apex_height_in_leg_range(sa * fx_new + sb * fy_new + sc - z_f, robot, k)
         w_new = math.sqrt(g / h)
-        if abs(w_new - w) < 1e-12:
+        residual = w_new - w
+        if abs(residual) < 1e-12:
             w = w_new
             break
-        w = w_new
+        w_next = _next_omega(w, w_new, residual, w_last, residual_last)
+        w, w_last, residual_last = w_next, w, residual
     else:
         raise InfeasiblePlanError(
             "transition and CoM surface did not converge",

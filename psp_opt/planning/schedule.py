@@ -77,17 +77,22 @@ def _ds_residuals(
     Eb = np.repeat(E, M, axis=0)  # (K M, 6, 3)
     x0, v0, a0, x1, v1, a1 = (Eb[:, i] for i in range(6))
     T = dur[:, None]
-    Mx = np.empty((K * M, 3, 3))
-    Mx[:, 0] = np.stack([dur**3, dur**4, dur**5], axis=1)
-    Mx[:, 1] = np.stack([3 * dur**2, 4 * dur**3, 5 * dur**4], axis=1)
-    Mx[:, 2] = np.stack([6 * dur, 12 * dur**2, 20 * dur**3], axis=1)
-    rhs = np.stack([x1 - (x0 + v0 * T + 0.5 * a0 * T**2), v1 - (v0 + a0 * T), a1 - a0], axis=1)
-    c345 = np.linalg.solve(Mx, rhs)  # (K M, 3, 3)
+    # the quintic's c3..c5 in closed form: the boundary residuals r0, r1, r2 of position,
+    # velocity and acceleration solve [T^3 T^4 T^5; 3T^2 4T^3 5T^4; 6T 12T^2 20T^3] c = r
+    r0 = x1 - (x0 + v0 * T + 0.5 * a0 * T**2)
+    r1 = (v1 - (v0 + a0 * T)) * T
+    r2 = (a1 - a0) * (0.5 * T**2)
+    inv3 = 1.0 / T**3
+    c345 = (
+        (10.0 * r0 - 4.0 * r1 + r2) * inv3,
+        (-15.0 * r0 + 7.0 * r1 - 2.0 * r2) * (inv3 / T),
+        (6.0 * r0 - 3.0 * r1 + r2) * (inv3 / T**2),
+    )  # each (K M, 3)
     tau = np.linspace(0.0, 1.0, n_pts)[None, :] * dur[:, None]  # (K M, P)
     p, a = np.empty((3, K * M, n_pts)), np.empty((3, K * M, n_pts))  # components first
     for j in range(3):
         x0j, v0j, a0j = x0[:, j, None], v0[:, j, None], a0[:, j, None]
-        c3, c4, c5 = (c345[:, i, j, None] for i in range(3))
+        c3, c4, c5 = (c[:, j, None] for c in c345)
         p[j] = x0j + tau * (v0j + tau * (0.5 * a0j + tau * (c3 + tau * (c4 + tau * c5))))
         a[j] = a0j + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
     shape = (3, K, M * n_pts)  # one row per phase: its candidates' points
