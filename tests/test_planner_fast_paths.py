@@ -28,7 +28,9 @@ def _phases(seed: int, K: int = 5, S: int = 17):
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
-def test_the_batched_splits_are_split_contact_forces_bit_for_bit(seed):
+def test_the_batched_splits_are_split_contact_forces(seed):
+    """The batched splits give split_contact_forces' forces, torques and shares bit for bit,
+    and the retiming's moments (A + lam B) its torques to rounding."""
     feet, normals, com, acc = _phases(seed)
     K, S = com.shape[:2]
     rows = np.repeat(np.arange(K), S)
@@ -43,10 +45,11 @@ def test_the_batched_splits_are_split_contact_forces_bit_for_bit(seed):
         9.81,
     )
     moment = dual_support_moments(
-        np.moveaxis(com, -1, 0), np.moveaxis(acc, -1, 0), feet, normals, 31.0, 9.81
+        np.moveaxis(com, -1, 0), np.moveaxis(acc, -1, 0), feet, 31.0, 9.81
     )
     got = np.stack([m.reshape(-1) for m in moment], axis=1)
-    assert np.array_equal(got, -torque)
+    # A + lam B (the internal force along the feet's line has no moment): equal to rounding
+    np.testing.assert_allclose(got, -torque, rtol=0.0, atol=1e-12 * np.abs(torque).max())
     assert np.abs(torque).max() > 0.0
     f2, tq2, lam2 = split_dual_support(
         com.reshape(-1, 3), acc.reshape(-1, 3), rows, feet, normals, 31.0, 9.81
@@ -107,7 +110,7 @@ def test_quintic_eval_rows_is_quintic_eval_bit_for_bit():
         assert got.shape == (40, 3) and np.array_equal(got, want)
 
 
-def _ds_residuals_by_solve(ends, half, stretches, m, g, n_pts=12):
+def _ds_residuals_by_solve(ends, normals, half, stretches, m, g, n_pts=12):
     """The dual-support phases' largest flywheel moments with the quintic solved by
     ``np.linalg.solve`` (what :func:`psp_opt.planning.schedule._ds_residuals` writes in
     closed form) and evaluated by :func:`split_contact_forces`, row by row."""
@@ -123,7 +126,7 @@ def _ds_residuals_by_solve(ends, half, stretches, m, g, n_pts=12):
             tau = np.linspace(0.0, 1.0, n_pts) * T
             p, _, a = quintic_eval(coeffs, tau)
             f1, f2 = ends.feet_W[k], ends.feet_W[k + 1]
-            n1, n2 = ends.normals_W[k], ends.normals_W[k + 1]
+            n1, n2 = normals[k], normals[k + 1]
             _, torque, _ = split_contact_forces(p, a, f1, f2, n1, n2, m, g)
             out[k, i] = np.abs(torque).max()
     return out
@@ -149,10 +152,10 @@ def test_the_retiming_costs_are_the_solved_quintics_moments(kind):
     designs = design_heuristic_steps(terrain, hints, kfs, robot, opt, Stance.RIGHT)
     normals = [terrain.blocks[d.hint.block_index].normal_W for d in designs]
     half = np.full(len(designs) - 1, opt.dual_support_half_s)
-    ends = _phase_ends(designs, normals, half)
+    ends = _phase_ends(designs, half)
     stretches = DS_STRETCH_CANDIDATES[None, :] * half[:, None]
     fast = _ds_residuals(ends, half, stretches, robot.mass_kg, robot.gravity_mps2)
-    ref = _ds_residuals_by_solve(ends, half, stretches, robot.mass_kg, robot.gravity_mps2)
+    ref = _ds_residuals_by_solve(ends, normals, half, stretches, robot.mass_kg, robot.gravity_mps2)
     np.testing.assert_allclose(fast, ref, rtol=1e-9, atol=1e-9)
 
 

@@ -339,7 +339,7 @@ def assemble_plan(
     g, m = robot.gravity_mps2, robot.mass_kg
     half = dual_support_halves(designs, opt.dual_support_half_s, robot.min_swing_time_s)
     normals = [terrain.blocks[d.hint.block_index].normal_W for d in designs]
-    designs = retime_dual_support(designs, normals, half, m, g)
+    designs = retime_dual_support(designs, half, m, g)
     sched = schedule_phases(designs, half, opt)
     check_swing_times(designs, sched, robot)
     _check_step_lengths(designs, robot)

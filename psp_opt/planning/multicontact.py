@@ -227,22 +227,30 @@ def _split_xyz(com_W, com_acc_W, vectors, scalars, mass_kg: float, gravity_mps2:
     return f1, f2, tuple(x + y for x, y in zip(m1, m2, strict=True)), lam
 
 
-def dual_support_moments(com_W, com_acc_W, feet_W, normals_W, mass_kg, gravity_mps2):
+def dual_support_moments(com_W, com_acc_W, feet_W, mass_kg, gravity_mps2):
     """The moment ``sum_i (p_i - p) x f_i`` (N m) of the first split of
     :func:`split_contact_forces` at the samples of K dual-support phases at once.
 
     ``com_W``, ``com_acc_W``: (3, K, S), components first: the CoM positions (m) and
     accelerations (m/s^2) of S samples of each phase; phase k joins step k (foot
-    ``feet_W[k]``, normal ``normals_W[k]``) to step k + 1; ``feet_W``, ``normals_W``:
-    (K + 1, 3). Returns the moment's ``(x, y, z)``, each (K, S): minus the flywheel torque of
-    :func:`split_contact_forces` on the same rows, the same numbers (the same operations,
-    element by element, on rows of one component, with what the feet of a phase share
-    computed once per phase; no forces are kept).
+    ``feet_W[k]``) to step k + 1; ``feet_W``: (K + 1, 3). Returns the moment's ``(x, y, z)``,
+    each (K, S): minus the flywheel torque of :func:`split_contact_forces` on the same rows,
+    to rounding.
+
+    With ``F`` the total force, ``r1`` the trailing foot from the CoM and ``sep`` the
+    leading foot from the trailing one, the split's forces are ``f1 = (1 - lam) F + s d`` and
+    ``f2 = lam F - s d`` with ``d = sep / |sep|``, so their moment is
+    ``r1 x F + lam (sep x F) - s (sep x d) = A + lam B``: the internal force along the line of
+    the feet has none, and the moment needs only ``A``, ``B`` and the share ``lam`` (the
+    contact normals do not enter it).
     """
-    vectors, scalars = _phase_terms(feet_W, normals_W)
-    vectors = tuple(x.T[:, :, None] for x in vectors)
-    scalars = tuple(q[:, None] for q in scalars)
-    return _split_xyz(com_W, com_acc_W, vectors, scalars, mass_kg, gravity_mps2)[2]
+    gravity = np.array([0.0, 0.0, gravity_mps2]).reshape((3,) + (1,) * (np.ndim(com_acc_W) - 1))
+    F = mass_kg * (com_acc_W + gravity)
+    foot1 = feet_W[:-1].T[:, :, None]
+    sep = (feet_W[1:] - feet_W[:-1]).T[:, :, None]
+    A, B = _cross_xyz(foot1 - com_W, F), _cross_xyz(sep, F)
+    lam = np.clip(-_dot_xyz(A, B) / _dot_xyz(B, B), 0.0, 1.0)
+    return tuple(x + lam * y for x, y in zip(A, B, strict=True))
 
 
 def split_dual_support(com_W, com_acc_W, phase_k, feet_W, normals_W, mass_kg, gravity_mps2):

@@ -36,22 +36,21 @@ class _PhaseEnds:
     Attributes:
         states: (K, 6, 3) position, velocity, acceleration where phase k leaves arc k
             (local time ``switch - half``) and joins arc k+1 (local time ``half``).
-        feet_W, normals_W: (N, 3) footholds (m) and contact normals of the N steps.
+        feet_W: (N, 3) footholds (m) of the N steps.
     """
 
     states: np.ndarray
     feet_W: np.ndarray
-    normals_W: np.ndarray
 
 
-def _phase_ends(designs: list[StepDesign], normals, half: np.ndarray) -> _PhaseEnds:
+def _phase_ends(designs: list[StepDesign], half: np.ndarray) -> _PhaseEnds:
     """The :class:`_PhaseEnds` of ``designs`` with dual-support halves ``half`` (s)."""
     ends = []
     for k, h in enumerate(half.tolist()):  # arc.state_at's numbers, as floats
         a, b = designs[k], designs[k + 1]
         ends.append((*a.arc.state_floats(a.switch_local_s - h), *b.arc.state_floats(h)))
     feet = np.array([d.foot_W for d in designs])
-    return _PhaseEnds(np.array(ends).reshape(-1, 6, 3), feet, np.array(normals))
+    return _PhaseEnds(np.array(ends).reshape(-1, 6, 3), feet)
 
 
 def _ds_residuals(
@@ -96,9 +95,7 @@ def _ds_residuals(
         p[j] = x0j + tau * (v0j + tau * (0.5 * a0j + tau * (c3 + tau * (c4 + tau * c5))))
         a[j] = a0j + tau * (6 * c3 + tau * (12 * c4 + tau * 20 * c5))
     shape = (3, K, M * n_pts)  # one row per phase: its candidates' points
-    moment = dual_support_moments(
-        p.reshape(shape), a.reshape(shape), ends.feet_W, ends.normals_W, m, g
-    )
+    moment = dual_support_moments(p.reshape(shape), a.reshape(shape), ends.feet_W, m, g)
     return np.maximum.reduce([np.abs(x).reshape(K, M, n_pts).max(axis=2) for x in moment])
 
 
@@ -128,7 +125,7 @@ def dual_support_halves(designs: list[StepDesign], half_s: float, min_swing_s: f
 
 
 def retime_dual_support(
-    designs: list[StepDesign], normals, half: np.ndarray, m: float, g: float
+    designs: list[StepDesign], half: np.ndarray, m: float, g: float
 ) -> list[StepDesign]:
     """Stretch or shrink each dual-support phase to minimise the flywheel moment it needs.
 
@@ -141,7 +138,7 @@ def retime_dual_support(
         return list(designs)
     coarse = DS_STRETCH_CANDIDATES
     hk = half[:, None]
-    ends = _phase_ends(designs, normals, half)
+    ends = _phase_ends(designs, half)
     best = coarse[np.argmin(_ds_residuals(ends, half, coarse * hk, m, g), axis=1)]
     step = float(coarse[1] - coarse[0])
     fine = best[:, None] + np.linspace(-step, step, 11)[None, :]  # refine around each optimum
