@@ -8,8 +8,10 @@ n)`` after one warm-up call; the table gives, per kind and step count, the media
 seeds, repeats and rounds of the wall time (``time.perf_counter``) and of the process's CPU
 time (``time.process_time``, which a busy machine inflates less), and the ratios baseline /
 current. The children
-also hash every plan's psp-plan/1 JSON: the bench says whether the two implementations
-planned the same walks, bit for bit.
+also hash every plan's psp-plan/1 JSON and return its sampled CoM: the bench says in how
+many walks the two implementations planned the same walk bit for bit, and how far apart
+(largest CoM difference, m) the others are (the secant steps of the transition's fixed point,
+since 0dcb53c, move plans off flat ground by about 1e-12 m).
 
 The default baseline, 226f44a, is the last commit before the planner's speed-up.
 
@@ -24,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import platform
 import statistics
@@ -32,6 +35,8 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_BASELINE = "226f44a"
@@ -48,7 +53,7 @@ def child(root: str, kinds, steps, seeds, repeats: int) -> dict:
     from psp_opt.planning import plan_walk
     from psp_opt.terrain.generators import make_terrain
 
-    times, digests = {}, {}
+    times, digests, coms = {}, {}, {}
     for kind in kinds:
         for n in steps:
             for seed in seeds:
@@ -57,13 +62,14 @@ def child(root: str, kinds, steps, seeds, repeats: int) -> dict:
                 plan = plan_walk(terrain, n)  # warm-up
                 text = json.dumps(plan.to_dict(), sort_keys=True)
                 digests[key] = hashlib.sha256(text.encode()).hexdigest()
+                coms[key] = plan.samples.com_W.tolist()
                 ts = []
                 for _ in range(repeats):
                     t0, c0 = time.perf_counter(), time.process_time()
                     plan_walk(terrain, n)
                     ts.append((time.perf_counter() - t0, time.process_time() - c0))
                 times[key] = ts
-    return {"times": times, "digests": digests}
+    return {"times": times, "digests": digests, "com": coms}
 
 
 def _run_child(root: Path, args) -> dict:
@@ -144,8 +150,10 @@ def main(argv=None) -> int:
         name: {k: [t for run in rs for t in run["times"][k]] for k in rs[0]["times"]}
         for name, rs in runs.items()
     }
-    same = runs["now"][0]["digests"] == runs["baseline"][0]["digests"]
-    n_plans = len(runs["now"][0]["digests"])
+    now, base = runs["now"][0], runs["baseline"][0]
+    n_plans = len(now["digests"])
+    n_same = sum(now["digests"][k] == base["digests"][k] for k in now["digests"])
+    apart = plans_apart_m(now["com"], base["com"])
     print(
         f"# plan_walk against {args.baseline}\n\nPython {platform.python_version()}, "
         f"{platform.machine()}, {os.cpu_count()} CPUs, load average "
@@ -155,10 +163,25 @@ def main(argv=None) -> int:
     )
     print(table(merged["now"], merged["baseline"], args.kinds, args.steps))
     print(
-        f"\nSame plans (psp-plan/1 JSON, sha256) as {args.baseline}: "
-        f"{'yes' if same else 'NO'}, {n_plans} walks."
+        f"\nSame plans (psp-plan/1 JSON, sha256) as {args.baseline}: {n_same} of {n_plans} "
+        f"walks; the largest CoM difference of the others: {apart:.3g} m."
     )
-    return 0 if same else 1
+    return 0 if apart <= PLANS_APART_TOL_M else 1
+
+
+PLANS_APART_TOL_M = 1e-9
+"""Largest CoM difference (m) between the two implementations' plans that the bench accepts
+as the same walk (exit code 0); a sample grid that changed is infinitely far apart."""
+
+
+def plans_apart_m(now: dict, base: dict) -> float:
+    """Largest CoM difference (m) between two children's sampled CoMs (key -> (N, 3) lists),
+    ``inf`` where the two sample grids differ in length; 0 for no walks."""
+    worst = 0.0
+    for k, a in now.items():
+        a, b = np.asarray(a), np.asarray(base[k])
+        worst = max(worst, float(np.abs(a - b).max()) if a.shape == b.shape else math.inf)
+    return worst
 
 
 if __name__ == "__main__":
