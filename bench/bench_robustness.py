@@ -22,8 +22,11 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
+
+from tqdm import tqdm
 
 from psp_opt.control.robust_controller import DEFAULT_OPTIONS
 from psp_opt.control.robustness import PUSH_DIRECTIONS, largest_push
@@ -97,10 +100,13 @@ def main(argv: list[str] | None = None) -> int:
     ]
     t0 = time.perf_counter()
     rows = []
-    with ProcessPoolExecutor(args.jobs) as pool:
+    bar = tqdm(total=len(jobs), desc="bench_robustness", unit="cell", file=sys.stderr)
+    with bar, ProcessPoolExecutor(args.jobs) as pool:
         for row in pool.map(_one, jobs):  # each cell as soon as it is in (in order)
             rows.append(row)
-            print("  done:", *(f"{x:.3f}" if isinstance(x, float) else x for x in row), flush=True)
+            cells = " ".join(f"{x:.3f}" if isinstance(x, float) else str(x) for x in row)
+            bar.write(f"  done: {cells}")
+            bar.update(1)
     head = (
         f"{'terrain':<9} {'direction':<9} {'phase':>5} {'dv (m/s)':>9} {'limit':>7} {'ratio':>6}"
         f" {'loop':>7} {'ratio':>6}"

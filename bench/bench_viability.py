@@ -15,7 +15,10 @@ the starts and the NumPy re-checks), the total and per-entry IPOPT time, and the
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+
+from tqdm import tqdm
 
 from psp_opt.control.viability import DIRECTIONS, ViabilityOptions, viability_table
 from psp_opt.planning import plan_walk
@@ -64,14 +67,16 @@ def main() -> None:
     times = "build + checks (s) | IPOPT total (s) | IPOPT per entry (s) | wall (s)"
     print(f"| terrain | {head} | {times} |")
     print("|---" * (len(DIRECTIONS) * len(PHASES) + 5) + "|")
-    for kind in args.terrains:
+    bar = tqdm(args.terrains, desc="bench_viability", unit="terrain", file=sys.stderr)
+    for kind in bar:
+        bar.set_postfix_str(kind)
         table, wall, other = run(kind, args.step, opt)
         ipopt = sum(r.solve_time_s for r in table)
         cells = " | ".join(cell(r, opt.dv_max_mps) for r in table)
-        print(
+        bar.write(
             f"| {kind} | {cells} | {other:.2f} | {ipopt:.1f} | {ipopt / len(table):.2f} "
             f"| {wall:.1f} |",
-            flush=True,
+            file=sys.stdout,
         )
 
 

@@ -149,7 +149,7 @@ def _push_stage(out: Path, robot, stage: _Stage):
         res = simulate_plan_closed_loop(flat, [Disturbance(dv, axis, step=2)])
         stage.done()
         stage.part(name)
-        plot(res, path=out / name)
+        plot(res, context=f"flat terrain, {n} steps", path=out / name)
         stage.done()
         moves = moves_from_feet(
             [s.foot_W for s in res.plan.steps],

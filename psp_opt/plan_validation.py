@@ -132,7 +132,7 @@ def _check_finite(name: str, values, bound: float) -> None:
         idx = tuple(int(i) for i in np.argwhere(bad)[0]) if arr.ndim else ()
         raise FileFormatError(
             f"plan {name}{list(idx) if idx else ''} is {float(arr[idx])!r}: values must be "
-            f"finite and within +-{bound:g}"
+            f"finite and within ±{bound:g}"
         )
 
 

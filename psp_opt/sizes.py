@@ -106,6 +106,18 @@ class _NoBar:
         pass
 
 
+def on_terminal() -> bool:
+    """Whether standard error is a terminal (where a progress bar redraws in place)."""
+    return bool(getattr(sys.stderr, "isatty", lambda: False)())
+
+
+def show_progress(large: bool) -> bool:
+    """Whether a command shows its stages' progress bar: on a terminal always (the bar
+    appears only once the command has run :data:`PROGRESS_DELAY_S`, so quick commands print
+    nothing), and into a log for a large job (``--allow-large``)."""
+    return large or on_terminal()
+
+
 def progress_bar(
     total: float, desc: str, enabled: bool, unit: str = "it", bar_format: str | None = None
 ):
@@ -118,7 +130,7 @@ def progress_bar(
         return _NoBar()
     from tqdm import tqdm
 
-    tty = bool(getattr(sys.stderr, "isatty", lambda: False)())
+    tty = on_terminal()
     return tqdm(
         total=total,
         desc=desc,

@@ -217,7 +217,20 @@ def _errorbar(ax, bins: tuple[Rate, ...], label: str, dodge: float = 0.0, **kw) 
     ax.errorbar(xs, ys, yerr=yerr, marker="o", capsize=3, label=label, **kw)
 
 
-def plot_fragility(curves: list[Curve], path: Path) -> Path:
+def campaign_caption(meta: dict, n_trials: int) -> str:
+    """What a campaign ran, for a figure title: its simulator (``drake`` for the Drake
+    biped, ``reduced`` for the reduced-order loop), trials, steps, terrain kinds and seed."""
+    cfg = meta["config"]
+    camp = cfg["campaign"]
+    kinds = cfg.get("terrain", {}).get("kinds")
+    terrain = f", {'/'.join(kinds)} terrain" if kinds else ""
+    sim = {"drake": "Drake biped", "reduced": "reduced-order loop"}.get(
+        camp["simulator"], camp["simulator"]
+    )
+    return f"{sim}, {n_trials} trials of {camp['steps']} steps{terrain}, seed {camp['seed']}"
+
+
+def plot_fragility(curves: list[Curve], path: Path, caption: str = "") -> Path:
     """The fragility curves, one panel per direction (PNG at ``path``)."""
     import matplotlib
 
@@ -246,7 +259,8 @@ def plot_fragility(curves: list[Curve], path: Path) -> Path:
         ax.set_ylabel("P(walked), 95 % Wilson")
         ax.grid(alpha=0.3)
     flat[0].legend(fontsize=8, loc="lower left")
-    fig.suptitle("Fragility: success against push magnitude (dashed: logistic 50 % point)")
+    title = "Fragility: success against push magnitude (dashed: logistic 50 % point)"
+    fig.suptitle(f"{title}\n{caption}" if caption else title)
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, dpi=FIGURE_DPI)
@@ -254,7 +268,7 @@ def plot_fragility(curves: list[Curve], path: Path) -> Path:
     return path
 
 
-def plot_heatmap(curves: list[Curve], path: Path) -> Path:
+def plot_heatmap(curves: list[Curve], path: Path, caption: str = "") -> Path:
     """Success over delta-v x phase bins, one panel per direction (PNG at ``path``)."""
     import matplotlib
 
@@ -287,6 +301,8 @@ def plot_heatmap(curves: list[Curve], path: Path) -> Path:
         ax.set_title(f"{d} push")
         ax.set_xlabel("push delta-v (m/s)")
     axes[0][0].set_ylabel("phase of single support")
+    if caption:
+        fig.suptitle(f"Success by push size and phase: {caption}")
     if im is not None:
         fig.colorbar(im, ax=axes[0].tolist(), label="P(walked)")
     with atomic_path(path) as tmp:
@@ -383,8 +399,9 @@ def write_report(out: str | Path, report_dir: str | Path | None = None, **bins) 
     rates = model_error_rates(rows, meta, **err_kw)
     figures = []
     if curves:
-        figures += [plot_fragility(curves, dest / "fragility.png")]
-        figures += [plot_heatmap(curves, dest / "heatmap.png")]
+        caption = campaign_caption(meta, len(rows))
+        figures += [plot_fragility(curves, dest / "fragility.png", caption)]
+        figures += [plot_heatmap(curves, dest / "heatmap.png", caption)]
     me = plot_model_errors(rates, dest / "model_errors.png")
     if me is not None:
         figures.append(me)

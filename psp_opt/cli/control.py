@@ -91,7 +91,7 @@ def check_policy_robot(policy, args: argparse.Namespace) -> None:
     checks = (
         ("mass_kg", p.mass_kg, robot.mass_kg, p.mass_kg == robot.mass_kg),
         ("gravity_mps2", p.gravity_mps2, robot.gravity_mps2, p.gravity_mps2 == robot.gravity_mps2),
-        ("tau_range", list(p.tau_range), f"within +-{lim:g}", max(map(abs, p.tau_range)) <= lim),
+        ("tau_range", list(p.tau_range), f"within ±{lim:g}", max(map(abs, p.tau_range)) <= lim),
     )
     for name, theirs, mine, ok in checks:
         if not ok:
@@ -133,8 +133,8 @@ def cmd_recover(args: argparse.Namespace) -> int:
     x0, xd0 = args.initial
     if not (abs(x0) <= MAX_RECOVER_POSITION_M and abs(xd0) <= MAX_RECOVER_SPEED_MPS):
         raise InvalidParameterError(
-            f"--initial must lie within +-{MAX_RECOVER_POSITION_M:g} m and "
-            f"+-{MAX_RECOVER_SPEED_MPS:g} m/s, got {x0:g} {xd0:g}"
+            f"--initial must lie within ±{MAX_RECOVER_POSITION_M:g} m and "
+            f"±{MAX_RECOVER_SPEED_MPS:g} m/s, got {x0:g} {xd0:g}"
         )
     if args.policy:
         policy = load_policy(args.policy)
@@ -196,7 +196,7 @@ def cmd_push(args: argparse.Namespace) -> int:
     from psp_opt.control.closed_loop import simulate_plan_closed_loop
     from psp_opt.files import atomic_path
     from psp_opt.planning import plan_walk
-    from psp_opt.sizes import StageProgress
+    from psp_opt.sizes import StageProgress, show_progress
     from psp_opt.terrain.generators import make_terrain
 
     check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
@@ -204,7 +204,8 @@ def cmd_push(args: argparse.Namespace) -> int:
     n = args.steps
     large = check_plan_size(n, 0.005, args.allow_large)
     robot = robot_from_args(args)
-    with StageProgress(("plan", "closed loop", "write"), "psp push", large) as stages:
+    names = ("plan", "closed loop", "write", *(("plot",) if args.plot else ()))
+    with StageProgress(names, "psp push", show_progress(large)) as stages:
         stages.start("plan")
         plan = plan_walk(make_terrain(args.terrain, n, args.seed), n, robot=robot)
         stages.start("closed loop")
@@ -218,16 +219,18 @@ def cmd_push(args: argparse.Namespace) -> int:
             dt = time.perf_counter() - t0
             stages.start("write")
             result.plan.to_json(args.out)
+            if args.plot:
+                from psp_opt.viz.push import plot_push
+
+                stages.start("plot")
+                with atomic_path(args.plot) as tmp:
+                    context = f"phase {args.phase:g}, {args.terrain} terrain, seed {args.seed}"
+                    plot_push(result, context=context, path=tmp)
     if failed is not None:
         print(
             f"NOT recovered from a {what} {args.direction} push at step {args.push_step}: {failed}"
         )
         return 1
-    if args.plot:
-        from psp_opt.viz.push import plot_push
-
-        with atomic_path(args.plot) as tmp:
-            plot_push(result, path=tmp)
     print(
         f"recovered from a {what} {args.direction} push at step {args.push_step} in {dt:.2f} s; "
         f"max flywheel moment {result.max_flywheel_torque_nm:.1f} N m; wrote {args.out}"

@@ -50,14 +50,15 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     """``psp optimize``: optimise a plan and write it (and a plot)."""
     from psp_opt.cli.args import check_outputs
     from psp_opt.optim.keyframe_nlp import optimize_plan
-    from psp_opt.sizes import StageProgress
+    from psp_opt.sizes import StageProgress, show_progress
     from psp_opt.terrain.generators import make_terrain
 
     check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
     large = check_nlp_size(args.steps, args.allow_large)
     robot = robot_from_args(args)
     terrain = make_terrain(args.terrain, args.steps, args.seed)
-    with StageProgress(("warm start + IPOPT", "write"), "psp optimize", large) as stages:
+    names = ("warm start + IPOPT", "write", *(("plot",) if args.plot else ()))
+    with StageProgress(names, "psp optimize", show_progress(large)) as stages:
         stages.start("warm start + IPOPT")
         t0 = time.perf_counter()
         plan = optimize_plan(
@@ -71,6 +72,9 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         total = time.perf_counter() - t0
         stages.start("write")
         plan.to_json(args.out)
+        if args.plot:
+            stages.start("plot")
+            write_summary_plot(plan, args.plot, quiet=True)
     opt = plan.extra["optimizer"]
     print(
         f"optimised {len(plan.steps)} steps over {plan.duration_s:.2f} s: IPOPT {opt['status']} "
@@ -88,7 +92,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     for w in plan.warnings:
         print(f"warning: {w}")
     if args.plot:
-        write_summary_plot(plan, args.plot)
+        print(f"plot -> {args.plot}")
     return 0
 
 

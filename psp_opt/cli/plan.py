@@ -46,7 +46,7 @@ def check_keyframes_file(path, backward: bool) -> None:
                 raise FileFormatError(f"keyframe {i} {key} must be a number, got {v!r:.80}")
             if not abs(v) <= bound:
                 raise FileFormatError(
-                    f"keyframe {i} {key} is {v!r}: it must be finite and within +-{bound:g}"
+                    f"keyframe {i} {key} is {v!r}: it must be finite and within ±{bound:g}"
                 )
         v = row.get("apex_velocity")
         if isinstance(v, int | float) and (v > 0 if backward else v < 0):
@@ -122,15 +122,16 @@ def plan_from_args(args: argparse.Namespace):
     return plan, time.perf_counter() - t0
 
 
-def write_summary_plot(plan, path: str) -> None:
-    """The plan's summary figure, written atomically (announced on stdout)."""
+def write_summary_plot(plan, path: str, quiet: bool = False) -> None:
+    """The plan's summary figure, written atomically (announced on stdout unless ``quiet``)."""
     from psp_opt.files import atomic_path
     from psp_opt.viz import plot_plan_summary, save_figure
 
     fig = plot_plan_summary(plan)
     with atomic_path(path) as tmp:
         save_figure(fig, tmp)
-    print(f"plot -> {path}")
+    if not quiet:
+        print(f"plot -> {path}")
 
 
 def print_margins(plan) -> None:
@@ -158,24 +159,36 @@ def single_threaded_blas() -> None:
 def cmd_plan(args: argparse.Namespace) -> int:
     """``psp plan``: plan and write psp-plan/1 JSON (and a plot)."""
     single_threaded_blas()
-    from psp_opt.sizes import MAX_PLAN_SAMPLES, StageProgress, is_large, plan_samples_estimate
+    from psp_opt.sizes import (
+        MAX_PLAN_SAMPLES,
+        StageProgress,
+        is_large,
+        on_terminal,
+        plan_samples_estimate,
+    )
 
     check_outputs(args, ("--out", "out", False), ("--plot", "plot", True))
     large = args.allow_large and is_large(
         plan_samples_estimate(args.steps, args.dt), MAX_PLAN_SAMPLES
     )
-    with StageProgress(("plan", "write"), "psp plan", large) as stages:
+    # a plan takes milliseconds: a bar (and tqdm's import) only for a large job, or on a
+    # terminal for the seconds that drawing --plot takes
+    names = ("plan", "write", *(("plot",) if args.plot else ()))
+    with StageProgress(names, "psp plan", large or bool(args.plot and on_terminal())) as stages:
         stages.start("plan")
         plan, seconds = plan_from_args(args)
         stages.start("write")
         plan.to_json(args.out)
+        if args.plot:
+            stages.start("plot")
+            write_summary_plot(plan, args.plot, quiet=True)
     print(
         f"planned {len(plan.steps)} steps over {plan.duration_s:.2f} s in "
         f"{seconds * 1e3:.1f} ms -> {args.out}"
     )
     print_margins(plan)
     if args.plot:
-        write_summary_plot(plan, args.plot)
+        print(f"plot -> {args.plot}")
     return 0
 
 

@@ -24,7 +24,7 @@ Axis = Literal["sagittal", "lateral"]
 
 
 def _grid(name: str, start: float, stop: float, step: float) -> np.ndarray:
-    """Points ``start, start +- step, ...`` up to and including ``stop`` (a shorter last gap)."""
+    """Points ``start, start ± step, ...`` up to and including ``stop`` (a shorter last gap)."""
     length = abs(stop - start)
     if length <= 0.0:
         raise InvalidParameterError(f"{name} range is empty: start {start} == stop {stop}")

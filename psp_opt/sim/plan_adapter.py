@@ -250,7 +250,7 @@ def parse_push(spec: str, plan) -> Push:
         raise InvalidParameterError(f"push duration must be > 0, got {duration}")
     if abs(force) > MAX_PUSH_FORCE_N or duration > MAX_PUSH_DURATION_S:
         raise InvalidParameterError(
-            f"push force must be within +-{MAX_PUSH_FORCE_N:g} N and its duration at most "
+            f"push force must be within ±{MAX_PUSH_FORCE_N:g} N and its duration at most "
             f"{MAX_PUSH_DURATION_S:g} s, got {force:g} N for {duration:g} s"
         )
     if not 0.0 <= phase <= 1.0:

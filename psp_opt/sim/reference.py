@@ -177,7 +177,7 @@ def standing_reference(
     com_y_amplitude_m: float = 0.0,
     shift_period_s: float = 2.0,
 ) -> SampledReference:
-    """Both feet down at ``(0, +-stance_width/2, 0)``; CoM above the midpoint.
+    """Both feet down at ``(0, ±stance_width/2, 0)``; CoM above the midpoint.
 
     With ``com_y_amplitude_m > 0`` the CoM sways sideways, ``y = A sin(2 pi t / period)``
     (a weight shift), with consistent velocity and acceleration.

@@ -133,12 +133,12 @@ class Block:
             i, j = (int(v) for v in np.argwhere(bad)[0])
             raise FileFormatError(
                 f"block corner {i} coordinate {j} is {float(corners[i, j])!r}: corners must "
-                f"be finite and within +-{MAX_COORDINATE_M:g} m"
+                f"be finite and within ±{MAX_COORDINATE_M:g} m"
             )
         bottom = d.get("bottom_z", float(np.min(corners[:, 2])) - 1.0)
         if not _is_number(bottom) or not abs(float(bottom)) <= MAX_COORDINATE_M:
             raise FileFormatError(
-                f"block 'bottom_z' must be a finite number within +-{MAX_COORDINATE_M:g} m, "
+                f"block 'bottom_z' must be a finite number within ±{MAX_COORDINATE_M:g} m, "
                 f"got {_short(bottom)}"
             )
         return Block(corners, float(bottom))
@@ -305,7 +305,7 @@ class Terrain:
                 )
             if not np.all(np.isfinite(rows)) or np.abs(rows).max() > MAX_COORDINATE_M:
                 raise FileFormatError(
-                    f"terrain 'path' values must be finite and within +-{MAX_COORDINATE_M:g}"
+                    f"terrain 'path' values must be finite and within ±{MAX_COORDINATE_M:g}"
                 )
             path = rows
         seed = d.get("seed")

@@ -58,8 +58,31 @@ def _feet(ax, result: PlanClosedLoopResult, coords: str = "xy") -> None:
         ax.plot(run[moved, 0], run[moved, 1], "o", color="tab:red", ms=7, label="re-placed feet")
 
 
-def plot_sagittal_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
-    """Fig. 8: dashed original vs solid re-planned sagittal phase portrait (and footholds)."""
+def push_caption(result: PlanClosedLoopResult, context: str | None = None) -> str:
+    """What was pushed, for a title: the first disturbance's size, direction and step (e.g.
+    ``0.5 m/s sagittal impulse at step 3`` or ``-60 N lateral pulse for 0.1 s at step 3``),
+    then ``context`` (the terrain and seed, say), if given."""
+    dist = result.plan.extra.get("disturbances", [])
+    parts = []
+    if dist:
+        d = dist[0]
+        if "force_n" in d:
+            what = f"{d['force_n']:g} N {d['direction']} pulse for {d['duration']:g} s"
+        else:
+            what = f"{d['delta_v']:g} m/s {d['direction']} impulse"
+        parts.append(f"{what} at step {d['step']}")
+        if len(dist) > 1:
+            parts.append(f"and {len(dist) - 1} more")
+    if context:
+        parts.append(context)
+    return ", ".join(parts)
+
+
+def plot_sagittal_push(
+    result: PlanClosedLoopResult, *, context: str | None = None, path=None
+) -> Figure:
+    """Fig. 8: dashed original vs solid re-planned sagittal phase portrait (and footholds).
+    The title names the push and ``context`` (e.g. ``"convex terrain, seed 1"``)."""
     fig = Figure(figsize=(12, 3.8))
     FigureCanvasAgg(fig)
     ax_a, ax_b, ax_c = (fig.add_subplot(1, 3, i) for i in (1, 2, 3))
@@ -104,7 +127,10 @@ def plot_sagittal_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
     ax_c.set_xlabel("t (s)")
     ax_c.set_title("(c) controls (dotted: push)")
     ax_c.legend(fontsize=7, loc="upper right")
-    fig.suptitle("Example 4: sagittal push, DP first stage and Eq. (16) foot re-placement")
+    fig.suptitle(
+        f"Example 4: sagittal push ({push_caption(result, context)}): "
+        "DP first stage and foot re-placement"
+    )
     fig.tight_layout()
     _save(fig, path)
     return fig
@@ -125,9 +151,14 @@ def _lateral_apex_offsets(result_plan: Plan) -> np.ndarray:
 
 
 def plot_lateral_push(
-    result: PlanClosedLoopResult, *, reference: PlanClosedLoopResult | None = None, path=None
+    result: PlanClosedLoopResult,
+    *,
+    reference: PlanClosedLoopResult | None = None,
+    context: str | None = None,
+    path=None,
 ) -> Figure:
-    """Fig. 9: lateral drift and recovery of the lateral quasi-limit cycle.
+    """Fig. 9: lateral drift and recovery of the lateral quasi-limit cycle; the title names
+    the push and ``context`` (e.g. ``"convex terrain, seed 1"``).
 
     (a) lateral CoM vs sagittal position: nominal (dashed) inside its band (shaded), the
     closed loop with lateral apex targeting (solid) and, if ``reference`` is given (the same
@@ -188,18 +219,22 @@ def plot_lateral_push(
     ax_c.set_ylabel("y (m)")
     ax_c.set_title("(c) footholds: re-placed, then back on the plan")
     ax_c.legend(fontsize=7)
-    fig.suptitle("Example 5: lateral push; lateral foot re-placement restores the nominal cycle")
+    fig.suptitle(
+        f"Example 5: lateral push ({push_caption(result, context)}): "
+        "foot re-placement restores the nominal cycle"
+    )
     fig.tight_layout()
     _save(fig, path)
     return fig
 
 
-def plot_push(result: PlanClosedLoopResult, *, path=None) -> Figure:
-    """Fig. 8 or Fig. 9 layout depending on the direction of the (first) push."""
+def plot_push(result: PlanClosedLoopResult, *, context: str | None = None, path=None) -> Figure:
+    """Fig. 8 or Fig. 9 layout depending on the direction of the (first) push; ``context``
+    joins the title (the terrain and seed, say)."""
     dist = result.plan.extra.get("disturbances", [])
     if dist and dist[0].get("direction") == "lateral":
-        return plot_lateral_push(result, path=path)
-    return plot_sagittal_push(result, path=path)
+        return plot_lateral_push(result, context=context, path=path)
+    return plot_sagittal_push(result, context=context, path=path)
 
 
 def plot_robustness(rows: Sequence[RobustnessRow], *, path=None) -> Figure:
