@@ -60,6 +60,12 @@ def _equal_aspect(ax, plan: Plan, floor: float, zoom: float) -> None:
     ax.set_ylim(centre[1] - half[1], centre[1] + half[1])
     ax.set_zlim(centre[2] - half[2], centre[2] + half[2])
     ax.set_box_aspect(tuple(half / half.max()), zoom=zoom)
+    # as many ticks as an axis has room for: a short axis of a long walk gets two or three,
+    # so that its labels do not run into each other
+    from matplotlib.ticker import MaxNLocator
+
+    for axis, frac in zip((ax.xaxis, ax.yaxis, ax.zaxis), half / half.max(), strict=True):
+        axis.set_major_locator(MaxNLocator(nbins=max(2, round(7 * frac)), min_n_ticks=2))
 
 
 def draw_terrain_3d(plan: Plan, target, elev: float, azim: float, zoom: float = 1.1):
