@@ -78,8 +78,11 @@ class HorizonSolver:
         opti.set_initial(self.U, U0)
         opti.set_initial(self.R, 0.0)
         opti.set_initial(opti.lam_g, 0.0)  # no duals carried over from an earlier solve
+        from psp_opt.optim.ipopt import interruptible
+
         try:
-            sol = opti.solve()
+            with interruptible():
+                sol = opti.solve()
             status, val, cv = "Solve_Succeeded", sol.value, float(sol.value(self.cost))
         except RuntimeError:
             status = str(opti.stats().get("return_status", "failed"))

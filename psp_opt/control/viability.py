@@ -359,8 +359,11 @@ class _Nlp:
         o.set_value(self.p, p)
         o.set_initial(self.x, x0)
         o.set_initial(o.lam_g, 0)
+        from psp_opt.optim.ipopt import interruptible
+
         try:
-            value = o.solve_limited().value
+            with interruptible():
+                value = o.solve_limited().value
         except RuntimeError:  # IPOPT gave up: inspect the last iterate
             value = o.debug.value
         x = np.atleast_1d(np.asarray(value(self.x), float)).ravel()
