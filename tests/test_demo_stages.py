@@ -51,7 +51,7 @@ def test_every_stage_plans_for_the_robot_and_reports_its_wall_time(tmp_path, mon
     monkeypatch.setattr(viz, "save_figure", lambda fig, path: path)
     monkeypatch.setattr(viz, "plot_plan_summary", lambda plan: None)
     for name in ("plot_sagittal_push", "plot_lateral_push"):
-        monkeypatch.setattr(push_plots, name, lambda res, path: path)
+        monkeypatch.setattr(push_plots, name, lambda res, path, context=None: path)
     monkeypatch.setattr(demo, "_drake_stage", lambda out, seed, plan, stage: (None, "skipped"))
     robot = RobotDescription(mass_kg=45.0, flywheel_torque_max_nm=40.0)
     lines: list[str] = []
