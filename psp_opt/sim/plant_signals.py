@@ -1,10 +1,12 @@
 """What the whole-body controller reads from and writes to the plant, without a QP: the
 reaction-wheel joints and their motor torques, the contact forces on the feet, the friction
-ratio of their loaded contacts, the torso's attitude, and the check that the controller's
-model plant has the simulated plant's layout.
+ratio of their loaded contacts, the torso's attitude, the check that the controller's
+model plant has the simulated plant's layout, and the actuated joints the simulator logs.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.math import RigidTransform, RollPitchYaw
@@ -14,6 +16,49 @@ from psp_opt.sim.biped_model import SIDES
 
 WHEELS = ("pitch_wheel", "roll_wheel")
 """The reaction-wheel joints (about the torso's y and x axes); their motors are ``{name}_motor``."""
+
+
+@dataclass(frozen=True)
+class ActuatedJoint:
+    """One actuated joint of the plant and where it sits in the plant's vectors.
+
+    Attributes:
+        name: the joint's name (``left_hip_roll``, ``pitch_wheel``, ...).
+        kind: ``"revolute"`` (position in rad, torque in N m) or ``"prismatic"`` (m, N).
+        q_index, v_index: its position and velocity in ``plant.GetPositions`` /
+            ``GetVelocities``.
+        u_index: its actuator's entry in the actuation vector.
+    """
+
+    name: str
+    kind: str
+    q_index: int
+    v_index: int
+    u_index: int
+
+
+def actuated_joints(plant) -> tuple[ActuatedJoint, ...]:
+    """The plant's one-degree-of-freedom actuated joints, in actuation-vector order (the
+    biped's: the two wheels, then each leg's hip roll, hip pitch and leg length)."""
+    out = []
+    for i in plant.GetJointActuatorIndices():
+        actuator = plant.get_joint_actuator(i)
+        joint = actuator.joint()
+        if joint.num_positions() != 1 or joint.num_velocities() != 1:
+            raise InvalidParameterError(f"actuated joint {joint.name()!r} is not 1-dof")
+        kind = joint.type_name()
+        if kind not in ("revolute", "prismatic"):
+            raise InvalidParameterError(f"actuated joint {joint.name()!r} is {kind}")
+        out.append(
+            ActuatedJoint(
+                joint.name(),
+                kind,
+                joint.position_start(),
+                joint.velocity_start(),
+                actuator.input_start(),
+            )
+        )
+    return tuple(sorted(out, key=lambda j: j.u_index))
 
 
 def wheel_motor_torques(R_WT: np.ndarray, flywheel_torque_W: np.ndarray) -> np.ndarray:

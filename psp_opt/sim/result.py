@@ -1,17 +1,31 @@
 """The record of a Drake run, :class:`SimulationResult`, and its psp-sim/1 JSON format.
 
-No Drake here: a result (and the :class:`Push` pulses it lists) can be built, written and read
-without pydrake. The run itself is :func:`psp_opt.sim.simulate.simulate`.
+No Drake here: a result (and the :class:`Push` pulses it lists) can be built, written
+(:meth:`SimulationResult.write_json`) and read back (:meth:`SimulationResult.from_json`,
+:meth:`SimulationResult.from_dict`) without pydrake. The run itself is
+:func:`psp_opt.sim.simulate.simulate`.
 
 psp-sim/1 (JSON)::
 
     {"format": "psp-sim/1", "mass": kg,
+     "joints": {"names": [name], "types": ["revolute" | "prismatic"],
+                "position_units": ["rad" | "m"], "velocity_units": ["rad/s" | "m/s"],
+                "torque_units": ["N m" | "N"]},
+     "foot_radius": m,
      "samples": {"t": [s], "com": [[x,y,z]], "com_velocity": [[..]], "torso_rpy": [[r,p,y]],
                  "contact_forces": {"left": [[fx,fy,fz]], "right": [..]},
                  "friction_ratio": [r], "friction_ratio_loaded": [r],
-                 "wheel_speed": [[w_pitch, w_roll]], "wheel_saturated": [bool]},
+                 "wheel_speed": [[w_pitch, w_roll]], "wheel_torque": [[u_pitch, u_roll]],
+                 "wheel_saturated": [bool],
+                 "joint_positions": [[q_j]], "joint_velocities": [[v_j]],
+                 "joint_torques": [[u_j]],
+                 "foot_positions": {"left": [[x,y,z]], "right": [..]},
+                 "swing_foot": ["left" | "right" | null],
+                 "swing_foot_position": [[x,y,z] or null]},
      "wheels": {"speed_max": rad/s, "max_abs_speed": [p, r], "saturated_fraction": [p, r],
-                "saturated": bool},
+                "saturated": bool,
+                "ticks": {"t": [s], "speed": [[p, r]], "torque": [[p, r]],
+                          "saturated": [[bool, bool]]}},
      "plan_steps": N or null,
      "touchdowns": [{"step", "foot", "t", "planned": [x,y,z], "actual": [x,y,z],
                      "plan_foothold": [x,y,z], "replaced": bool, "closing": bool or null}],
@@ -23,6 +37,8 @@ psp-sim/1 (JSON)::
      "fell": bool, "sim_seconds": s, "wall_seconds": s,
      "stance_slip": m, "world": {...} or null}
 
+World frame, z up, SI units; every list in ``samples`` has one entry per sample (``t``, the
+log period of the run, 100 Hz by default), values of the simulated (true) robot.
 ``contact_forces`` are the net forces of the ground on each foot, world frame (N).
 ``friction_ratio`` is, per sample, the largest ``|f_t| / f_n`` over the feet's point contacts
 in Drake's ``ContactResults`` (normal and tangential parts along each contact's own normal;
@@ -30,10 +46,32 @@ contacts with ``f_n`` below :data:`FRICTION_RATIO_MIN_NORMAL_N` ignored; 0 if no
 ``friction_ratio_loaded`` the same over loaded contacts (``f_n`` above
 :data:`LOADED_CONTACT_FRACTION` of the weight).
 ``wheel_speed`` is each reaction wheel's speed relative to the torso (rad/s) at the sample;
+``wheel_torque`` its motor torque (N m, positive spins the wheel up about its axis, the
+torso's y axis for the pitch wheel and x for the roll wheel; the torso gets its opposite);
 ``wheel_saturated`` is true when a wheel was saturated at any control tick since the previous
 sample (its speed limit ``speed_max`` held its torque at the bound, see
 :meth:`~psp_opt.sim.controller.WholeBodyController.wheel_torque_bounds`); ``max_abs_speed`` and
 ``saturated_fraction`` are over all control ticks.
+``wheels.ticks`` is the controller's wheel log at every control tick (500 Hz by default):
+the wheel speeds it read (rad/s), the motor torques it commanded (N m; null at a tick whose
+QP failed, when the previous command is held) and the saturation flags.
+``joints`` names the actuated joints (the plant's actuation order: ``pitch_wheel``,
+``roll_wheel``, then per leg ``{side}_hip_roll``, ``{side}_hip_pitch`` (revolute, rad) and
+``{side}_leg_length`` (prismatic: the hip-to-foot distance, m)) with their units; they are the
+columns of ``joint_positions``, ``joint_velocities`` (per sample, of the simulated plant) and
+``joint_torques`` (N m for a revolute joint, N for the prismatic one). A sample's torques
+(``joint_torques`` and ``wheel_torque``) are those the plant applied in its last time step
+before the sample (its net actuation), the controller's command held since its last tick
+before the sample; they are 0 at t = 0, before the first step.
+``foot_positions`` is the centre of each foot sphere (the ``{side}_shin`` frame's origin),
+world frame (m); a foot touches the ground ``foot_radius`` below its centre (the contact
+points of ``touchdowns`` are on the ground). ``swing_foot`` is, per sample, the foot the
+controller swings (its contact mode: from detected liftoff to detected touchdown), null in
+double support (and if neither or both feet were in swing); ``swing_foot_position`` is that
+foot's ``foot_positions`` entry, null where ``swing_foot`` is. Files written before these
+were logged have no ``joints``, ``foot_radius``, ``wheel_torque``, ``joint_*``,
+``foot_positions``, ``swing_foot*`` or ``wheels.ticks``: :meth:`SimulationResult.from_dict`
+reads them with those empty.
 ``planned`` of a touchdown is the foothold in force when the foot landed: the plan's, or the
 re-placed one after a step adjustment (see :mod:`psp_opt.sim.controller`).
 A touchdown's ``step`` is the index of the plan step whose stance it begins (the robot
@@ -45,6 +83,8 @@ without it); :meth:`SimulationResult.is_closing` tells the same in Python.
 ``stance_slip`` is the largest horizontal distance a stance foot moved (in the simulated
 world) from where it was at the first log sample of its stance (m). ``world`` is the
 :meth:`~psp_opt.control.world.WorldErrors.to_dict` of the world's errors (null: none given).
+Non-finite numbers are written as null (:func:`psp_opt.files.json_bytes`) and read back as
+NaN (an infinite ``speed_max`` as infinity).
 """
 
 from __future__ import annotations
@@ -56,8 +96,10 @@ from pathlib import Path
 
 import numpy as np
 
-from psp_opt.files import write_json
-from psp_opt.sim.biped_model import SIDES
+from psp_opt.errors import FileFormatError
+from psp_opt.files import loads_json, read_text, write_json
+from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES
+from psp_opt.sim.controller_memory import TouchdownRecord
 
 SIM_FORMAT = "psp-sim/1"
 
@@ -66,6 +108,12 @@ FRICTION_RATIO_MIN_NORMAL_N = 5.0
 
 LOADED_CONTACT_FRACTION = 0.05
 """A contact counts as loaded above this fraction of the weight (``friction_ratio_loaded``)."""
+
+JOINT_UNITS = {"revolute": ("rad", "rad/s", "N m"), "prismatic": ("m", "m/s", "N")}
+"""Units of a joint's position, velocity and torque (or force) by joint type."""
+
+FIRST_STAGE_COLUMNS = ("t", "step", "sigma", "omega", "tau_y", "tracking", "tau_x")
+"""The columns of :attr:`SimulationResult.first_stage` (psp-sim/1 ``first_stage`` keys)."""
 
 
 @dataclass(frozen=True)
@@ -155,6 +203,45 @@ class SimulationResult:
     """The world's errors (:meth:`psp_opt.control.world.WorldErrors.to_dict`), or None."""
     plan_steps: int | None = None
     """Number of steps of the executed plan (the closing touchdown's index), or None."""
+    wheel_torque_nm: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 2)))
+    """(N, 2) per log sample, the (pitch, roll) wheel motor torques the plant applied in its
+    last step before the sample (N m; positive spins the wheel up)."""
+    joint_names: tuple = ()
+    """Names of the actuated joints: the columns of :attr:`joint_positions`,
+    :attr:`joint_velocities` and :attr:`joint_torques` (the plant's actuation order)."""
+    joint_types: tuple = ()
+    """Per joint, ``"revolute"`` or ``"prismatic"`` (units: :data:`JOINT_UNITS`)."""
+    joint_positions: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 0)))
+    """(N, J) per log sample, the actuated joints' positions (rad or m)."""
+    joint_velocities: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 0)))
+    """(N, J) their velocities (rad/s or m/s)."""
+    joint_torques: np.ndarray = field(compare=False, default_factory=lambda: np.zeros((0, 0)))
+    """(N, J) their torques (N m) or forces (N) the plant applied in its last step before the
+    sample (its net actuation; 0 at t = 0)."""
+    foot_positions_W: dict = field(compare=False, default_factory=dict)
+    """``{"left": (N, 3), "right": (N, 3)}`` the foot-sphere centres, world frame (m)."""
+    swing_foot: tuple = field(compare=False, default=())
+    """(N,) per log sample, the foot the controller swings, or None (double support)."""
+    foot_radius_m: float = FOOT_RADIUS_M
+    """Radius of the foot spheres (m): a foot touches the ground this far below its centre."""
+    first_stage_stride: int = field(compare=False, default=5)
+    """psp-sim/1 holds every ``first_stage_stride``-th row of :attr:`first_stage` (5: the
+    500 Hz ticks at 100 Hz; 1 for a result read from a file, already thinned)."""
+    wheels_as_read: dict | None = field(compare=False, default=None)
+    """For a result read from a file without ``wheels.ticks`` (written before they were):
+    ``{"summary": the file's "wheels", "saturated": (N,) the samples' "wheel_saturated"}``,
+    which :attr:`wheel_ticks` (then empty) cannot give; None otherwise."""
+
+    @property
+    def swing_foot_W(self) -> np.ndarray:
+        """(N, 3) per log sample, the centre of the swing foot (:attr:`swing_foot`), world
+        frame (m); NaN where no foot swings (or the feet were not logged)."""
+        out = np.full((len(self.swing_foot), 3), np.nan)
+        for k, foot in enumerate(self.swing_foot):
+            feet = self.foot_positions_W.get(foot) if foot is not None else None
+            if feet is not None and k < len(feet):
+                out[k] = feet[k]
+        return out
 
     def is_closing(self, td) -> bool | None:
         """Whether touchdown ``td`` is the closing touchdown (its ``step`` is
@@ -176,12 +263,16 @@ class SimulationResult:
     def wheel_saturated_fraction(self) -> np.ndarray:
         """(2,) fraction of the control ticks at which each wheel was saturated."""
         w = np.asarray(self.wheel_ticks).reshape(-1, 7)
+        if not len(w) and self.wheels_as_read is not None:
+            return np.asarray(self.wheels_as_read["summary"]["saturated_fraction"], float)
         return w[:, 5:7].mean(axis=0) if len(w) else np.zeros(2)
 
     @property
     def wheel_saturated(self) -> np.ndarray:
         """(N,) per log sample: a wheel was saturated at a control tick since the last one."""
         w = np.asarray(self.wheel_ticks).reshape(-1, 7)
+        if not len(w) and self.wheels_as_read is not None:
+            return np.asarray(self.wheels_as_read["saturated"], bool)
         sat = np.concatenate([[0], np.cumsum(w[:, 5:7].max(axis=1))])
         idx = np.searchsorted(w[:, 0], self.t_s, side="right")
         prev = np.concatenate([[0], idx[:-1]])
@@ -190,19 +281,42 @@ class SimulationResult:
     def _wheels_dict(self) -> dict:
         w = np.asarray(self.wheel_ticks).reshape(-1, 7)
         speed = np.abs(w[:, 1:3]).max(axis=0) if len(w) else np.zeros(2)
+        if not len(w) and self.wheels_as_read is not None:
+            speed = np.asarray(self.wheels_as_read["summary"]["max_abs_speed"], float)
         frac = self.wheel_saturated_fraction
-        return {
+        out = {
             "speed_max": float(self.wheel_speed_max_radps),
             "max_abs_speed": speed.tolist(),
             "saturated_fraction": frac.tolist(),
             "saturated": bool(frac.max() > 0),
         }
+        if len(w) or self.wheels_as_read is None:
+            out["ticks"] = {
+                "t": w[:, 0].tolist(),
+                "speed": w[:, 1:3].tolist(),
+                "torque": w[:, 3:5].tolist(),
+                "saturated": (w[:, 5:7] > 0.5).tolist(),
+            }
+        return out
+
+    def _joints_dict(self) -> dict:
+        units = [JOINT_UNITS[kind] for kind in self.joint_types]
+        return {
+            "names": list(self.joint_names),
+            "types": list(self.joint_types),
+            "position_units": [u[0] for u in units],
+            "velocity_units": [u[1] for u in units],
+            "torque_units": [u[2] for u in units],
+        }
 
     def to_dict(self) -> dict:
         """The psp-sim/1 document."""
+        swing = self.swing_foot_W
         return {
             "format": SIM_FORMAT,
             "mass": self.mass_kg,
+            "joints": self._joints_dict(),
+            "foot_radius": float(self.foot_radius_m),
             "samples": {
                 "t": self.t_s.tolist(),
                 "com": self.com_W.tolist(),
@@ -212,7 +326,20 @@ class SimulationResult:
                 "friction_ratio": np.asarray(self.friction_ratio).tolist(),
                 "friction_ratio_loaded": np.asarray(self.friction_ratio_loaded).tolist(),
                 "wheel_speed": np.asarray(self.wheel_speed_radps).tolist(),
+                "wheel_torque": np.asarray(self.wheel_torque_nm).tolist(),
                 "wheel_saturated": self.wheel_saturated.tolist(),
+                "joint_positions": np.asarray(self.joint_positions).tolist(),
+                "joint_velocities": np.asarray(self.joint_velocities).tolist(),
+                "joint_torques": np.asarray(self.joint_torques).tolist(),
+                "foot_positions": {
+                    f: np.asarray(self.foot_positions_W.get(f, np.zeros((0, 3)))).tolist()
+                    for f in SIDES
+                },
+                "swing_foot": list(self.swing_foot),
+                "swing_foot_position": [
+                    None if foot is None else swing[k].tolist()
+                    for k, foot in enumerate(self.swing_foot)
+                ],
             },
             "wheels": self._wheels_dict(),
             "plan_steps": self.plan_steps,
@@ -231,10 +358,8 @@ class SimulationResult:
             ],
             "pushes": [p.to_dict() for p in self.pushes],
             "first_stage": {
-                name: self.first_stage[::5, j].tolist()
-                for j, name in enumerate(
-                    ("t", "step", "sigma", "omega", "tau_y", "tracking", "tau_x")
-                )
+                name: self.first_stage[:: self.first_stage_stride, j].tolist()
+                for j, name in enumerate(FIRST_STAGE_COLUMNS)
             },
             "recovery_events": json.loads(json.dumps(list(self.recovery_events), default=_plain)),
             "fell": bool(self.fell),
@@ -248,7 +373,179 @@ class SimulationResult:
         """Write psp-sim/1 atomically, standard JSON (:func:`psp_opt.files.write_json`)."""
         return write_json(path, self.to_dict())
 
+    @staticmethod
+    def from_dict(d: dict) -> SimulationResult:
+        """Read a psp-sim/1 document (:meth:`to_dict`'s, or an older one without the joint,
+        foot and wheel-tick logs, which are then empty).
+
+        Everything the file holds comes back: ``from_dict(d).to_dict()`` is ``d`` (up to
+        NaN written as null). What it does not hold is left at its default: the QP's wall
+        times and failures, the friction ratio per tick and the first stage at every tick
+        (:attr:`first_stage` holds the file's 100 Hz rows, :attr:`first_stage_stride` 1).
+
+        Raises:
+            FileFormatError: not a psp-sim/1 document, or a malformed one (missing keys,
+                arrays of the wrong shape).
+        """
+        if not isinstance(d, dict) or d.get("format") != SIM_FORMAT:
+            found = d.get("format") if isinstance(d, dict) else type(d).__name__
+            raise FileFormatError(f"not a {SIM_FORMAT} document (format = {found!r})")
+        try:
+            return _from_dict(d)
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
+            raise FileFormatError(f"malformed {SIM_FORMAT} document: {exc!r}") from exc
+
+    @staticmethod
+    def from_json(path) -> SimulationResult:
+        """Read a psp-sim/1 JSON file (strictly: :func:`psp_opt.files.read_text`)."""
+        return SimulationResult.from_dict(
+            loads_json(read_text(path, "simulation file"), "simulation file", path)
+        )
+
     @property
     def real_time_factor(self) -> float:
         """Simulated seconds per wall-clock second."""
         return self.sim_seconds / max(self.wall_seconds, 1e-9)
+
+
+def _rows(value, width: int, n: int | None, name: str) -> np.ndarray:
+    """``value`` as an (n, width) float array (null -> NaN); an empty list gives (0, width)
+    (not logged). ``n`` None: any number of rows."""
+    a = np.array(value, dtype=float)
+    if a.size == 0:
+        return np.zeros((0, width))
+    if a.ndim != 2 or a.shape[1] != width or (n is not None and a.shape[0] != n):
+        want = f"({'M' if n is None else n}, {width})"
+        raise ValueError(f"{name} has shape {a.shape}, not {want}")
+    return a
+
+
+def _column(value, n: int, name: str) -> np.ndarray:
+    a = np.array(value, dtype=float).reshape(-1)
+    if a.shape != (n,):
+        raise ValueError(f"{name} has {a.size} entries, not {n}")
+    return a
+
+
+def _optional_float(x) -> float | None:
+    return None if x is None else float(x)
+
+
+def _from_dict(d: dict) -> SimulationResult:
+    """:meth:`SimulationResult.from_dict` without its error translation."""
+    s = d["samples"]
+    t = np.array(s["t"], dtype=float).reshape(-1)
+    n = t.size
+    joints = d.get("joints") or {}
+    names = tuple(str(x) for x in joints.get("names", ()))
+    types = tuple(str(x) for x in joints.get("types", ()))
+    if len(types) != len(names) or any(k not in JOINT_UNITS for k in types):
+        raise ValueError(f"joints: types {list(types)} do not match names {list(names)}")
+    nj = len(names)
+
+    def joint_rows(key):
+        a = _rows(s.get(key, []), nj, n, key)
+        return a if len(a) else np.zeros((0, nj))
+
+    feet = s.get("foot_positions") or {}
+    foot_positions = {
+        f: _rows(feet[f], 3, n, f"foot_positions.{f}") for f in SIDES if len(feet.get(f, []))
+    }
+    swing = tuple(None if f is None else str(f) for f in s.get("swing_foot", []))
+    if swing and (len(swing) != n or any(f not in (None, *SIDES) for f in swing)):
+        raise ValueError(f"swing_foot must hold {n} foot names or nulls")
+    wheels = d.get("wheels") or {}
+    ticks = wheels.get("ticks")
+    wheels_as_read = None
+    if ticks is None:
+        wheel_ticks = np.zeros((0, 7))
+        wheels_as_read = {
+            "summary": {
+                "max_abs_speed": list(wheels.get("max_abs_speed", [0.0, 0.0])),
+                "saturated_fraction": list(wheels.get("saturated_fraction", [0.0, 0.0])),
+            },
+            "saturated": np.asarray(s.get("wheel_saturated", [False] * n), bool),
+        }
+    else:
+        m = len(ticks["t"])
+        wheel_ticks = np.column_stack(
+            [
+                _column(ticks["t"], m, "wheels.ticks.t"),
+                _rows(ticks["speed"], 2, m, "wheels.ticks.speed").reshape(m, 2),
+                _rows(ticks["torque"], 2, m, "wheels.ticks.torque").reshape(m, 2),
+                _rows(ticks["saturated"], 2, m, "wheels.ticks.saturated").reshape(m, 2),
+            ]
+        )
+    speed_max = wheels.get("speed_max")
+    first = d.get("first_stage") or {}
+    m = len(first.get("t", []))
+    first_stage = np.column_stack(
+        [_column(first.get(c, [None] * m), m, f"first_stage.{c}") for c in FIRST_STAGE_COLUMNS]
+    ).reshape(-1, len(FIRST_STAGE_COLUMNS))
+    touchdowns = tuple(
+        TouchdownRecord(
+            int(td["step"]),
+            str(td["foot"]),
+            float(td["t"]),
+            np.array(td["planned"], dtype=float).reshape(3),
+            np.array(td["actual"], dtype=float).reshape(3),
+            None
+            if td.get("plan_foothold") is None
+            else np.array(td["plan_foothold"], dtype=float).reshape(3),
+            bool(td.get("replaced", False)),
+        )
+        for td in d.get("touchdowns", [])
+    )
+    pushes = tuple(
+        Push(
+            float(p["t"]),
+            np.array(p["force"], dtype=float).reshape(3),
+            float(p["duration"]),
+            None if p.get("step") is None else int(p["step"]),
+            _optional_float(p.get("phase")),
+            p.get("direction"),
+            _optional_float(p.get("force_n")),
+        )
+        for p in d.get("pushes", [])
+    )
+    plan_steps = d.get("plan_steps")
+    return SimulationResult(
+        mass_kg=float(d["mass"]),
+        t_s=t,
+        com_W=_rows(s["com"], 3, n, "com").reshape(n, 3),
+        com_velocity_W=_rows(s["com_velocity"], 3, n, "com_velocity").reshape(n, 3),
+        torso_rpy=_rows(s["torso_rpy"], 3, n, "torso_rpy").reshape(n, 3),
+        contact_forces_W={
+            f: _rows(s["contact_forces"][f], 3, n, f"contact_forces.{f}").reshape(n, 3)
+            for f in SIDES
+        },
+        touchdowns=touchdowns,
+        pushes=pushes,
+        fell=bool(d["fell"]),
+        sim_seconds=float(d["sim_seconds"]),
+        wall_seconds=float(d["wall_seconds"]),
+        friction_ratio=np.array(s.get("friction_ratio", []), dtype=float).reshape(-1),
+        replacements=sum(td.replaced for td in touchdowns),
+        friction_ratio_loaded=np.array(s.get("friction_ratio_loaded", []), dtype=float).reshape(
+            -1
+        ),
+        first_stage=first_stage,
+        wheel_speed_radps=_rows(s.get("wheel_speed", []), 2, n, "wheel_speed"),
+        wheel_ticks=wheel_ticks,
+        wheel_speed_max_radps=math.inf if speed_max is None else float(speed_max),
+        recovery_events=tuple(dict(e) for e in d.get("recovery_events", [])),
+        stance_slip_m=float(d.get("stance_slip", 0.0)),
+        world=d.get("world"),
+        plan_steps=None if plan_steps is None else int(plan_steps),
+        wheel_torque_nm=_rows(s.get("wheel_torque", []), 2, n, "wheel_torque"),
+        joint_names=names,
+        joint_types=types,
+        joint_positions=joint_rows("joint_positions"),
+        joint_velocities=joint_rows("joint_velocities"),
+        joint_torques=joint_rows("joint_torques"),
+        foot_positions_W=foot_positions,
+        swing_foot=swing,
+        foot_radius_m=float(d.get("foot_radius", FOOT_RADIUS_M)),
+        first_stage_stride=1,
+        wheels_as_read=wheels_as_read,
+    )

@@ -37,6 +37,7 @@ from psp_opt.sim.meshcat_scene import (
     start_camera,
     write_replay,
 )
+from psp_opt.sim.plant_signals import actuated_joints
 from psp_opt.sim.reference import SampledReference
 from psp_opt.sim.result import (
     FRICTION_RATIO_MIN_NORMAL_N,
@@ -152,6 +153,7 @@ def _result(built, root, reference, pushes, robust, world, log, fell, wall) -> S
     """The :class:`SimulationResult` of a finished run (``log`` from :func:`_run_and_log`)."""
     plant, controller = built.plant, built.controller
     plant_ctx = plant.GetMyContextFromRoot(root)
+    joints = actuated_joints(plant)
     mem = controller.memory(controller.GetMyContextFromRoot(root))
     stats = controller.stats
     return SimulationResult(
@@ -174,11 +176,19 @@ def _result(built, root, reference, pushes, robust, world, log, fell, wall) -> S
         replacements=mem.replacements,
         first_stage=np.array(stats.robust, dtype=float).reshape(-1, 7),
         wheel_speed_radps=np.array(log["wheel"]).reshape(-1, 2),
+        wheel_torque_nm=np.array(log["wheel_u"]).reshape(-1, 2),
         wheel_ticks=np.array(stats.wheels, dtype=float).reshape(-1, 7),
         wheel_speed_max_radps=float(reference.robot.flywheel_speed_max_radps),
         recovery_events=tuple(dict(e) for e in robust.events) if robust is not None else (),
         stance_slip_m=max(log["slip"], default=0.0),
         world=None if world is None else world.to_dict(),
+        joint_names=tuple(j.name for j in joints),
+        joint_types=tuple(j.kind for j in joints),
+        joint_positions=np.array(log["q"]).reshape(-1, len(joints)),
+        joint_velocities=np.array(log["v"]).reshape(-1, len(joints)),
+        joint_torques=np.array(log["u"]).reshape(-1, len(joints)),
+        foot_positions_W={f: np.array(log[f"{f}_foot"]).reshape(-1, 3) for f in SIDES},
+        swing_foot=tuple(log["swing"]),
     )
 
 
@@ -213,7 +223,13 @@ def _run_and_log(
 
     Returns ``(log, fell)``: ``log`` maps ``t``, ``com``, ``vcom``, ``rpy``, ``left``,
     ``right`` (contact forces), ``ratio``, ``loaded`` (friction ratios), ``wheel`` (wheel
-    speeds) and ``slip`` (stance feet's slide, :func:`_stance_slip`) to per-sample lists.
+    speeds), ``wheel_u`` (their motor torques), ``q``, ``v``, ``u`` (the actuated joints'
+    positions, velocities and torques, :func:`~psp_opt.sim.plant_signals.actuated_joints`'
+    order), ``left_foot``, ``right_foot`` (foot-sphere centres), ``swing`` (the foot the
+    controller swings, or None) and ``slip`` (stance feet's slide, :func:`_stance_slip`) to
+    per-sample lists. The torques are the plant's net actuation of its last step (sampled
+    output port), i.e. the controller's command held since its last tick before the sample
+    (zero at t = 0, before any step).
     """
     plant, controller = built.plant, built.controller
     root = simulator.get_mutable_context()
@@ -221,9 +237,17 @@ def _run_and_log(
     ctrl_ctx = controller.GetMyContextFromRoot(root)
     feet_bodies = {f: plant.GetBodyByName(f"{f}_shin") for f in SIDES}
     wheel_v = [plant.GetJointByName(n).velocity_start() for n in WHEELS]
+    wheel_u = [plant.GetJointActuatorByName(f"{n}_motor").input_start() for n in WHEELS]
+    joints = actuated_joints(plant)
+    q_idx = [j.q_index for j in joints]
+    v_idx = [j.v_index for j in joints]
+    u_idx = [j.u_index for j in joints]
+    actuation = plant.get_net_actuation_output_port()
     loaded_n = LOADED_CONTACT_FRACTION * float(plant.CalcTotalMass(plant_ctx)) * 9.81
     controller.stats.loaded_normal_n = loaded_n
-    log = {k: [] for k in ("t", "com", "vcom", "rpy", *SIDES, "ratio", "loaded", "wheel", "slip")}
+    keys = ("t", "com", "vcom", "rpy", *SIDES, "ratio", "loaded", "wheel", "wheel_u")
+    keys += ("q", "v", "u", *(f"{f}_foot" for f in SIDES), "swing", "slip")
+    log = {k: [] for k in keys}
     stances: dict = {}
     n_log = int(math.floor(duration / config.log_period_s + 1e-9))
     told = 0.0
@@ -244,10 +268,21 @@ def _run_and_log(
         log["com"].append(com)
         log["vcom"].append(plant.CalcCenterOfMassTranslationalVelocityInWorld(plant_ctx))
         log["rpy"].append(rpy)
-        log["wheel"].append(plant.GetVelocities(plant_ctx)[wheel_v])
+        v = plant.GetVelocities(plant_ctx)
+        u = actuation.Eval(plant_ctx)
+        log["wheel"].append(v[wheel_v])
+        log["wheel_u"].append(u[wheel_u])
+        log["q"].append(plant.GetPositions(plant_ctx)[q_idx])
+        log["v"].append(v[v_idx])
+        log["u"].append(u[u_idx])
         for f in SIDES:
             log[f].append(forces[f])
+            log[f"{f}_foot"].append(
+                plant.EvalBodyPoseInWorld(plant_ctx, feet_bodies[f]).translation().copy()
+            )
         mem = controller.memory(ctrl_ctx)
+        swing = [m.foot for m in mem.feet if not m.in_stance]
+        log["swing"].append(swing[0] if len(swing) == 1 else None)
         log["slip"].append(_stance_slip(stances, mem, plant, plant_ctx, feet_bodies))
         ground = min(
             (m.contact_W[2] for m in mem.feet if m.in_stance and m.contact_W is not None),
