@@ -526,9 +526,7 @@ def _from_dict(d: dict) -> SimulationResult:
         wall_seconds=float(d["wall_seconds"]),
         friction_ratio=np.array(s.get("friction_ratio", []), dtype=float).reshape(-1),
         replacements=sum(td.replaced for td in touchdowns),
-        friction_ratio_loaded=np.array(s.get("friction_ratio_loaded", []), dtype=float).reshape(
-            -1
-        ),
+        friction_ratio_loaded=np.array(s.get("friction_ratio_loaded", []), dtype=float).reshape(-1),
         first_stage=first_stage,
         wheel_speed_radps=_rows(s.get("wheel_speed", []), 2, n, "wheel_speed"),
         wheel_ticks=wheel_ticks,
