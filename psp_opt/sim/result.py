@@ -99,7 +99,18 @@ import numpy as np
 from psp_opt.errors import FileFormatError
 from psp_opt.files import loads_json, read_text, write_json
 from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES
-from psp_opt.sim.controller_memory import TouchdownRecord
+from psp_opt.sim.push import Push
+from psp_opt.sim.result_reader import FIRST_STAGE_COLUMNS, JOINT_UNITS, result_fields
+
+__all__ = [
+    "FIRST_STAGE_COLUMNS",
+    "FRICTION_RATIO_MIN_NORMAL_N",
+    "JOINT_UNITS",
+    "LOADED_CONTACT_FRACTION",
+    "Push",
+    "SIM_FORMAT",
+    "SimulationResult",
+]
 
 SIM_FORMAT = "psp-sim/1"
 
@@ -108,46 +119,6 @@ FRICTION_RATIO_MIN_NORMAL_N = 5.0
 
 LOADED_CONTACT_FRACTION = 0.05
 """A contact counts as loaded above this fraction of the weight (``friction_ratio_loaded``)."""
-
-JOINT_UNITS = {"revolute": ("rad", "rad/s", "N m"), "prismatic": ("m", "m/s", "N")}
-"""Units of a joint's position, velocity and torque (or force) by joint type."""
-
-FIRST_STAGE_COLUMNS = ("t", "step", "sigma", "omega", "tau_y", "tracking", "tau_x")
-"""The columns of :attr:`SimulationResult.first_stage` (psp-sim/1 ``first_stage`` keys)."""
-
-
-@dataclass(frozen=True)
-class Push:
-    """A force pulse on the torso's centre of mass.
-
-    Attributes:
-        t_s: start time (s).
-        force_W: (3,) constant force in the world frame during the pulse (N).
-        duration_s: pulse length (s).
-        step, phase, direction, force_n: how it was specified, or None: the plan step whose
-            single support it falls in, the fraction of that single support where it starts,
-            ``"sagittal"``/``"lateral"`` and the signed magnitude (N)
-            (:func:`psp_opt.sim.plan_adapter.parse_push`).
-    """
-
-    t_s: float
-    force_W: np.ndarray
-    duration_s: float
-    step: int | None = None
-    phase: float | None = None
-    direction: str | None = None
-    force_n: float | None = None
-
-    def to_dict(self) -> dict:
-        return {
-            "t": float(self.t_s),
-            "force": np.asarray(self.force_W, float).tolist(),
-            "duration": float(self.duration_s),
-            "step": None if self.step is None else int(self.step),
-            "phase": None if self.phase is None else float(self.phase),
-            "direction": self.direction,
-            "force_n": None if self.force_n is None else float(self.force_n),
-        }
 
 
 def _plain(x):
@@ -391,7 +362,7 @@ class SimulationResult:
             found = d.get("format") if isinstance(d, dict) else type(d).__name__
             raise FileFormatError(f"not a {SIM_FORMAT} document (format = {found!r})")
         try:
-            return _from_dict(d)
+            return SimulationResult(**result_fields(d))
         except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise FileFormatError(f"malformed {SIM_FORMAT} document: {exc!r}") from exc
 
@@ -406,144 +377,3 @@ class SimulationResult:
     def real_time_factor(self) -> float:
         """Simulated seconds per wall-clock second."""
         return self.sim_seconds / max(self.wall_seconds, 1e-9)
-
-
-def _rows(value, width: int, n: int | None, name: str) -> np.ndarray:
-    """``value`` as an (n, width) float array (null -> NaN); an empty list gives (0, width)
-    (not logged). ``n`` None: any number of rows."""
-    a = np.array(value, dtype=float)
-    if a.size == 0:
-        return np.zeros((0, width))
-    if a.ndim != 2 or a.shape[1] != width or (n is not None and a.shape[0] != n):
-        want = f"({'M' if n is None else n}, {width})"
-        raise ValueError(f"{name} has shape {a.shape}, not {want}")
-    return a
-
-
-def _column(value, n: int, name: str) -> np.ndarray:
-    a = np.array(value, dtype=float).reshape(-1)
-    if a.shape != (n,):
-        raise ValueError(f"{name} has {a.size} entries, not {n}")
-    return a
-
-
-def _optional_float(x) -> float | None:
-    return None if x is None else float(x)
-
-
-def _from_dict(d: dict) -> SimulationResult:
-    """:meth:`SimulationResult.from_dict` without its error translation."""
-    s = d["samples"]
-    t = np.array(s["t"], dtype=float).reshape(-1)
-    n = t.size
-    joints = d.get("joints") or {}
-    names = tuple(str(x) for x in joints.get("names", ()))
-    types = tuple(str(x) for x in joints.get("types", ()))
-    if len(types) != len(names) or any(k not in JOINT_UNITS for k in types):
-        raise ValueError(f"joints: types {list(types)} do not match names {list(names)}")
-    nj = len(names)
-
-    def joint_rows(key):
-        a = _rows(s.get(key, []), nj, n, key)
-        return a if len(a) else np.zeros((0, nj))
-
-    feet = s.get("foot_positions") or {}
-    foot_positions = {
-        f: _rows(feet[f], 3, n, f"foot_positions.{f}") for f in SIDES if len(feet.get(f, []))
-    }
-    swing = tuple(None if f is None else str(f) for f in s.get("swing_foot", []))
-    if swing and (len(swing) != n or any(f not in (None, *SIDES) for f in swing)):
-        raise ValueError(f"swing_foot must hold {n} foot names or nulls")
-    wheels = d.get("wheels") or {}
-    ticks = wheels.get("ticks")
-    wheels_as_read = None
-    if ticks is None:
-        wheel_ticks = np.zeros((0, 7))
-        wheels_as_read = {
-            "summary": {
-                "max_abs_speed": list(wheels.get("max_abs_speed", [0.0, 0.0])),
-                "saturated_fraction": list(wheels.get("saturated_fraction", [0.0, 0.0])),
-            },
-            "saturated": np.asarray(s.get("wheel_saturated", [False] * n), bool),
-        }
-    else:
-        m = len(ticks["t"])
-        wheel_ticks = np.column_stack(
-            [
-                _column(ticks["t"], m, "wheels.ticks.t"),
-                _rows(ticks["speed"], 2, m, "wheels.ticks.speed").reshape(m, 2),
-                _rows(ticks["torque"], 2, m, "wheels.ticks.torque").reshape(m, 2),
-                _rows(ticks["saturated"], 2, m, "wheels.ticks.saturated").reshape(m, 2),
-            ]
-        )
-    speed_max = wheels.get("speed_max")
-    first = d.get("first_stage") or {}
-    m = len(first.get("t", []))
-    first_stage = np.column_stack(
-        [_column(first.get(c, [None] * m), m, f"first_stage.{c}") for c in FIRST_STAGE_COLUMNS]
-    ).reshape(-1, len(FIRST_STAGE_COLUMNS))
-    touchdowns = tuple(
-        TouchdownRecord(
-            int(td["step"]),
-            str(td["foot"]),
-            float(td["t"]),
-            np.array(td["planned"], dtype=float).reshape(3),
-            np.array(td["actual"], dtype=float).reshape(3),
-            None
-            if td.get("plan_foothold") is None
-            else np.array(td["plan_foothold"], dtype=float).reshape(3),
-            bool(td.get("replaced", False)),
-        )
-        for td in d.get("touchdowns", [])
-    )
-    pushes = tuple(
-        Push(
-            float(p["t"]),
-            np.array(p["force"], dtype=float).reshape(3),
-            float(p["duration"]),
-            None if p.get("step") is None else int(p["step"]),
-            _optional_float(p.get("phase")),
-            p.get("direction"),
-            _optional_float(p.get("force_n")),
-        )
-        for p in d.get("pushes", [])
-    )
-    plan_steps = d.get("plan_steps")
-    return SimulationResult(
-        mass_kg=float(d["mass"]),
-        t_s=t,
-        com_W=_rows(s["com"], 3, n, "com").reshape(n, 3),
-        com_velocity_W=_rows(s["com_velocity"], 3, n, "com_velocity").reshape(n, 3),
-        torso_rpy=_rows(s["torso_rpy"], 3, n, "torso_rpy").reshape(n, 3),
-        contact_forces_W={
-            f: _rows(s["contact_forces"][f], 3, n, f"contact_forces.{f}").reshape(n, 3)
-            for f in SIDES
-        },
-        touchdowns=touchdowns,
-        pushes=pushes,
-        fell=bool(d["fell"]),
-        sim_seconds=float(d["sim_seconds"]),
-        wall_seconds=float(d["wall_seconds"]),
-        friction_ratio=np.array(s.get("friction_ratio", []), dtype=float).reshape(-1),
-        replacements=sum(td.replaced for td in touchdowns),
-        friction_ratio_loaded=np.array(s.get("friction_ratio_loaded", []), dtype=float).reshape(-1),
-        first_stage=first_stage,
-        wheel_speed_radps=_rows(s.get("wheel_speed", []), 2, n, "wheel_speed"),
-        wheel_ticks=wheel_ticks,
-        wheel_speed_max_radps=math.inf if speed_max is None else float(speed_max),
-        recovery_events=tuple(dict(e) for e in d.get("recovery_events", [])),
-        stance_slip_m=float(d.get("stance_slip", 0.0)),
-        world=d.get("world"),
-        plan_steps=None if plan_steps is None else int(plan_steps),
-        wheel_torque_nm=_rows(s.get("wheel_torque", []), 2, n, "wheel_torque"),
-        joint_names=names,
-        joint_types=types,
-        joint_positions=joint_rows("joint_positions"),
-        joint_velocities=joint_rows("joint_velocities"),
-        joint_torques=joint_rows("joint_torques"),
-        foot_positions_W=foot_positions,
-        swing_foot=swing,
-        foot_radius_m=float(d.get("foot_radius", FOOT_RADIUS_M)),
-        first_stage_stride=1,
-        wheels_as_read=wheels_as_read,
-    )

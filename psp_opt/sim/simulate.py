@@ -215,6 +215,37 @@ def _stance_slip(stances: dict, mem, plant, plant_ctx, feet_bodies: dict) -> flo
     return out
 
 
+def _joint_indices(plant) -> dict:
+    """Where :func:`_log_joints_and_feet` finds its values: the wheels' and the actuated
+    joints' entries in the plant's positions (``q``), velocities (``v``, ``wheel``) and
+    actuation (``u``, ``wheel_u``)."""
+    joints = actuated_joints(plant)
+    return {
+        "wheel": [plant.GetJointByName(n).velocity_start() for n in WHEELS],
+        "wheel_u": [plant.GetJointActuatorByName(f"{n}_motor").input_start() for n in WHEELS],
+        "q": [j.q_index for j in joints],
+        "v": [j.v_index for j in joints],
+        "u": [j.u_index for j in joints],
+    }
+
+
+def _log_joints_and_feet(log, plant, plant_ctx, index: dict, feet_bodies: dict, mem) -> None:
+    """Append a sample's ``wheel``, ``wheel_u``, ``q``, ``v``, ``u``, ``{foot}_foot`` and
+    ``swing`` (see :func:`_run_and_log`) to ``log``; ``mem`` is the controller's memory."""
+    v = plant.GetVelocities(plant_ctx)
+    u = plant.get_net_actuation_output_port().Eval(plant_ctx)
+    log["wheel"].append(v[index["wheel"]])
+    log["wheel_u"].append(u[index["wheel_u"]])
+    log["q"].append(plant.GetPositions(plant_ctx)[index["q"]])
+    log["v"].append(v[index["v"]])
+    log["u"].append(u[index["u"]])
+    for f in SIDES:
+        pose = plant.EvalBodyPoseInWorld(plant_ctx, feet_bodies[f])
+        log[f"{f}_foot"].append(pose.translation().copy())
+    swing = [m.foot for m in mem.feet if not m.in_stance]
+    log["swing"].append(swing[0] if len(swing) == 1 else None)
+
+
 def _run_and_log(
     simulator, built: BuiltDiagram, config: SimulationConfig, duration: float, progress=None
 ):
@@ -236,13 +267,7 @@ def _run_and_log(
     plant_ctx = plant.GetMyMutableContextFromRoot(root)
     ctrl_ctx = controller.GetMyContextFromRoot(root)
     feet_bodies = {f: plant.GetBodyByName(f"{f}_shin") for f in SIDES}
-    wheel_v = [plant.GetJointByName(n).velocity_start() for n in WHEELS]
-    wheel_u = [plant.GetJointActuatorByName(f"{n}_motor").input_start() for n in WHEELS]
-    joints = actuated_joints(plant)
-    q_idx = [j.q_index for j in joints]
-    v_idx = [j.v_index for j in joints]
-    u_idx = [j.u_index for j in joints]
-    actuation = plant.get_net_actuation_output_port()
+    index = _joint_indices(plant)
     loaded_n = LOADED_CONTACT_FRACTION * float(plant.CalcTotalMass(plant_ctx)) * 9.81
     controller.stats.loaded_normal_n = loaded_n
     keys = ("t", "com", "vcom", "rpy", *SIDES, "ratio", "loaded", "wheel", "wheel_u")
@@ -268,21 +293,10 @@ def _run_and_log(
         log["com"].append(com)
         log["vcom"].append(plant.CalcCenterOfMassTranslationalVelocityInWorld(plant_ctx))
         log["rpy"].append(rpy)
-        v = plant.GetVelocities(plant_ctx)
-        u = actuation.Eval(plant_ctx)
-        log["wheel"].append(v[wheel_v])
-        log["wheel_u"].append(u[wheel_u])
-        log["q"].append(plant.GetPositions(plant_ctx)[q_idx])
-        log["v"].append(v[v_idx])
-        log["u"].append(u[u_idx])
         for f in SIDES:
             log[f].append(forces[f])
-            log[f"{f}_foot"].append(
-                plant.EvalBodyPoseInWorld(plant_ctx, feet_bodies[f]).translation().copy()
-            )
         mem = controller.memory(ctrl_ctx)
-        swing = [m.foot for m in mem.feet if not m.in_stance]
-        log["swing"].append(swing[0] if len(swing) == 1 else None)
+        _log_joints_and_feet(log, plant, plant_ctx, index, feet_bodies, mem)
         log["slip"].append(_stance_slip(stances, mem, plant, plant_ctx, feet_bodies))
         ground = min(
             (m.contact_W[2] for m in mem.feet if m.in_stance and m.contact_W is not None),
