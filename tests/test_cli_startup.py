@@ -92,6 +92,29 @@ def test_a_whole_psp_plan_imports_numpy_but_no_scipy_casadi_drake_or_matplotlib(
     assert heavy_among(mods) and {m.split(".")[0] for m in heavy_among(mods)} == {"numpy"}
     # the other commands' modules are imported (their parsers), not what they run
     assert "psp_opt.cli.sim" in mods and "psp_opt.sim.simulate" not in mods
+    # nor shutil (with bz2 and lzma), which argparse imports to find the terminal's width
+    assert not {"shutil", "lzma", "bz2"} & mods
+
+
+def test_the_help_is_as_wide_as_the_terminal(monkeypatch):
+    """The parsers' formatter is told the width (COLUMNS) as shutil would tell argparse: the
+    help is argparse's own, at 50 and at 120 columns."""
+    import argparse
+    import shutil
+
+    from psp_opt.cli import build_parser
+    from psp_opt.cli.args import terminal_columns
+
+    helps = []
+    for columns in ("50", "120"):
+        monkeypatch.setenv("COLUMNS", columns)
+        assert terminal_columns() == shutil.get_terminal_size().columns == int(columns)
+        plan = build_parser("plan")._subparsers._group_actions[0].choices["plan"]
+        ours = plan.format_help()
+        plan.formatter_class = argparse.HelpFormatter
+        assert ours == plan.format_help()
+        helps.append(ours)
+    assert helps[0] != helps[1]
 
 
 def test_a_command_runs_with_the_same_parser_as_the_whole_one():

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
 from collections.abc import Callable
 
 
@@ -16,8 +18,40 @@ class UsageError(Exception):
     """A command line that argparse rejected (unknown option, bad value, ...)."""
 
 
+def terminal_columns() -> int:
+    """The terminal's width in columns as :func:`shutil.get_terminal_size` gives it: the
+    ``COLUMNS`` variable, else the width of the terminal standard output is, else 80."""
+    try:
+        columns = int(os.environ["COLUMNS"])
+    except (KeyError, ValueError):
+        columns = 0
+    if columns <= 0:
+        try:
+            columns = os.get_terminal_size(sys.__stdout__.fileno()).columns
+        except (AttributeError, ValueError, OSError):
+            columns = 0
+    return columns if columns > 0 else 80
+
+
+class HelpFormatter(argparse.HelpFormatter):
+    """argparse's help formatter, told the terminal's width (:func:`terminal_columns`).
+
+    Left to find it, argparse imports :mod:`shutil` (and with it the bz2 and lzma modules)
+    for every option added, a few milliseconds of every ``psp`` command's start-up."""
+
+    def __init__(self, prog, indent_increment=2, max_help_position=24, width=None):
+        if width is None:
+            width = terminal_columns() - 2
+        super().__init__(prog, indent_increment, max_help_position, width)
+
+
 class Parser(argparse.ArgumentParser):
-    """An ArgumentParser whose errors are one line and exit 2 (raised as :class:`UsageError`)."""
+    """An ArgumentParser whose errors are one line and exit 2 (raised as :class:`UsageError`),
+    with the :class:`HelpFormatter` by default."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs.setdefault("formatter_class", HelpFormatter)
+        super().__init__(*args, **kwargs)
 
     def error(self, message: str):  # noqa: D401
         raise UsageError(f"{self.prog}: {message}")
