@@ -43,7 +43,7 @@ from psp_opt.planning.transition import time_to_apex
 from psp_opt.robot import RobotDescription
 from psp_opt.terrain.blocks import Terrain
 
-__all__ = ["APEX_TOLERANCE", "StepDesign", "assemble_plan"]
+__all__ = ["APEX_TOLERANCE", "StepDesign", "assemble_plan", "check_step_lengths"]
 
 APEX_TOLERANCE = 1e-3
 """How closely explicit keyframes are met: apex height (m) and apex velocity (m/s)."""
@@ -113,7 +113,7 @@ def _check_keyed_apex(d: StepDesign, apex: tuple[float, float, float], k: int) -
         )
 
 
-def _check_step_lengths(designs: list[StepDesign], robot: RobotDescription) -> None:
+def check_step_lengths(designs: list[StepDesign], robot: RobotDescription) -> None:
     """Horizontal distance (m) between consecutive footholds <= the robot's step length."""
     for k in range(1, len(designs)):
         dist = float(np.linalg.norm(designs[k].foot_W[:2] - designs[k - 1].foot_W[:2]))
@@ -342,7 +342,7 @@ def assemble_plan(
     designs = retime_dual_support(designs, half, m, g)
     sched = schedule_phases(designs, half, opt)
     check_swing_times(designs, sched, robot)
-    _check_step_lengths(designs, robot)
+    check_step_lengths(designs, robot)
     run = _sample_run(designs, normals, sched, first_stance, opt.dt_s, m, g)
     steps = tuple(
         _plan_step(k, designs, sched, run, first_stance, keyed) for k in range(len(designs))

@@ -16,16 +16,18 @@ alternate, that chain zig-zags and diverges from step to step (``sigma_k d+ +
 sigma_k+1 d- = dz`` at every switch). So consecutive planes are not required to meet at the
 switch: the surface *breaks* there, and the dual-support quintic (paper Remark 2), which
 the CoM follows around every switch anyway, joins the two planes. The slopes of all steps
-are chosen together by linear least squares: the vertical accelerations of those quintics
+are chosen together by least squares: the vertical accelerations of those quintics
 (their boundary values, hence the accelerations, are affine in the slopes), plus
 :data:`SLOPE_WEIGHT` times the deviations from the terrain aims (the secant to the next
-apex point, as the heuristic planner aims), with penalty rows that keep every leg in its
-range where the plain solution would stretch one. Single-support arcs stay exact pendulums
-on their planes (Newton-Euler exact, no flywheel moment); transitions stay closed form.
+apex point, as the heuristic planner aims), subject to hard linear limits at samples of
+the whole run: every leg in its range and the total contact force in the friction cones
+(:mod:`psp_opt.planning.keyed_slopes`). Single-support arcs stay exact pendulums on their
+planes (Newton-Euler exact, no flywheel moment); transitions stay closed form.
 
 A keyframe that cannot be met raises :class:`~psp_opt.errors.KeyframeError` naming the
 step and the limit (apex height outside the leg range, the leg at the apex longer than
-the robot's leg, the apex falling inside a dual-support phase).
+the robot's leg, the apex falling inside a dual-support phase, no slopes within the
+limits: then the limits that contradict each other are named).
 """
 
 from __future__ import annotations
@@ -40,6 +42,8 @@ from psp_opt.model.contact import Stance
 from psp_opt.model.frames import heading_components, heading_frame
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.arc import SingleSupportArc
+from psp_opt.planning.assembly import check_step_lengths
+from psp_opt.planning.keyed_slopes import constrained_slopes
 from psp_opt.planning.keyframes import FootholdHint, Keyframe
 from psp_opt.planning.lateral import clamp_step_width, lateral_foot
 from psp_opt.planning.multicontact import quintic_coefficients
@@ -210,46 +214,18 @@ def _sagittal(arc: SingleSupportArc, e: np.ndarray, t_local: float) -> np.ndarra
     return np.array([float(e @ (p[:2] - arc.foot_W[:2])), float(e @ v[:2]), float(e @ a[:2])])
 
 
-class _HeightRows:
-    """CoM heights at chosen instants as affine functions of the slopes, ``z = R sigma + r``,
-    each with its horizontal position and the feet in contact (for leg-length limits)."""
-
-    def __init__(self, n: int) -> None:
-        self.n = n
-        self.R: list[np.ndarray] = []
-        self.r: list[float] = []
-        self.xy: list[np.ndarray] = []
-        self.feet: list[tuple[int, ...]] = []
-
-    def add(self, coeffs: dict[int, float], const: float, xy, feet: tuple[int, ...]) -> None:
-        row = np.zeros(self.n)
-        for k, c in coeffs.items():
-            row[k] = c
-        self.R.append(row)
-        self.r.append(const)
-        self.xy.append(np.asarray(xy, dtype=float)[:2])
-        self.feet.append(feet)
-
-
-def _height_rows(designs: list[StepDesign], apex_z, half_s: float):
-    """Vertical accelerations of the dual-support quintics (``M sigma + m``) and CoM heights
-    (:class:`_HeightRows`) in single and dual support, all affine in the slopes."""
+def _acceleration_rows(designs: list[StepDesign], apex_z, half_s: float):
+    """Vertical accelerations of the dual-support quintics, ``M sigma + m``, at
+    :data:`DS_SAMPLES` times of every phase (each ``2 half_s`` around its switch): affine in
+    the slopes, as the quintics' boundary values are."""
     n = len(designs)
     acc_rows, acc_consts = [], []
-    heights = _HeightRows(n)
-    for k, d in enumerate(designs):
+    for k, d in enumerate(designs[:-1]):
         e = heading_frame(d.keyframe.heading_rad)[0]
-        t_lo = 0.0 if k == 0 else half_s
-        t_hi = d.switch_local_s - half_s if k + 1 < n else t_lo + 2 * half_s
-        for t in np.linspace(t_lo, max(t_hi, t_lo), SS_SAMPLES):
-            s_k = _sagittal(d.arc, e, float(t))[0]
-            heights.add({k: s_k}, apex_z[k], d.arc.state_at(float(t))[0], (k,))
-        if k + 1 == n:
-            break
         d1 = designs[k + 1]
         ta = max(d.switch_local_s - half_s, 0.0)
         T = d.switch_local_s - ta + half_s
-        Pq, Aq = _quintic_rows(T, DS_SAMPLES)
+        _, Aq = _quintic_rows(T, DS_SAMPLES)
         B = np.zeros((6, 2))
         B[:3, 0] = _sagittal(d.arc, e, ta)
         B[3:, 1] = _sagittal(d1.arc, heading_frame(d1.keyframe.heading_rad)[0], half_s)
@@ -258,21 +234,18 @@ def _height_rows(designs: list[StepDesign], apex_z, half_s: float):
         row[:, k : k + 2] = Aq @ B
         acc_rows.append(row)
         acc_consts.append(Aq @ c)
-        # the horizontal quintic does not depend on the slopes
-        pa, va, aa = d.arc.state_at(ta)
-        pb, vb, ab = d1.arc.state_at(half_s)
-        xy = Pq @ np.vstack([pa[:2], va[:2], aa[:2], pb[:2], vb[:2], ab[:2]])
-        zr = Pq @ B
-        zc = Pq @ c
-        for i in range(DS_SAMPLES):
-            heights.add({k: zr[i, 0], k + 1: zr[i, 1]}, zc[i], xy[i], (k, k + 1))
     M = np.vstack(acc_rows) if acc_rows else np.zeros((0, n))
     m = np.concatenate(acc_consts) if acc_consts else np.zeros(0)
-    return M, m, heights
+    return M, m
 
 
 def _slopes(
-    designs: list[StepDesign], apex_z, aims, half_s: float, weight: float, robot
+    terrain: Terrain,
+    designs: list[StepDesign],
+    apex_z,
+    robot: RobotDescription,
+    opt: PlannerOptions,
+    weight: float,
 ) -> np.ndarray:
     """Slopes (N,) of the planes through the apex points (module docstring).
 
@@ -280,59 +253,26 @@ def _slopes(
     CoM height is a quintic whose boundary values are linear in the two slopes, and so are
     its vertical accelerations at :data:`DS_SAMPLES` times. The slopes minimise the sum of
     their squares ((m/s^2)^2) plus ``weight`` times the squared deviations from the terrain
-    aims: a linear least-squares problem. CoM heights that would stretch a leg beyond the
-    robot's range (less :data:`LEG_MARGIN_M`) are then pulled back into it by penalty rows,
-    for at most :data:`LEG_ROUNDS` rounds.
+    aims, with every leg in its range and the total contact force in the friction cones as
+    hard limits (:func:`~psp_opt.planning.keyed_slopes.constrained_slopes`).
     """
     n = len(designs)
-    aims = np.asarray(aims, dtype=float)
-    M, m, H = _height_rows(designs, apex_z, half_s)
-    feet = np.array([d.foot_W for d in designs])
-    R, r = np.array(H.R), np.array(H.r)
-    lo, hi = robot.leg_length_min_m + LEG_MARGIN_M, robot.leg_length_max_m - LEG_MARGIN_M
-    z_lo, z_hi = np.full(len(H.r), -np.inf), np.full(len(H.r), np.inf)
-    for i, (xy, ks) in enumerate(zip(H.xy, H.feet, strict=True)):
-        for k in ks:
-            d2 = float(np.sum((xy - feet[k, :2]) ** 2))
-            z_hi[i] = min(z_hi[i], feet[k, 2] + math.sqrt(max(hi * hi - d2, 0.0)))
-            if d2 < lo * lo:
-                z_lo[i] = max(z_lo[i], feet[k, 2] + math.sqrt(lo * lo - d2))
+    aims = np.array([_aim(designs, apex_z, k) for k in range(n)])
+    M, m = _acceleration_rows(designs, apex_z, opt.dual_support_half_s)
     sq = math.sqrt(weight)
     lhs = np.vstack([M, sq * np.eye(n)])
     rhs = np.concatenate([-m, sq * aims])
-    active: dict[int, float] = {}
-    slopes = np.linalg.lstsq(lhs, rhs, rcond=None)[0]
-    for _ in range(LEG_ROUNDS):
-        z = R @ slopes + r
-        bad = np.nonzero((z > z_hi + 1e-9) | (z < z_lo - 1e-9))[0]
-        if bad.size == 0:
-            break
-        for i in bad:
-            active[int(i)] = float(z_hi[i] if z[i] > z_hi[i] else z_lo[i])
-        idx = np.array(sorted(active))
-        target = np.array([active[i] for i in idx])
-        L = np.vstack([lhs, LEG_PENALTY * R[idx]])
-        b = np.concatenate([rhs, LEG_PENALTY * (target - r[idx])])
-        slopes = np.linalg.lstsq(L, b, rcond=None)[0]
-    return slopes
+    normals = [terrain.blocks[d.hint.block_index].normal_W for d in designs]
+    return constrained_slopes(
+        designs, apex_z, lhs, rhs, normals, robot, opt, lambda sl: _on_planes(designs, apex_z, sl)
+    )
 
 
-SS_SAMPLES = 5
-"""CoM heights checked against the leg range per single-support phase by :func:`_slopes`."""
-LEG_MARGIN_M = 0.002
-"""Distance from the leg-length limits :func:`_slopes` keeps (m)."""
-LEG_PENALTY = 1e4
-"""Weight (per m of height) of the rows that hold a leg within its range."""
-LEG_ROUNDS = 6
 DS_SAMPLES = 9
 """Vertical accelerations sampled per dual-support phase by :func:`_slopes`."""
 SLOPE_WEIGHT = 1.0
 """Weight ((m/s^2)^2 per unit slope^2) of the terrain aims against the dual-support
-accelerations in :func:`_slopes`. Over 120 explicit-keyframe walks (25 steps, six terrain
-kinds, seeds 0-9, the heuristic keyframes given explicitly and randomised ones: apex
-heights 0.95-1.08 m, speeds x0.8-1.2), 0.1, 1, 10 and 100 each gave 77 feasible plans
-with the default robot (the rest: legs or friction cones the exact apexes cannot keep),
-with median largest flywheel moments of 8.5-8.8 N m."""
+accelerations in :func:`_slopes`."""
 
 
 def design_keyed_steps(
@@ -372,9 +312,13 @@ def design_keyed_steps(
         designs[-1] = replace(prev, switch_local_s=t_star)
         arc = SingleSupportArc(prev.arc.t0_s + t_star, P.copy(), V.copy(), foot, level, w)
         designs.append(StepDesign(hint, kf, foot, level, w, arc, binding))
+    check_step_lengths(designs, robot)  # the footholds' limits before the slopes'
     # 2. the slopes, then the arcs on their planes
-    aims = [_aim(designs, apex_z, k) for k in range(n)]
-    slopes = _slopes(designs, apex_z, aims, opt.dual_support_half_s, slope_weight, robot)
+    return _on_planes(designs, apex_z, _slopes(terrain, designs, apex_z, robot, opt, slope_weight))
+
+
+def _on_planes(designs: list[StepDesign], apex_z, slopes) -> list[StepDesign]:
+    """``designs`` with their arcs on the planes of ``slopes`` through the apex points."""
     out = []
     for d, z, sl in zip(designs, apex_z, slopes, strict=True):
         surf = surface_through(np.array([*d.foot_W[:2], z]), d.keyframe.heading_rad, float(sl))
