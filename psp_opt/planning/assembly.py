@@ -37,6 +37,7 @@ from psp_opt.planning.schedule import (
     dual_support_halves,
     retime_dual_support,
     schedule_phases,
+    stretch_dual_support,
 )
 from psp_opt.planning.step_design import StepDesign
 from psp_opt.planning.transition import time_to_apex
@@ -339,7 +340,11 @@ def assemble_plan(
     g, m = robot.gravity_mps2, robot.mass_kg
     half = dual_support_halves(designs, opt.dual_support_half_s, robot.min_swing_time_s)
     normals = [terrain.blocks[d.hint.block_index].normal_W for d in designs]
-    designs = retime_dual_support(designs, half, m, g)
+    fixed = [d.stretch_s for d in designs[:-1]]
+    if fixed and all(math.isfinite(x) for x in fixed):
+        designs = stretch_dual_support(designs, fixed)  # the keyed design's timing
+    else:
+        designs = retime_dual_support(designs, half, m, g)
     sched = schedule_phases(designs, half, opt)
     check_swing_times(designs, sched, robot)
     check_step_lengths(designs, robot)

@@ -32,11 +32,17 @@ import numpy as np
 from psp_opt.errors import KeyframeError
 from psp_opt.model.frames import heading_frame
 from psp_opt.planning.multicontact import quintic_coefficients
-from psp_opt.planning.schedule import dual_support_halves, last_duration, retime_dual_support
+from psp_opt.planning.schedule import (
+    _ds_residuals,
+    _phase_ends,
+    dual_support_halves,
+    last_duration,
+    retime_dual_support,
+)
 
 SS_SAMPLES = 9
 """Samples per single-support phase at which the limits are imposed."""
-DS_SAMPLES = 17
+DS_SAMPLES = 33
 """Samples per dual-support phase at which the limits are imposed."""
 LEG_MARGIN_M = 0.002
 """Distance from the leg-length limits the design keeps (m)."""
@@ -46,72 +52,115 @@ CONE_SHARE = 0.95
 """Share of the inscribed polygon's friction coefficient the total force may use."""
 TIMING_ROUNDS = 6
 """Designs (each followed by a retiming) before the last one is taken."""
+LONGER_DUAL_SUPPORT = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
+"""Stretches of every dual-support phase (in units of its half duration) tried in turn
+when no slopes keep the limits at the retimed timing."""
+FLYWHEEL_SHARE = 0.9
+"""Share of the flywheel torque limit a longer dual-support phase may need (its moment is
+estimated at 12 points)."""
 
 
 @dataclass
 class _Limits:
-    """Linear limits ``G sigma <= h`` on the slopes, each with ``(limit, description)``."""
+    """Linear limits ``G sigma <= h`` on the slopes, each with ``(limit, foot, where)``."""
 
     n: int
     G: list[np.ndarray] = field(default_factory=list)
-    h: list[float] = field(default_factory=list)
-    what: list[tuple[str, str]] = field(default_factory=list)
+    h: list[np.ndarray] = field(default_factory=list)
+    blocks: list[tuple[str, np.ndarray, list[str], np.ndarray]] = field(default_factory=list)
 
-    def add(self, row: np.ndarray, bound: float, limit: str, text: str) -> None:
-        scale = float(np.linalg.norm(row))
-        if scale < 1e-12:
-            if bound >= 0.0:
-                return  # holds whatever the slopes
-            scale = 1.0
-        self.G.append(row / scale)
-        self.h.append(bound / scale)
-        self.what.append((limit, text))
+    def add(self, rows, bounds, limit: str, feet, where: list[str]) -> None:
+        """Add the limits ``rows @ sigma <= bounds`` ((r, n), (r,)), each row scaled to unit
+        norm, of ``limit`` at ``feet`` (r,) and ``where`` (r,); those without slopes that
+        hold anyway are left out."""
+        scale = np.linalg.norm(rows, axis=1)
+        keep = np.flatnonzero((scale >= 1e-12) | (bounds < 0.0))
+        scale = np.where(scale >= 1e-12, scale, 1.0)
+        self.G.append((rows / scale[:, None])[keep])
+        self.h.append((bounds / scale)[keep])
+        self.blocks.append((limit, np.asarray(feet), where, keep))
+
+    def what(self, i: int) -> tuple[str, int, str]:
+        """``(limit, foot, where)`` of limit row ``i``."""
+        for limit, feet, where, keep in self.blocks:
+            if i < keep.size:
+                return limit, int(feet[keep[i]]), where[keep[i]]
+            i -= keep.size
+        raise IndexError(i)
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        if not self.G:
+            return np.zeros((0, self.n)), np.zeros(0)
+        return np.vstack(self.G), np.concatenate(self.h)
+
+
+@dataclass
+class _Samples:
+    """The constrained instants of one timing: CoM heights ``Z @ [sigma, 1]`` (m) and
+    vertical accelerations ``A @ [sigma, 1]`` (m/s^2), each (S, N + 1); horizontal
+    positions and accelerations (S, 2); the steps in contact (S, 2), -1 for none; where."""
+
+    Z: np.ndarray
+    A: np.ndarray
+    xy: np.ndarray
+    a_xy: np.ndarray
+    feet: np.ndarray
+    where: list[str]
 
 
 def _sagittal(arc, e: np.ndarray, t_local: float):
     """``[s, s', s'']`` of ``arc`` along ``e`` relative to its foot, and its horizontal
-    position and acceleration (2,), at ``t_local`` (s)."""
+    position, velocity and acceleration (each (2,)), at ``t_local`` (s)."""
     p, v, a = arc.state_at(t_local)
     sag = np.array([float(e @ (p[:2] - arc.foot_W[:2])), float(e @ v[:2]), float(e @ a[:2])])
-    return sag, p[:2], a[:2]
+    return sag, p[:2], v[:2], a[:2]
 
 
-def _samples(designs, apex_z, half, stretch, opt):
-    """Every constrained instant: ``(zr, zc, ar, ac, xy, a_xy, feet, text)``, the CoM height
-    ``zr . sigma + zc`` (m) and vertical acceleration ``ar . sigma + ac`` (m/s^2), the
-    horizontal position and acceleration, the steps in contact and where it is."""
+def _samples(designs, apex_z, half, stretch, opt) -> _Samples:
+    """:data:`SS_SAMPLES` instants of every single support, :data:`DS_SAMPLES` of every
+    dual support (phase k joins arc k at ``switch - half`` to arc k+1 at ``half``, lasting
+    ``2 half + stretch``)."""
     n = len(designs)
-    out = []
+    Z, A, xy, axy, feet, where = [], [], [], [], [], []
     for k, d in enumerate(designs):
         e = heading_frame(d.keyframe.heading_rad)[0]
         t_lo = 0.0 if k == 0 else float(half[k - 1])
         t_hi = d.switch_local_s - half[k] if k + 1 < n else last_duration(d, opt)
-        for t in np.linspace(t_lo, max(t_hi, t_lo), SS_SAMPLES):
-            sag, xy, axy = _sagittal(d.arc, e, float(t))
-            zr, ar = np.zeros(n), np.zeros(n)
-            zr[k], ar[k] = sag[0], sag[2]
-            text = f"single support of step {k}, {t - t_lo:.3f} s after it starts"
-            out.append((zr, apex_z[k], ar, 0.0, xy, axy, (k,), text))
+        for t in np.linspace(t_lo, max(t_hi, t_lo), SS_SAMPLES).tolist():
+            sag, p, _, a = _sagittal(d.arc, e, t)
+            z, acc = np.zeros(n + 1), np.zeros(n + 1)
+            z[k], z[n], acc[k] = sag[0], apex_z[k], sag[2]
+            Z.append(z)
+            A.append(acc)
+            xy.append(p)
+            axy.append(a)
+            feet.append((k, -1))
+            where.append(f"single support of step {k}, {t - t_lo:.3f} s after it starts")
         if k + 1 == n:
             break
         d1 = designs[k + 1]
         ta, T = d.switch_local_s - half[k], 2.0 * half[k] + stretch[k]
-        sa, pa, aa = _sagittal(d.arc, e, ta)
-        sb, pb, ab = _sagittal(d1.arc, heading_frame(d1.keyframe.heading_rad)[0], half[k])
-        va, vb = d.arc.state_at(ta)[1][:2], d1.arc.state_at(float(half[k]))[1][:2]
+        ends = [_sagittal(d.arc, e, ta), _sagittal(d1.arc, _heading(d1), float(half[k]))]
         C = quintic_coefficients(*np.eye(6), T)
-        B = np.zeros((6, 2))
-        B[:3, 0], B[3:, 1] = sa, sb
-        c = np.array([apex_z[k], 0.0, 0.0, apex_z[k + 1], 0.0, 0.0])
-        H = np.vstack([pa, va, aa, pb, vb, ab])
-        for tau in np.linspace(0.0, T, DS_SAMPLES):
-            pos = tau ** np.arange(6.0) @ C
-            acc = np.array([0.0, 0.0, 2.0, 6 * tau, 12 * tau**2, 20 * tau**3]) @ C
-            zr, ar = np.zeros(n), np.zeros(n)
-            zr[k : k + 2], ar[k : k + 2] = pos @ B, acc @ B
-            text = f"dual support of steps {k} and {k + 1}, {tau:.3f} s of {T:.3f} s"
-            out.append((zr, pos @ c, ar, acc @ c, pos @ H, acc @ H, (k, k + 1), text))
-    return out
+        B = np.zeros((6, n + 1))
+        B[:3, k], B[3:, k + 1], B[0, n], B[3, n] = ends[0][0], ends[1][0], apex_z[k], apex_z[k + 1]
+        H = np.vstack([x for end in ends for x in end[1:]])
+        tau = np.linspace(0.0, T, DS_SAMPLES)[:, None]
+        pos = (tau ** np.arange(6.0)) @ C
+        acc = np.hstack([0 * tau, 0 * tau, 2 + 0 * tau, 6 * tau, 12 * tau**2, 20 * tau**3]) @ C
+        Z += list(pos @ B)
+        A += list(acc @ B)
+        xy += list(pos @ H)
+        axy += list(acc @ H)
+        feet += [(k, k + 1)] * DS_SAMPLES
+        where += [
+            f"dual support of steps {k} and {k + 1}, {x:.3f} s of {T:.3f} s" for x in tau[:, 0]
+        ]
+    return _Samples(np.array(Z), np.array(A), np.array(xy), np.array(axy), np.array(feet), where)
+
+
+def _heading(d) -> np.ndarray:
+    return heading_frame(d.keyframe.heading_rad)[0]
 
 
 def _tangents(nrm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -126,28 +175,44 @@ def _add_limits(lim: _Limits, designs, apex_z, half, stretch, normals, robot, op
     lo, hi = robot.leg_length_min_m + LEG_MARGIN_M, robot.leg_length_max_m - LEG_MARGIN_M
     g = robot.gravity_mps2
     mu = robot.friction_coefficient * math.cos(math.pi / CONE_SIDES) * CONE_SHARE
+    angles = 2 * math.pi * np.arange(CONE_SIDES) / CONE_SIDES
     sides = []
     for nrm in normals:
         t1, t2 = _tangents(np.asarray(nrm, dtype=float))
-        angles = 2 * math.pi * np.arange(CONE_SIDES) / CONE_SIDES
         sides.append([math.cos(q) * t1 + math.sin(q) * t2 - mu * nrm for q in angles])
-    for zr, zc, ar, ac, xy, axy, steps, text in _samples(designs, apex_z, half, stretch, opt):
-        for j in steps:
-            d2 = float(np.sum((xy - feet[j, :2]) ** 2))
-            top = feet[j, 2] + math.sqrt(max(hi * hi - d2, 0.0))
-            lim.add(zr, top - zc, "leg_length_max_m", f"the leg to foot {j} in the {text}")
-            if d2 < lo * lo:
-                bottom = feet[j, 2] + math.sqrt(lo * lo - d2)
-                lim.add(-zr, zc - bottom, "leg_length_min_m", f"the leg to foot {j} in the {text}")
-            # (w . (a_x, a_y, a_z + g) <= 0 for every side w of foot j's cone
-            base = np.array([axy[0], axy[1], g + ac])
-            for w in sides[j]:
-                lim.add(
-                    w[2] * ar,
-                    -float(w @ base),
-                    "friction_coefficient",
-                    f"the contact force in the friction cone of foot {j} in the {text}",
-                )
+    sides = np.array(sides)  # (N, CONE_SIDES, 3)
+    sm = _samples(designs, apex_z, half, stretch, opt)
+    n = len(designs)
+    for col in (0, 1):
+        i = np.flatnonzero(sm.feet[:, col] >= 0)
+        j = sm.feet[i, col]
+        where = [sm.where[x] for x in i]
+        d2 = np.sum((sm.xy[i] - feet[j, :2]) ** 2, axis=1)
+        Zs = sm.Z[i]
+        top = feet[j, 2] + np.sqrt(np.maximum(hi * hi - d2, 0.0))
+        lim.add(Zs[:, :n], top - Zs[:, n], "leg_length_max_m", j, where)
+        short = np.flatnonzero(d2 < lo * lo)
+        bottom = feet[j[short], 2] + np.sqrt(lo * lo - d2[short])
+        lim.add(
+            -Zs[short, :n],
+            Zs[short, n] - bottom,
+            "leg_length_min_m",
+            j[short],
+            [where[x] for x in short],
+        )
+        # w . (a_x, a_y, a_z + g) <= 0 for every side w of foot j's cone
+        W = sides[j]  # (m, CONE_SIDES, 3)
+        As = sm.A[i]
+        force = np.column_stack([sm.a_xy[i], g + As[:, n]])  # (m, 3) without the slopes
+        rows = (W[:, :, 2:3] * As[:, None, :n]).reshape(-1, n)
+        bounds = -np.einsum("msk,mk->ms", W, force).reshape(-1)
+        lim.add(
+            rows,
+            bounds,
+            "friction_coefficient",
+            np.repeat(j, CONE_SIDES),
+            [w for w in where for _ in range(CONE_SIDES)],
+        )
 
 
 def nnls(C: np.ndarray, d: np.ndarray, max_iter: int | None = None) -> np.ndarray:
@@ -202,13 +267,23 @@ def least_squares_with_limits(lhs, rhs, G, h):
 def _infeasible(lim: _Limits, y: np.ndarray, robot) -> KeyframeError:
     """The error naming the step whose slope the contradicting limits involve most, and
     the limit that carries most of the contradiction."""
-    G = np.array(lim.G)
+    G = lim.arrays()[0]
     k = int(np.argmax(y @ np.abs(G)))
     weight: dict[str, float] = {}
-    for yi, (limit, _) in zip(y, lim.what, strict=True):
-        weight[limit] = weight.get(limit, 0.0) + float(yi)
+    at = 0
+    for limit, _, _, keep in lim.blocks:
+        weight[limit] = weight.get(limit, 0.0) + float(np.sum(y[at : at + keep.size]))
+        at += keep.size
     limit = max(weight, key=weight.get)
-    top = [lim.what[i][1] for i in np.argsort(-y)[:3] if y[i] > 1e-9 * y.max()]
+    top = []
+    for i in np.argsort(-y)[:3]:
+        kind, j, where = lim.what(int(i))
+        if y[i] > 1e-9 * y.max():
+            top.append(
+                f"the leg to foot {j} in the {where}"
+                if kind.startswith("leg")
+                else f"the contact force in the friction cone of foot {j} in the {where}"
+            )
     value = getattr(robot, limit)
     return KeyframeError(
         f"keyframe {k} cannot be met: no slope of one CoM plane per step through the apex "
@@ -220,30 +295,64 @@ def _infeasible(lim: _Limits, y: np.ndarray, robot) -> KeyframeError:
     )
 
 
-def constrained_slopes(designs, apex_z, lhs, rhs, normals, robot, opt, place) -> np.ndarray:
-    """Slopes (N,) minimising ``|lhs sigma - rhs|`` within the limits (module docstring).
+def _design_at(designs, apex_z, half, stretch, lhs, rhs, normals, robot, opt, lim=None):
+    """The slopes within the limits at one timing (added to ``lim``), or ``(None, y)``."""
+    lim = lim or _Limits(len(designs))
+    _add_limits(lim, designs, apex_z, half, stretch, normals, robot, opt)
+    return (*least_squares_with_limits(lhs, rhs, *lim.arrays()), lim)
+
+
+def _stretches(placed) -> np.ndarray:
+    return np.array(
+        [
+            placed[k + 1].arc.t0_s - placed[k].arc.t0_s - placed[k].switch_local_s
+            for k in range(len(placed) - 1)
+        ]
+    )
+
+
+def constrained_slopes(designs, apex_z, lhs, rhs, normals, robot, opt, place):
+    """Slopes (N,) minimising ``|lhs sigma - rhs|`` within the limits (module docstring),
+    each with the dual-support stretches (s) the design fixes (None: the retiming's), best
+    first: a generator, for the caller to take the first whose plan passes its checks.
 
     ``designs``: the steps on level planes (their horizontal motion and switch times);
-    ``place(slopes)``: the steps on the planes of ``slopes``, for the retiming."""
+    ``place(slopes)``: the steps on the planes of ``slopes``, for the retiming. After the
+    design at the retimed timing, longer dual-support phases are tried
+    (:data:`LONGER_DUAL_SUPPORT`, the same for every phase, within the retiming's range),
+    those whose flywheel moments stay within the robot's limit. None within the limits: a
+    :class:`~psp_opt.errors.KeyframeError` naming the step and the limits."""
     m, g = robot.mass_kg, robot.gravity_mps2
     half = dual_support_halves(designs, opt.dual_support_half_s, robot.min_swing_time_s)
     lim = _Limits(len(designs))
     seen: list[np.ndarray] = []
     stretch = np.zeros(len(designs) - 1)
-    slopes = None
+    found_any = False
     for _ in range(TIMING_ROUNDS):
-        _add_limits(lim, designs, apex_z, half, stretch, normals, robot, opt)
         seen.append(stretch)
-        slopes, y = least_squares_with_limits(lhs, rhs, np.array(lim.G), np.array(lim.h))
-        if slopes is None:
-            raise _infeasible(lim, y, robot)
-        placed = retime_dual_support(place(slopes), half, m, g)
-        stretch = np.array(
-            [
-                placed[k + 1].arc.t0_s - placed[k].arc.t0_s - placed[k].switch_local_s
-                for k in range(len(placed) - 1)
-            ]
+        slopes, y, lim = _design_at(
+            designs, apex_z, half, stretch, lhs, rhs, normals, robot, opt, lim
         )
+        if slopes is None:
+            break
+        stretch = _stretches(retime_dual_support(place(slopes), half, m, g))
         if any(np.allclose(stretch, s, rtol=0.0, atol=1e-12) for s in seen):
             break
-    return slopes
+    if slopes is not None:
+        found_any = True
+        yield slopes, None
+    for share in LONGER_DUAL_SUPPORT:
+        fixed = share * half
+        found = _design_at(designs, apex_z, half, fixed, lhs, rhs, normals, robot, opt)[0]
+        if found is not None and _flywheel_ok(place(found), half, fixed, robot):
+            found_any = True
+            yield found, fixed
+    if not found_any:
+        raise _infeasible(lim, y, robot)
+
+
+def _flywheel_ok(placed, half, stretch, robot) -> bool:
+    """The dual-support phases of ``stretch`` (s) need flywheel moments within the limit."""
+    ends = _phase_ends(placed, half)
+    moments = _ds_residuals(ends, half, stretch[:, None], robot.mass_kg, robot.gravity_mps2)
+    return bool(np.max(moments, initial=0.0) <= robot.flywheel_torque_max_nm * FLYWHEEL_SHARE)

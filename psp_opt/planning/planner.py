@@ -46,10 +46,7 @@ from psp_opt.planning.keyframes import (
     heuristic_keyframes,
 )
 from psp_opt.planning.options import DEFAULT_PLANNER_OPTIONS, PlannerOptions
-from psp_opt.planning.surfaces import (
-    design_keyed_steps,
-    place_lateral,
-)
+from psp_opt.planning.surfaces import keyed_step_designs, place_lateral
 from psp_opt.planning.transition import NextOrbit, find_transition
 from psp_opt.robot import DEFAULT_ROBOT, RobotDescription
 from psp_opt.terrain.blocks import Terrain
@@ -117,12 +114,24 @@ def plan_walk(
     _check_keyframe_sequence(keyframes)
     if heuristic:
         return _plan_with_apex_repair(terrain, hints, keyframes, robot, options, first_stance)
+    return _plan_keyed(terrain, hints, keyframes, robot, options, first_stance)
+
+
+def _plan_keyed(terrain, hints, keyframes, robot, options, first_stance) -> Plan:
+    """The plan of explicit keyframes: the first of the designs through their apex points
+    (:func:`keyed_step_designs`, best first) whose plan passes the checks. Explicit
+    keyframes are never changed: none passing raises the first design's error, naming the
+    keyframe and the limit."""
+    first: InfeasiblePlanError | None = None
     try:
-        designs = design_keyed_steps(terrain, hints, keyframes, robot, options, first_stance)
-        return assemble_plan(terrain, designs, robot, options, first_stance, keyed=True)
+        for designs in keyed_step_designs(terrain, hints, keyframes, robot, options, first_stance):
+            try:
+                return assemble_plan(terrain, designs, robot, options, first_stance, keyed=True)
+            except InfeasiblePlanError as exc:
+                first = first or exc
     except InfeasiblePlanError as exc:
-        # explicit keyframes are never changed: the error names the keyframe and the limit
-        raise _keyframe_error(exc) from exc
+        first = first or exc
+    raise _keyframe_error(first) from first
 
 
 def _walk_hints(

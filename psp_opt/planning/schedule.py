@@ -144,6 +144,12 @@ def retime_dual_support(
     fine = best[:, None] + np.linspace(-step, step, 11)[None, :]  # refine around each optimum
     costs = _ds_residuals(ends, half, fine * hk, m, g)
     stretch = fine[np.arange(len(best)), np.argmin(costs, axis=1)] * half
+    return stretch_dual_support(designs, stretch)
+
+
+def stretch_dual_support(designs: list[StepDesign], stretch) -> list[StepDesign]:
+    """``designs`` with dual-support phase k lasting ``2 half + stretch[k]`` (s): arc k+1,
+    and everything after it, shifted by the stretches before it."""
     out = [designs[0]]
     for k in range(1, len(designs)):
         prev = out[-1]

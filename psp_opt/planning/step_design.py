@@ -24,6 +24,9 @@ class StepDesign:
     arc: SingleSupportArc
     binding: tuple[str, ...]
     switch_local_s: float = math.nan  # local arc time of the guard crossing onto the next step
+    # the stretch (s) of the dual-support phase onto the next step, when the design fixes it
+    # (explicit keyframes, :mod:`psp_opt.planning.keyed_slopes`); nan: the retiming picks it
+    stretch_s: float = math.nan
 
 
 def replaced(obj, **changes):

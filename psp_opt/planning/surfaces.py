@@ -246,8 +246,9 @@ def _slopes(
     robot: RobotDescription,
     opt: PlannerOptions,
     weight: float,
-) -> np.ndarray:
-    """Slopes (N,) of the planes through the apex points (module docstring).
+):
+    """Slopes (N,) of the planes through the apex points (module docstring), each with the
+    dual-support stretches (s) they need or None (the retiming's), best first.
 
     Each dual-support phase k joins arc k at ``switch - half`` to arc k+1 at ``half``; its
     CoM height is a quintic whose boundary values are linear in the two slopes, and so are
@@ -275,7 +276,7 @@ SLOPE_WEIGHT = 1.0
 accelerations in :func:`_slopes`."""
 
 
-def design_keyed_steps(
+def keyed_step_designs(
     terrain: Terrain,
     hints: list[FootholdHint],
     kfs: list[Keyframe],
@@ -284,7 +285,10 @@ def design_keyed_steps(
     first_stance: Stance,
     slope_weight: float = SLOPE_WEIGHT,
 ) -> list[StepDesign]:
-    """Steps whose CoM surfaces pass through the keyframes' apex points (module docstring)."""
+    """Steps whose CoM surfaces pass through the keyframes' apex points (module docstring),
+    one design after another, best first (a generator: the caller keeps the first whose
+    plan passes its checks); the same footholds and horizontal motion in each, different
+    slopes and dual-support timings."""
     g = robot.gravity_mps2
     targets = target_apex_points(terrain, hints, kfs)
     n = len(hints)
@@ -314,7 +318,28 @@ def design_keyed_steps(
         designs.append(StepDesign(hint, kf, foot, level, w, arc, binding))
     check_step_lengths(designs, robot)  # the footholds' limits before the slopes'
     # 2. the slopes, then the arcs on their planes
-    return _on_planes(designs, apex_z, _slopes(terrain, designs, apex_z, robot, opt, slope_weight))
+    for slopes, stretch in _slopes(terrain, designs, apex_z, robot, opt, slope_weight):
+        placed = _on_planes(designs, apex_z, slopes)
+        if stretch is not None:  # the dual-support timing the slopes were designed for
+            fixed = [
+                replace(d, stretch_s=float(x)) for d, x in zip(placed[:-1], stretch, strict=True)
+            ]
+            placed = fixed + placed[-1:]
+        yield placed
+
+
+def design_keyed_steps(
+    terrain: Terrain,
+    hints: list[FootholdHint],
+    kfs: list[Keyframe],
+    robot: RobotDescription,
+    opt: PlannerOptions,
+    first_stance: Stance,
+    slope_weight: float = SLOPE_WEIGHT,
+) -> list[StepDesign]:
+    """The first (best) design of :func:`keyed_step_designs`."""
+    args = (terrain, hints, kfs, robot, opt, first_stance, slope_weight)
+    return next(keyed_step_designs(*args))
 
 
 def _on_planes(designs: list[StepDesign], apex_z, slopes) -> list[StepDesign]:
