@@ -11,7 +11,13 @@ from plan_checks import check_plan_document
 from psp_opt.cli import main
 from psp_opt.errors import InfeasiblePlanError, KeyframeError
 from psp_opt.plan import Plan
-from psp_opt.planning import Keyframe, footholds_from_terrain, load_keyframes, plan_walk
+from psp_opt.planning import (
+    Keyframe,
+    footholds_from_terrain,
+    heuristic_keyframes,
+    load_keyframes,
+    plan_walk,
+)
 from psp_opt.robot import RobotDescription
 from psp_opt.terrain.blocks import load_terrain
 from psp_opt.terrain.generators import make_terrain
@@ -121,3 +127,65 @@ def test_unreachable_apex_height_names_the_step_and_the_limit():
     with pytest.raises(InfeasiblePlanError, match="apex_height at step 2") as err:
         plan_walk(terrain, keyframes=[*kfs, Keyframe(0.0, 1.0, 0.0)])
     assert isinstance(err.value, KeyframeError) and err.value.limit == "leg_length_max_m"
+
+
+def _alternating_keyframes(terrain, n: int, high: float, low: float) -> list[Keyframe]:
+    """Apex heights alternating ``high`` / ``low`` (m), speeds cycling 0.5-0.65 m/s, a stop."""
+    hints = footholds_from_terrain(terrain, n)
+    return [
+        Keyframe(0.0 if k == n - 1 else 0.5 + 0.05 * (k % 4), low if k % 2 else high, h.heading_rad)
+        for k, h in enumerate(hints)
+    ]
+
+
+@pytest.mark.parametrize(
+    ("kind", "seed", "high", "low"),
+    [
+        ("convex", 0, 1.0, 0.96),
+        ("convex", 3, 1.0, 0.96),
+        ("convex", 2, 1.02, 0.98),
+        ("inclined", 0, 1.0, 0.96),
+        ("inclined", 1, 1.02, 0.98),
+        ("inclined", 7, 0.98, 0.94),
+    ],
+)
+def test_rough_convex_and_inclined_ground_meets_alternating_keyframes(kind, seed, high, low):
+    # issue 9: the slopes are chosen under hard limits (psp_opt.planning.keyed_slopes); the
+    # penalty rows they replace left a leg or a cone on its bound on all of these
+    terrain = make_terrain(kind, 12, seed)
+    kfs = _alternating_keyframes(terrain, 12, high, low)
+    doc = _roundtrip(plan_walk(terrain, keyframes=kfs))
+    rows = [{"apex_height": k.apex_height_m, "apex_velocity": k.apex_velocity_mps} for k in kfs]
+    assert check_keyframes_met(doc, rows) < 1e-6
+    worst = check_plan_document(doc)  # Newton-Euler at every sample, legs, cones, feet
+    assert worst["cone_ratio"] <= 1.0
+    assert worst["leg_max"] <= doc["limits"]["leg_length_max"] + 1e-9
+
+
+@pytest.mark.parametrize(("kind", "seed"), [("convex", 0), ("convex", 1), ("inclined", 3)])
+def test_the_planners_own_keyframes_given_explicitly_are_met(kind, seed):
+    # the heuristic plans these walks; its keyframes given explicitly were refused before
+    terrain = make_terrain(kind, 12, seed)
+    hints = footholds_from_terrain(terrain, 12)
+    heuristic = plan_walk(terrain, 12)
+    kfs = heuristic_keyframes(terrain, hints, 0.6)
+    plan = plan_walk(terrain, keyframes=kfs, hints=hints)
+    doc = _roundtrip(plan)
+    rows = [{"apex_height": k.apex_height_m, "apex_velocity": k.apex_velocity_mps} for k in kfs]
+    assert check_keyframes_met(doc, rows) < 1e-6
+    check_plan_document(doc)
+    # the same footholds along the heading (the lateral rule places both plans' feet)
+    for a, b in zip(plan.steps, heuristic.steps, strict=True):
+        assert a.block_index == b.block_index
+
+
+def test_a_keyframe_no_plane_through_its_apex_can_carry_names_the_step_and_the_limit():
+    # convex seed 0: step 6 stands on the hill top, its neighbours 0.22 and 0.28 m lower; a
+    # 1.05 m apex there puts the CoM out of reach of foot 5 as step 6 starts or of foot 7 as
+    # it ends, whatever the slope of step 6's plane (the best slope still misses by 41 mm)
+    terrain = make_terrain("convex", 12, 0)
+    kfs = _alternating_keyframes(terrain, 12, 1.05, 0.97)
+    with pytest.raises(KeyframeError, match="keyframe 6 cannot be met") as err:
+        plan_walk(terrain, keyframes=kfs)
+    assert err.value.step == 6 and err.value.limit == "leg_length_max_m"
+    assert "the leg to foot 5" in str(err.value) and "the leg to foot 7" in str(err.value)

@@ -280,15 +280,16 @@ def _infeasible(lim: _Limits, y: np.ndarray, robot) -> KeyframeError:
         kind, j, where = lim.what(int(i))
         if y[i] > 1e-9 * y.max():
             top.append(
-                f"the leg to foot {j} in the {where}"
+                f"the leg to foot {j} in the {where} ({kind} = {getattr(robot, kind)} m)"
                 if kind.startswith("leg")
-                else f"the contact force in the friction cone of foot {j} in the {where}"
+                else f"the force on foot {j} in the {where} (its friction cone)"
             )
     value = getattr(robot, limit)
     return KeyframeError(
-        f"keyframe {k} cannot be met: no slope of one CoM plane per step through the apex "
-        f"points keeps {'; '.join(top)} within {limit} = {value} (with the other "
-        "limits there)",
+        f"keyframe {k} cannot be met: no slopes of one CoM plane per step through the apex "
+        f"points keep {'; '.join(top)} within the robot's limits (the contradiction is "
+        f"mostly in {limit} = {value}; dual-support phases lengthened up to "
+        f"{max(LONGER_DUAL_SUPPORT)} of their half duration do not help)",
         step=k,
         limit=limit,
         constraint="friction_cone" if limit == "friction_coefficient" else "leg_length",
