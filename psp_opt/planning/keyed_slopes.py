@@ -245,23 +245,37 @@ def least_squares_with_limits(lhs, rhs, G, h):
     """``argmin ||lhs x - rhs||`` subject to ``G x <= h`` (``lhs`` of full column rank).
 
     Returns ``(x, None)``, or ``(None, y)`` when no ``x`` meets the limits: ``y >= 0`` with
-    ``y @ G = 0`` and ``y @ h < 0`` (the limits with ``y > 0`` contradict each other)."""
+    ``y @ G = 0`` and ``y @ h < 0`` (the limits with ``y > 0`` contradict each other).
+    Only the limits some iterate breaks enter the least-distance problem: those broken by
+    the unconstrained minimum, then those broken by each constrained one, until none is
+    (its minimum is then the whole problem's; a subset that contradicts itself is a
+    certificate for the whole set)."""
     Q, R = np.linalg.qr(lhs)
     x0 = np.linalg.solve(R, Q.T @ rhs)
-    if G.shape[0] == 0 or np.all(G @ x0 <= h):
-        return x0, None
-    # x = x0 + R^-1 u: min |u| subject to E u >= f (a least-distance problem)
-    E = -np.linalg.solve(R.T, G.T).T
-    f = G @ x0 - h
     n = lhs.shape[1]
-    C = np.vstack([E.T, f[None, :]])
-    d = np.zeros(n + 1)
-    d[n] = 1.0
-    y = nnls(C, d)
-    r = C @ y - d
-    if float(np.linalg.norm(r)) < 1e-9 or r[n] > -1e-12:
-        return None, y
-    return x0 + np.linalg.solve(R, -r[:n] / r[n]), None
+    if G.shape[0] == 0:
+        return x0, None
+    E = -np.linalg.solve(R.T, G.T).T  # x = x0 + R^-1 u: min |u| subject to E u >= f
+    f = G @ x0 - h
+    subset = f > 0.0
+    x = x0
+    while subset.any():
+        idx = np.flatnonzero(subset)
+        C = np.vstack([E[idx].T, f[None, idx]])
+        d = np.zeros(n + 1)
+        d[n] = 1.0
+        y = nnls(C, d)
+        r = C @ y - d
+        if float(np.linalg.norm(r)) < 1e-9 or r[n] > -1e-12:
+            full = np.zeros(G.shape[0])
+            full[idx] = y
+            return None, full
+        x = x0 + np.linalg.solve(R, -r[:n] / r[n])
+        broken = (G @ x > h + 1e-12) & ~subset
+        if not broken.any():
+            break
+        subset |= broken
+    return x, None
 
 
 def _infeasible(lim: _Limits, y: np.ndarray, robot) -> KeyframeError:
