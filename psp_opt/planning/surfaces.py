@@ -278,7 +278,8 @@ kinds, seeds 0-9, the heuristic keyframes given explicitly and randomised ones: 
 heights 0.95-1.08 m, speeds x0.8-1.2) the default robot plans 93 (52 + 41; 77 with the
 earlier penalty rows); the other 27 raise a KeyframeError naming limits that no slopes
 keep at the retimed or the lengthened dual-support timings (26 friction cones, 1 leg).
-Each walk takes 0.1-0.6 s (0.03 s with the penalty rows)."""
+CPU per walk: planned 0.09-0.21 s (median 0.14), refused 0.21-0.50 s; 0.02-0.05 s with the
+penalty rows."""
 
 
 def keyed_step_designs(
