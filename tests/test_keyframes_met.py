@@ -189,3 +189,17 @@ def test_a_keyframe_no_plane_through_its_apex_can_carry_names_the_step_and_the_l
         plan_walk(terrain, keyframes=kfs)
     assert err.value.step == 6 and err.value.limit == "leg_length_max_m"
     assert "the leg to foot 5" in str(err.value) and "the leg to foot 7" in str(err.value)
+
+
+def test_the_heuristic_walk_that_lowers_an_apex_is_met_exactly_when_given_explicitly():
+    # convex seed 9 steps 0.3 m down onto the final stop: the heuristic lowers its apex
+    # there, but planes through the exact 1.0 m apex points exist (the final leg stays
+    # within 1.3 m), so the explicit keyframes are met unchanged
+    terrain = make_terrain("convex", 25, 9)
+    hints = footholds_from_terrain(terrain, 25)
+    kfs = heuristic_keyframes(terrain, hints)
+    doc = _roundtrip(plan_walk(terrain, keyframes=kfs))
+    rows = [{"apex_height": k.apex_height_m, "apex_velocity": k.apex_velocity_mps} for k in kfs]
+    assert check_keyframes_met(doc, rows) < 1e-6
+    worst = check_plan_document(doc)
+    assert worst["leg_max"] <= 1.3 + 1e-9 and worst["cone_ratio"] <= 1.0
