@@ -339,6 +339,9 @@ def assemble_plan(
     """
     g, m = robot.gravity_mps2, robot.mass_kg
     half = dual_support_halves(designs, opt.dual_support_half_s, robot.min_swing_time_s)
+    wide = [d.half_s for d in designs[:-1]]
+    if wide and all(math.isfinite(x) for x in wide):
+        half = np.array(wide)  # the keyed design's dual-support phases
     normals = [terrain.blocks[d.hint.block_index].normal_W for d in designs]
     fixed = [d.stretch_s for d in designs[:-1]]
     if fixed and all(math.isfinite(x) for x in fixed):

@@ -15,7 +15,11 @@ kept at every sample or the problem is reported infeasible, with the conflicting
 The dual-support phases are retimed after the design (:func:`retime_dual_support` picks
 each phase's stretch by its flywheel moment, which depends on the slopes); the constraints
 are built for the timing of the last design, and of every timing met before, until the
-retiming gives a timing already constrained.
+retiming gives a timing already constrained. When no slopes keep the limits at that
+timing, the design tries longer dual-support phases, which let the quintics join planes
+that break further apart: every phase stretched (:data:`LONGER_DUAL_SUPPORT`), then
+started earlier and ended later (:data:`WIDER_DUAL_SUPPORT`); such a design fixes its
+timing (``StepDesign.stretch_s`` and ``half_s``, which the assembly then uses).
 
 The cones are inner polygons (:data:`CONE_SIDES` sides, a :data:`CONE_SHARE` of the
 coefficient) of the cone of each foot in contact, applied to the total force; legs keep
@@ -55,6 +59,9 @@ TIMING_ROUNDS = 6
 LONGER_DUAL_SUPPORT = (0.25, 0.5, 0.75, 1.0, 1.25, 1.5)
 """Stretches of every dual-support phase (in units of its half duration) tried in turn
 when no slopes keep the limits at the retimed timing."""
+WIDER_DUAL_SUPPORT = (1.0, 1.5, 2.0)
+"""Half durations of the dual-support phases tried in turn, in units of the planner's
+``dual_support_half_s`` (each shortened around steps too short for it, as the planner's)."""
 FLYWHEEL_SHARE = 0.9
 """Share of the flywheel torque limit a longer dual-support phase may need (its moment is
 estimated at 12 points)."""
@@ -303,7 +310,8 @@ def _infeasible(lim: _Limits, y: np.ndarray, robot) -> KeyframeError:
         f"keyframe {k} cannot be met: no slopes of one CoM plane per step through the apex "
         f"points keep {'; '.join(top)} within the robot's limits (the contradiction is "
         f"mostly in {limit} = {value}; dual-support phases lengthened up to "
-        f"{max(LONGER_DUAL_SUPPORT)} of their half duration do not help)",
+        f"{max(LONGER_DUAL_SUPPORT)} of their half duration, or widened up to "
+        f"{max(WIDER_DUAL_SUPPORT)} times, do not help)",
         step=k,
         limit=limit,
         constraint="friction_cone" if limit == "friction_coefficient" else "leg_length",
@@ -328,17 +336,37 @@ def _stretches(placed) -> np.ndarray:
 
 def constrained_slopes(designs, apex_z, lhs, rhs, normals, robot, opt, place):
     """Slopes (N,) minimising ``|lhs sigma - rhs|`` within the limits (module docstring),
-    each with the dual-support stretches (s) the design fixes (None: the retiming's), best
-    first: a generator, for the caller to take the first whose plan passes its checks.
+    each with the dual-support stretches (s) the design fixes (None: the retiming's) and
+    the half durations (s) of the phases (None: the planner's), best first: a generator,
+    for the caller to take the first whose plan passes its checks.
 
     ``designs``: the steps on level planes (their horizontal motion and switch times);
     ``place(slopes)``: the steps on the planes of ``slopes``, for the retiming. After the
-    design at the retimed timing, longer dual-support phases are tried
-    (:data:`LONGER_DUAL_SUPPORT`, the same for every phase, within the retiming's range),
-    those whose flywheel moments stay within the robot's limit. None within the limits: a
+    design at the retimed timing, longer dual-support phases are tried: stretched
+    (:data:`LONGER_DUAL_SUPPORT`, the same for every phase, within the retiming's range;
+    those whose flywheel moments stay within the robot's limit), then started earlier and
+    ended later (:data:`WIDER_DUAL_SUPPORT`). None within the limits: a
     :class:`~psp_opt.errors.KeyframeError` naming the step and the limits."""
+    first_error = None
+    found_any = False
+    for i, scale in enumerate(WIDER_DUAL_SUPPORT):
+        half_s = opt.dual_support_half_s * scale
+        half = dual_support_halves(designs, half_s, robot.min_swing_time_s)
+        timings = _timings(designs, apex_z, half, lhs, rhs, normals, robot, opt, place)
+        try:
+            for slopes, stretch in timings:
+                found_any = True
+                yield slopes, stretch, (None if i == 0 else half)
+        except KeyframeError as exc:
+            first_error = first_error or exc
+    if not found_any:
+        raise first_error
+
+
+def _timings(designs, apex_z, half, lhs, rhs, normals, robot, opt, place):
+    """:func:`constrained_slopes` with dual-support halves ``half`` (s): the slopes at the
+    retimed timing, then with every phase stretched (:data:`LONGER_DUAL_SUPPORT`)."""
     m, g = robot.mass_kg, robot.gravity_mps2
-    half = dual_support_halves(designs, opt.dual_support_half_s, robot.min_swing_time_s)
     lim = _Limits(len(designs))
     seen: list[np.ndarray] = []
     stretch = np.zeros(len(designs) - 1)

@@ -27,6 +27,8 @@ class StepDesign:
     # the stretch (s) of the dual-support phase onto the next step, when the design fixes it
     # (explicit keyframes, :mod:`psp_opt.planning.keyed_slopes`); nan: the retiming picks it
     stretch_s: float = math.nan
+    # the half duration (s) of that phase, when the design fixes it; nan: the planner's
+    half_s: float = math.nan
 
 
 def replaced(obj, **changes):

@@ -248,7 +248,8 @@ def _slopes(
     weight: float,
 ):
     """Slopes (N,) of the planes through the apex points (module docstring), each with the
-    dual-support stretches (s) they need or None (the retiming's), best first.
+    dual-support stretches (s) they need or None (the retiming's) and the dual-support
+    halves (s) or None (the planner's), best first.
 
     Each dual-support phase k joins arc k at ``switch - half`` to arc k+1 at ``half``; its
     CoM height is a quintic whose boundary values are linear in the two slopes, and so are
@@ -275,11 +276,11 @@ SLOPE_WEIGHT = 1.0
 """Weight ((m/s^2)^2 per unit slope^2) of the terrain aims against the dual-support
 accelerations in :func:`_slopes`. Over 120 explicit-keyframe walks (25 steps, six terrain
 kinds, seeds 0-9, the heuristic keyframes given explicitly and randomised ones: apex
-heights 0.95-1.08 m, speeds x0.8-1.2) the default robot plans 93 (52 + 41; 77 with the
-earlier penalty rows); the other 27 raise a KeyframeError naming limits that no slopes
-keep at the retimed or the lengthened dual-support timings (26 friction cones, 1 leg).
-CPU per walk: planned 0.09-0.21 s (median 0.14), refused 0.21-0.50 s; 0.02-0.05 s with the
-penalty rows."""
+heights 0.95-1.08 m, speeds x0.8-1.2) the default robot plans 98 (54 + 44; 77 with the
+earlier penalty rows); the other 22 raise a KeyframeError naming limits that no slopes
+keep at any of the dual-support timings tried (21 friction cones, 1 leg). CPU per walk:
+planned 0.10-0.50 s (median 0.15), refused 0.58-1.05 s; 0.02-0.05 s with the penalty
+rows."""
 
 
 def keyed_step_designs(
@@ -324,14 +325,15 @@ def keyed_step_designs(
         designs.append(StepDesign(hint, kf, foot, level, w, arc, binding))
     check_step_lengths(designs, robot)  # the footholds' limits before the slopes'
     # 2. the slopes, then the arcs on their planes
-    for slopes, stretch in _slopes(terrain, designs, apex_z, robot, opt, slope_weight):
+    for slopes, stretch, half in _slopes(terrain, designs, apex_z, robot, opt, slope_weight):
         placed = _on_planes(designs, apex_z, slopes)
-        if stretch is not None:  # the dual-support timing the slopes were designed for
-            fixed = [
-                replace(d, stretch_s=float(x)) for d, x in zip(placed[:-1], stretch, strict=True)
-            ]
-            placed = fixed + placed[-1:]
-        yield placed
+        # the dual-support timing the slopes were designed for, where it is not the planner's
+        fixed = placed[:-1]
+        if stretch is not None:
+            fixed = [replace(d, stretch_s=float(x)) for d, x in zip(fixed, stretch, strict=True)]
+        if half is not None:
+            fixed = [replace(d, half_s=float(x)) for d, x in zip(fixed, half, strict=True)]
+        yield fixed + placed[-1:]
 
 
 def design_keyed_steps(
