@@ -147,6 +147,8 @@ def _alternating_keyframes(terrain, n: int, high: float, low: float) -> list[Key
         ("inclined", 0, 1.0, 0.96),
         ("inclined", 1, 1.02, 0.98),
         ("inclined", 7, 0.98, 0.94),
+        ("convex", 3, 1.05, 0.97),  # the audit's keyframes: longer dual-support phases
+        ("inclined", 2, 1.05, 0.97),
     ],
 )
 def test_rough_convex_and_inclined_ground_meets_alternating_keyframes(kind, seed, high, low):
