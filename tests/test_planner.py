@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from plan_checks import check_plan_document
 
-from psp_opt.errors import InfeasiblePlanError, InvalidParameterError, KeyframeError
+from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.model import orbital_energy
 from psp_opt.model.frames import heading_frame, heading_frame_3d
 from psp_opt.plan import Plan
@@ -271,10 +271,14 @@ def test_heuristic_apex_is_lowered_when_a_leg_would_overstretch():
     plan = plan_walk(t, 25)
     assert any("apex height lowered" in w for w in plan.warnings)
     check_plan_document(json.loads(json.dumps(plan.to_dict())))
-    # explicit keyframes are never changed: the same walk given explicitly stays infeasible
+    # explicit keyframes are never changed: the same walk given explicitly is planned with
+    # CoM surfaces through every apex (the keyed slopes keep the legs in range), no apex lowered
     from psp_opt.planning import footholds_from_terrain, heuristic_keyframes
 
     kfs = heuristic_keyframes(t, footholds_from_terrain(t, 25))
-    with pytest.raises(KeyframeError, match="leg_length at step 24.*keyframe 24 cannot") as err:
-        plan_walk(t, keyframes=kfs)
-    assert err.value.step == 24 and err.value.limit == "leg_length_min_m..leg_length_max_m"
+    keyed = plan_walk(t, keyframes=kfs)
+    assert not any("apex height lowered" in w for w in keyed.warnings)
+    assert [s.keyed_apex_height_m for s in keyed.steps] == [k.apex_height_m for k in kfs]
+    for s in keyed.steps[:-1]:
+        assert abs(s.achieved_apex_height_m - s.keyed_apex_height_m) < 1e-3, s.index
+    assert keyed.margins()["leg_length_max_m"] <= keyed.robot.leg_length_max_m
