@@ -6,8 +6,9 @@ child process (``OPENBLAS_NUM_THREADS=1``), the two alternating round by round s
 busy machine slows both alike. Every timed call is ``plan_walk(make_terrain(kind, n, seed),
 n)`` after one warm-up call; the table gives, per kind and step count, the medians over
 seeds, repeats and rounds of the wall time (``time.perf_counter``) and of the process's CPU
-time (``time.process_time``, which a busy machine inflates less), and the ratios baseline /
-current. The children
+time (``time.process_time``, which a busy machine inflates less), the median over seeds of
+each walk's smallest CPU time (what other processes disturb least: they only add time), and
+the ratios baseline / current. The children
 also hash every plan's psp-plan/1 JSON and return its sampled CoM: the bench says in how
 many walks the two implementations planned the same walk bit for bit, and how far apart
 (largest CoM difference, m) the others are (the secant steps of the transition's fixed point,
@@ -103,8 +104,8 @@ def _export(rev: str, dest: Path) -> None:
 def table(current: dict, baseline: dict, kinds, steps) -> str:
     """Markdown rows: kind, steps, current and baseline medians (ms, wall and CPU), ratios."""
     out = [
-        "| terrain | steps | plan_walk now, wall / CPU (median) | baseline, wall / CPU "
-        "| baseline / now, wall / CPU |",
+        "| terrain | steps | plan_walk now, wall / CPU (median) / CPU (min) | baseline, wall / "
+        "CPU / CPU min | baseline / now, wall / CPU / CPU min |",
         "|---|---|---|---|---|",
     ]
     for n in steps:
@@ -112,13 +113,22 @@ def table(current: dict, baseline: dict, kinds, steps) -> str:
             row = []
             for runs in (current, baseline):
                 ts = [t for k, v in runs.items() if k.startswith(f"{kind}/{n}/") for t in v]
-                row.append(tuple(statistics.median(t[i] for t in ts) for i in (0, 1)))
-            (aw, ac), (bw, bc) = row
+                med = [statistics.median(t[i] for t in ts) for i in (0, 1)]
+                row.append((*med, _min_per_walk(runs, kind, n)))
+            (aw, ac, am), (bw, bc, bm) = row
             out.append(
-                f"| {kind} | {n} | {aw * 1e3:.2f} / {ac * 1e3:.2f} ms | "
-                f"{bw * 1e3:.2f} / {bc * 1e3:.2f} ms | {bw / aw:.2f}x / {bc / ac:.2f}x |"
+                f"| {kind} | {n} | {aw * 1e3:.2f} / {ac * 1e3:.2f} / {am * 1e3:.2f} ms | "
+                f"{bw * 1e3:.2f} / {bc * 1e3:.2f} / {bm * 1e3:.2f} ms | "
+                f"{bw / aw:.2f}x / {bc / ac:.2f}x / {bm / am:.2f}x |"
             )
     return "\n".join(out)
+
+
+def _min_per_walk(runs: dict, kind: str, n: int) -> float:
+    """The median over a kind's walks (seeds) of each walk's smallest CPU time (s): the
+    estimate that other processes on a shared machine disturb least (they only add time)."""
+    walks = [min(t[1] for t in v) for k, v in runs.items() if k.startswith(f"{kind}/{n}/")]
+    return statistics.median(walks)
 
 
 def main(argv=None) -> int:
