@@ -71,9 +71,9 @@ def retimed_duration(
     cur, nxt = run.steps[k], run.steps[k + 1]
     nrm = (run.normal(k), run.normal(k + 1))
 
-    def cost(dur):
+    def cost(dur, points=12):
         c = quintic_coefficients(*ends, dur)
-        tau = np.linspace(0.0, dur, 12)
+        tau = np.linspace(0.0, dur, points)
         pp, _, aa = quintic_eval(c, tau)
         f2, tq, _ = split_contact_forces(
             pp, aa, cur.foot, nxt.foot, nrm[0], nrm[1], run.mass_kg, run.gravity_mps2, run.mu
@@ -88,8 +88,12 @@ def retimed_duration(
         vals = [cost(d0 + c * half) for c in cands]
         return cands[int(np.argmin(vals))]
 
-    if top is not None and cost(d0) <= run.robot.flywheel_torque_max_nm:
-        return d0  # the horizon's own timing, while its moment and forces are admissible
+    # the horizon's own timing, while its moment and forces are admissible at the density
+    # the phase is sampled at (twice per control period): a coarser check lets a peak
+    # between its points exceed the limit
+    dense = int(math.ceil(d0 / (0.5 * run.options.control_period_s))) + 1
+    if top is not None and cost(d0, max(dense, 12)) <= run.robot.flywheel_torque_max_nm:
+        return d0
     c0 = best(DS_STRETCH_CANDIDATES)
     step = float(DS_STRETCH_CANDIDATES[1] - DS_STRETCH_CANDIDATES[0])
     c1 = best(c0 + np.linspace(-step, step, 11))

@@ -38,7 +38,9 @@ Constraints (those of the planner and of the closed loop):
   switch; a final stop's is re-anchored like the others (nothing follows it);
 * each foot inside the top face of a terrain block (``margin_m`` from its edges): a foot may go
   to any block, chosen by solving once with free feet and snapping each foot to the block it
-  landed on, and once on the planned blocks; the cheaper feasible one is kept;
+  landed on, and once on the planned blocks; the cheaper feasible one is kept; when neither
+  is feasible, other combinations of nearby blocks (fewest changes first, as the viability
+  search enumerates them) are solved;
 * the friction cone on each foot's block face (tilted faces too) at the ends of each dual
   support, where the whole force is on one leg and along it (the pivot shift is off there):
   ``(1 + mu^2) (d . n)^2 >= |d|^2 |n|^2`` for the leg ``d`` (foot to CoM) and the face normal
@@ -68,6 +70,7 @@ re-checked in numpy (:func:`psp_opt.control.stepping_chain.violations`);
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -83,6 +86,7 @@ from psp_opt.control.stepping_chain import (
     violations,
 )
 from psp_opt.control.stepping_solver import solver_for
+from psp_opt.control.viability_blocks import gap, project
 from psp_opt.errors import InvalidParameterError
 from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import time_to_crossing
@@ -102,6 +106,12 @@ __all__ = [
 
 _BACK_GUESS_M = 0.25
 """A step back's initial guess: this far behind the CoM per step (m)."""
+BLOCK_RADIUS_M = 0.5
+"""A block is a candidate for a horizon's foot within this distance of its planned foothold
+(m), as in the viability search (``ViabilityOptions.block_radius_m``)."""
+MAX_BLOCK_COMBINATIONS = 12
+"""Most other block combinations one approach pattern of :func:`solve_recovery` solves when
+neither the planned blocks nor a free solve's give a feasible horizon."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -304,6 +314,57 @@ def _candidates(problem, robot, terrain, margin_m, solver, guess, approach):
     return out
 
 
+def block_combinations(problem, robot, terrain) -> list[tuple[int, ...]]:
+    """Blocks of the horizon's feet other than the planned ones, fewest changes first (then
+    nearest the planned footholds), at most :data:`MAX_BLOCK_COMBINATIONS`: each foot on a
+    block within :data:`BLOCK_RADIUS_M` of its planned foothold and within ``j + 1`` step
+    lengths of the stance foot (the viability search's candidates,
+    :func:`psp_opt.control.viability_blocks.combinations`). A fast push may need a foot on
+    the block after the planned one (or the same block twice) that neither the planned
+    blocks nor a free solve from the plan's feet reach."""
+    blocks, reach = terrain.blocks, robot.step_length_max_m
+    u0 = np.asarray(problem.stance_foot_W[:2], float)[None]
+    planned = tuple(st.block_index for st in problem.steps)
+    cands, dist = [], {}
+    for j, st in enumerate(problem.steps):
+        u = np.asarray(st.planned_foot_W[:2], float)[None]
+        near = set()
+        for i, b in enumerate(blocks):
+            d = gap(b, u)
+            if d <= BLOCK_RADIUS_M and gap(b, u0) <= (j + 1) * reach:
+                near.add(i)
+                dist[j, i] = d
+        cands.append(sorted(near))
+    combos = [c for c in itertools.product(*cands) if c != planned]
+    combos.sort(
+        key=lambda c: (
+            sum(a != b for a, b in zip(c, planned, strict=True)),
+            sum(dist[j, i] for j, i in enumerate(c)),
+        )
+    )
+    return combos[:MAX_BLOCK_COMBINATIONS]
+
+
+def _other_blocks(problem, robot, terrain, margin_m, solver, approach):
+    """Solves on :func:`block_combinations` from the plan's guess moved into each block; stops
+    after the first number of changed blocks that gives a feasible horizon."""
+    out, changes = [], None
+    planned = tuple(st.block_index for st in problem.steps)
+    T0, U0 = _initial_guess(problem, approach, robot.gravity_mps2)
+    for blocks in block_combinations(problem, robot, terrain):
+        m = sum(a != b for a, b in zip(blocks, planned, strict=True))
+        if changes is not None and m > changes:
+            break
+        U = np.array([project(U0[j], terrain.blocks[b], margin_m) for j, b in enumerate(blocks)])
+        prm = parameters(problem, robot, terrain, blocks, margin_m, approach)
+        T, U, R, cost, status = solver.solve(prm, T0, U)
+        viol = violations(T, U, R, prm)
+        out.append((not viol, cost, T, U, R, blocks, viol, status, approach))
+        if not viol:
+            changes = m
+    return out
+
+
 def approach_patterns(n: int) -> list[tuple[float, ...]]:
     """Directions of the CoM at the N switches that :func:`solve_recovery` tries, in order:
     all forward, then the first 1 .. N-1 switches made backwards (a push that stalls the CoM
@@ -324,8 +385,9 @@ def solve_recovery(
     Returns the feasible plan of least cost among: the feet on the plan's blocks, and the feet
     on the blocks a block-free solve puts them on, each started from ``guess`` ((N,) switch
     times, (N, 2) footholds, e.g. what is left of the previous horizon) and, if that finds
-    nothing feasible, from the plan. With every switch forward first; if nothing is feasible
-    and ``backward``, with the first switches made backwards (:func:`approach_patterns`: steps
+    nothing feasible, from the plan; if neither is feasible, on other blocks
+    (:func:`block_combinations`, from the plan's feet moved into them). With every switch
+    forward first; if nothing is feasible and ``backward``, with the first switches made backwards (:func:`approach_patterns`: steps
     back). If nothing is feasible, the plan with the smallest violation (of the all-forward
     horizons) is returned with ``feasible = False`` (the caller reports it).
     """
@@ -343,6 +405,8 @@ def solve_recovery(
             found += _candidates(problem, robot, terrain, margin_m, solver, start, approach)
             if any(c[0] for c in found):
                 break
+        if not any(c[0] for c in found):
+            found += _other_blocks(problem, robot, terrain, margin_m, solver, approach)
         candidates += found
         if any(c[0] for c in candidates):
             break
