@@ -295,13 +295,15 @@ def _block_of(terrain, xy, planned: int) -> int:
     return best if margins[best] > -0.3 else planned
 
 
-def _candidates(problem, robot, terrain, margin_m, solver, guess, approach):
-    """Solves on the planned blocks and on the blocks a free solve snaps to, from ``guess``."""
+def _candidates(problem, robot, terrain, margin_m, solver, guess, approach, free_feet):
+    """Solves on the planned blocks and on the blocks a free solve snaps to, from ``guess``
+    (the free solve's feet are appended to ``free_feet``)."""
     n = len(problem.steps)
     planned = tuple(st.block_index for st in problem.steps)
     prm_free = parameters(problem, robot, terrain, (None,) * n, margin_m, approach)
     Tf, Uf, _, _, _ = solver.solve(prm_free, *guess)
     snapped = tuple(_block_of(terrain, Uf[j], planned[j]) for j in range(n))
+    free_feet.append(Uf)
     tries = [(planned, guess)]
     if snapped != planned:
         tries.append((snapped, (Tf, Uf)))
@@ -314,54 +316,57 @@ def _candidates(problem, robot, terrain, margin_m, solver, guess, approach):
     return out
 
 
-def block_combinations(problem, robot, terrain) -> list[tuple[int, ...]]:
-    """Blocks of the horizon's feet other than the planned ones, fewest changes first (then
-    nearest the planned footholds), at most :data:`MAX_BLOCK_COMBINATIONS`: each foot on a
-    block within :data:`BLOCK_RADIUS_M` of its planned foothold and within ``j + 1`` step
-    lengths of the stance foot (the viability search's candidates,
-    :func:`psp_opt.control.viability_blocks.combinations`). A fast push may need a foot on
-    the block after the planned one (or the same block twice) that neither the planned
-    blocks nor a free solve from the plan's feet reach."""
+def block_combinations(problem, robot, terrain, free_feet=None) -> list[tuple[int, ...]]:
+    """Blocks of the horizon's feet other than the planned ones, at most
+    :data:`MAX_BLOCK_COMBINATIONS`: each foot on a block within :data:`BLOCK_RADIUS_M` of its
+    planned foothold and within ``j + 1`` step lengths of the stance foot (the viability
+    search's candidates, :func:`psp_opt.control.viability_blocks.combinations`), consecutive
+    blocks within a step length of each other; nearest to ``free_feet`` ((N, 2) m, a solve
+    with free feet) first, then fewest changes. A fast push may need a foot on the block
+    after the planned one (or the same block twice) that neither the planned blocks nor the
+    free solve's snapped ones give."""
     blocks, reach = terrain.blocks, robot.step_length_max_m
     u0 = np.asarray(problem.stance_foot_W[:2], float)[None]
     planned = tuple(st.block_index for st in problem.steps)
+    if free_feet is None:
+        free_feet = [st.planned_foot_W[:2] for st in problem.steps]
     cands, dist = [], {}
     for j, st in enumerate(problem.steps):
         u = np.asarray(st.planned_foot_W[:2], float)[None]
         near = set()
         for i, b in enumerate(blocks):
-            d = gap(b, u)
-            if d <= BLOCK_RADIUS_M and gap(b, u0) <= (j + 1) * reach:
+            if gap(b, u) <= BLOCK_RADIUS_M and gap(b, u0) <= (j + 1) * reach:
                 near.add(i)
-                dist[j, i] = d
+                dist[j, i] = gap(b, np.asarray(free_feet[j], float)[:2][None])
         cands.append(sorted(near))
-    combos = [c for c in itertools.product(*cands) if c != planned]
+
+    def reachable(c) -> bool:
+        pts = [u0] + [blocks[b].corners_W[:, :2] for b in c]
+        return all(gap(blocks[b], pts[j]) <= reach for j, b in enumerate(c))
+
+    combos = [c for c in itertools.product(*cands) if c != planned and reachable(c)]
     combos.sort(
         key=lambda c: (
+            round(sum(dist[j, i] for j, i in enumerate(c)), 3),
             sum(a != b for a, b in zip(c, planned, strict=True)),
-            sum(dist[j, i] for j, i in enumerate(c)),
         )
     )
     return combos[:MAX_BLOCK_COMBINATIONS]
 
 
-def _other_blocks(problem, robot, terrain, margin_m, solver, approach):
-    """Solves on :func:`block_combinations` from the plan's guess moved into each block; stops
-    after the first number of changed blocks that gives a feasible horizon."""
-    out, changes = [], None
-    planned = tuple(st.block_index for st in problem.steps)
+def _other_blocks(problem, robot, terrain, margin_m, solver, approach, free_feet):
+    """Solves on :func:`block_combinations` from the plan's guess moved into each block, up
+    to the first feasible one."""
+    out = []
     T0, U0 = _initial_guess(problem, approach, robot.gravity_mps2)
-    for blocks in block_combinations(problem, robot, terrain):
-        m = sum(a != b for a, b in zip(blocks, planned, strict=True))
-        if changes is not None and m > changes:
-            break
+    for blocks in block_combinations(problem, robot, terrain, free_feet):
         U = np.array([project(U0[j], terrain.blocks[b], margin_m) for j, b in enumerate(blocks)])
         prm = parameters(problem, robot, terrain, blocks, margin_m, approach)
         T, U, R, cost, status = solver.solve(prm, T0, U)
         viol = violations(T, U, R, prm)
         out.append((not viol, cost, T, U, R, blocks, viol, status, approach))
         if not viol:
-            changes = m
+            break
     return out
 
 
@@ -385,8 +390,9 @@ def solve_recovery(
     Returns the feasible plan of least cost among: the feet on the plan's blocks, and the feet
     on the blocks a block-free solve puts them on, each started from ``guess`` ((N,) switch
     times, (N, 2) footholds, e.g. what is left of the previous horizon) and, if that finds
-    nothing feasible, from the plan; if neither is feasible, on other blocks
-    (:func:`block_combinations`, from the plan's feet moved into them). With every switch
+    nothing feasible, from the plan; if neither is feasible and every switch is forward, on
+    other blocks (:func:`block_combinations`, from the plan's feet moved into them, up to the
+    first feasible). With every switch
     forward first; if nothing is feasible and ``backward``, with the first switches made backwards (:func:`approach_patterns`: steps
     back). If nothing is feasible, the plan with the smallest violation (of the all-forward
     horizons) is returned with ``feasible = False`` (the caller reports it).
@@ -400,13 +406,14 @@ def solve_recovery(
         starts = [_initial_guess(problem, approach, g), _initial_guess(problem, approach, g, False)]
         if guess is not None and (len(guess) < 3 or tuple(guess[2]) == approach):
             starts.insert(0, (np.asarray(guess[0], float), np.asarray(guess[1], float)[:, :2]))
-        found = []
+        found, free = [], []
         for start in starts:
-            found += _candidates(problem, robot, terrain, margin_m, solver, start, approach)
+            found += _candidates(problem, robot, terrain, margin_m, solver, start, approach, free)
             if any(c[0] for c in found):
                 break
-        if not any(c[0] for c in found):
-            found += _other_blocks(problem, robot, terrain, margin_m, solver, approach)
+        if not any(c[0] for c in found) and approach == patterns[0]:
+            # all forward: other blocks before stepping back (the last free solve's feet first)
+            found += _other_blocks(problem, robot, terrain, margin_m, solver, approach, free[-1])
         candidates += found
         if any(c[0] for c in candidates):
             break
