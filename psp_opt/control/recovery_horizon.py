@@ -50,9 +50,10 @@ class RecoveryHorizon:
         return rec.plan.shift_start_s, t_ds, r_s * st.e + r_l * st.n
 
     def pivot_shift_at(self, k: int, t: float) -> np.ndarray:
-        """(2,) world xy pivot shift (m) the horizon applies on stance k at time ``t`` (s)."""
+        """(2,) world xy pivot shift (m) the horizon applies on stance k at time ``t`` (s)
+        (from 1 ns before its start: a loop's clock may reach it by a sum of periods)."""
         t_on, t_ds, shift = self.shift_window(k)
-        return shift if t_on <= t < t_ds else np.zeros(2)
+        return shift if t_on - 1e-9 <= t < t_ds else np.zeros(2)
 
     def _predict(self, k: int, t0: float, p, v, t: float):
         """Horizontal (P, V) at ``t`` of stance k from (p, v) at ``t0`` under the horizon's
@@ -171,7 +172,6 @@ class RecoveryHorizon:
             "constraint": sol.worst_constraint,
             "violations": {a: float(b) for a, b in sol.violations.items()},
         }
-        rest = self._remainder(old, state, k) if kind == "replanned" else None
         if kind == "replanned" and old is not None and old.stance == k:
             # the state drifted off the horizon within its stance and no new one fits: keep
             # following the one solved before (re-solved again at the next touchdown)
@@ -180,6 +180,7 @@ class RecoveryHorizon:
                 old, t_solved=state.t_s, com_W=p.copy(), com_velocity_W=v.copy(), stale=True
             )
             return False
+        rest = self._remainder(old, state, k) if kind == "replanned" else None
         if rest is not None:
             self._event(state.t_s, k + 1, "replan_failed", kept="remainder", **failure)
             self._apply_horizon(state, k, p, v, rest, old.end, self.half[k])

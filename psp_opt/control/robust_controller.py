@@ -190,16 +190,10 @@ class RobustController(FirstStage, FootPlacement, RecoveryHorizon):
         if k != self._k:
             self._begin_stance(k)
         s, sd, l, ld = self.frame_state(st, p, v)
-        ws, ts, tl = st.omega, 0.0, 0.0
-        rec = self.recovery
-        if (
-            rec is not None
-            and rec.stance == k
-            and rec.plan.pivot_shifts_m is not None
-            and state.t_s >= rec.plan.shift_start_s - 1e-9
-        ):
-            r_s, r_l = rec.plan.pivot_shifts_m[0]
-            ts, tl = self.m * self.g * r_s, -self.m * self.g * r_l
+        # the horizon's pivot shift, over its window only (up to the dual support's start)
+        shift = self.pivot_shift_at(k, state.t_s)
+        ws = st.omega
+        ts, tl = self.m * self.g * float(st.e @ shift), -self.m * self.g * float(st.n @ shift)
         if self._bl_s is not None and st.recovery_dp:
             ws, ts = self._bl_s(s, sd)
         if self._bl_l is not None and st.recovery_dp and tl == 0.0:
