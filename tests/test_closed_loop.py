@@ -550,3 +550,20 @@ def test_a_backward_push_that_stalls_the_com_is_caught_by_a_step_back():
         check_plan_document(piece, nominal=False)
     last = r.plan.steps[-1].foot_W
     assert np.linalg.norm(last[:2] - plan.steps[-1].foot_W[:2]) < 0.05
+
+
+def test_a_fast_forward_push_is_caught_on_blocks_the_plan_does_not_use():
+    """Convex terrain, 1.5 m/s forward at mid-stance of step 2: neither the planned blocks nor
+    a free solve's snapped ones give a feasible horizon (this push fell with ``no_recovery``,
+    ``min_swing_time``); the horizon's other block combinations do (a foot on the block after
+    the planned one), and the run passes the independent checks within the flywheel limit."""
+    plan = _plan("convex")
+    r = simulate_plan_closed_loop(plan, [Disturbance(1.5, "sagittal", step=2, phase=0.5)])
+    kinds = [e["kind"] for e in r.events]
+    assert "recovery" in kinds and "no_recovery" not in kinds and "fallback" not in kinds
+    first = next(e for e in r.events if e["kind"] == "recovery")
+    planned = [plan.steps[first["step"] + j].block_index for j in range(len(first["blocks"]))]
+    assert list(first["blocks"]) != planned
+    assert r.max_flywheel_torque_nm <= plan.robot.flywheel_torque_max_nm
+    for piece in split_at_disturbances(r.to_dict()):
+        check_plan_document(piece, nominal=False)

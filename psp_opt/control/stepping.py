@@ -392,8 +392,8 @@ def solve_recovery(
     times, (N, 2) footholds, e.g. what is left of the previous horizon) and, if that finds
     nothing feasible, from the plan; if neither is feasible and every switch is forward, on
     other blocks (:func:`block_combinations`, from the plan's feet moved into them, up to the
-    first feasible). With every switch
-    forward first; if nothing is feasible and ``backward``, with the first switches made backwards (:func:`approach_patterns`: steps
+    first feasible). With every switch forward first; if nothing is feasible and
+    ``backward``, with the first switches made backwards (:func:`approach_patterns`: steps
     back). If nothing is feasible, the plan with the smallest violation (of the all-forward
     horizons) is returned with ``feasible = False`` (the caller reports it).
     """
