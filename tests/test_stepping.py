@@ -271,3 +271,26 @@ def test_contact_cones_against_the_angle_and_the_force_they_stand_for():
         inside = g + a_z >= 0 and np.linalg.norm(a_xy) <= mu * (g + a_z)
         cone, support = transfer_cone(va, sa, vc, sc, dur, g, mu)
         assert (cone >= 0 and support >= 0) == inside
+
+
+def test_other_block_combinations_are_nearby_reachable_and_not_the_planned_ones():
+    """The horizon's fall-back block combinations (stepping.block_combinations): never the
+    planned one, each foot's block near its planned foothold, consecutive blocks within a
+    step length of each other (corner to face), the free feet's nearest first."""
+    from psp_opt.control.stepping import BLOCK_RADIUS_M, MAX_BLOCK_COMBINATIONS, block_combinations
+    from psp_opt.control.viability_blocks import gap
+
+    plan = _plan("convex")
+    problem = _problem(plan, np.array([1.5, 0.0]), 3)
+    planned = tuple(st.block_index for st in problem.steps)
+    blocks, reach = plan.terrain.blocks, plan.robot.step_length_max_m
+    free = [st.planned_foot_W[:2] + np.array([0.3, 0.0]) for st in problem.steps]
+    combos = block_combinations(problem, plan.robot, plan.terrain, free)
+    assert 0 < len(combos) <= MAX_BLOCK_COMBINATIONS and planned not in combos
+    for c in combos:
+        pts = [problem.stance_foot_W[:2][None]] + [blocks[b].corners_W[:, :2] for b in c]
+        for j, b in enumerate(c):
+            assert gap(blocks[b], problem.steps[j].planned_foot_W[:2][None]) <= BLOCK_RADIUS_M
+            assert gap(blocks[b], pts[j]) <= reach
+    dist = [sum(gap(blocks[b], free[j][None]) for j, b in enumerate(c)) for c in combos]
+    assert dist == sorted(dist) or np.allclose(np.diff(dist).clip(max=0), 0.0, atol=1e-3)
