@@ -36,7 +36,8 @@ def _sigint_after(seconds: float) -> threading.Timer:
 
 
 def test_without_the_guard_casadi_swallows_ctrl_c():
-    """The behaviour the guard exists for: the solve only fails, no KeyboardInterrupt."""
+    """The behaviour the guard exists for: the solve only fails, no KeyboardInterrupt (CasADi
+    takes the signal without running Python's handler)."""
     opti, x = _slow_problem()
     previous = signal.signal(signal.SIGINT, signal.default_int_handler)
     timer = _sigint_after(0.5)
@@ -54,7 +55,7 @@ def test_ctrl_c_during_solve_opti_raises_keyboard_interrupt():
     timer = _sigint_after(0.5)
     try:  # unguarded, solve_opti would return the failed solve's last iterate instead
         with pytest.raises(KeyboardInterrupt):
-            solve_opti(opti, [], [(x, 0.5)])
+            solve_opti(opti, [], [(x, 0.0)])  # from 0, as above: many seconds of IPOPT
     finally:
         timer.cancel()
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
@@ -66,7 +67,7 @@ def test_a_solve_without_ctrl_c_is_unchanged():
     y = opti.variable()
     opti.minimize((y - 2.0) ** 2)
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0})
-    with interruptible():
+    with interruptible(opti):
         sol = opti.solve()
     assert abs(float(sol.value(y)) - 2.0) < 1e-8
     assert signal.getsignal(signal.SIGINT) is signal.default_int_handler

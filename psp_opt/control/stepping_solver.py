@@ -81,7 +81,7 @@ class HorizonSolver:
         from psp_opt.optim.ipopt import interruptible
 
         try:
-            with interruptible():
+            with interruptible(opti):
                 sol = opti.solve()
             status, val, cv = "Solve_Succeeded", sol.value, float(sol.value(self.cost))
         except RuntimeError:

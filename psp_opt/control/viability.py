@@ -362,7 +362,7 @@ class _Nlp:
         from psp_opt.optim.ipopt import interruptible
 
         try:
-            with interruptible():
+            with interruptible(o):
                 value = o.solve_limited().value
         except RuntimeError:  # IPOPT gave up: inspect the last iterate
             value = o.debug.value

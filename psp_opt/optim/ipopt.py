@@ -5,8 +5,8 @@ Both :mod:`psp_opt.optim.keyframe_nlp` and :mod:`psp_opt.optim.collocation` solv
 IPOPT gives up.
 
 **Ctrl-C.** CasADi turns a SIGINT that arrives during a solve into a failed solve (status
-``NonIpopt_Exception_Thrown``), which a caller that falls back on the last iterate would
-take for an ordinary failure and go on. Every IPOPT solve of the package (these, the
+:data:`INTERRUPTED_STATUS`), which a caller that falls back on the last iterate would take
+for an ordinary failure and go on. Every IPOPT solve of the package (these, the
 viability NLP and the recovery horizon) runs inside :func:`interruptible`, which raises
 :class:`KeyboardInterrupt` after such a solve, so that Ctrl-C stops a command.
 """
@@ -14,40 +14,39 @@ viability NLP and the recovery horizon) runs inside :func:`interruptible`, which
 from __future__ import annotations
 
 import contextlib
-import signal
-import threading
 import time
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
 
 import casadi as ca
 
+INTERRUPTED_STATUS = "NonIpopt_Exception_Thrown"
+"""IPOPT's return status after CasADi stopped a solve on Ctrl-C: CasADi takes the SIGINT
+itself during a solve (Python's handler does not run) and ends it by an exception of its own
+(``KeyboardInterruptException``). The package's problems call back no Python code, so no
+other exception ends their solves."""
+
 
 @contextlib.contextmanager
-def interruptible() -> Iterator[None]:
-    """Context manager around an IPOPT solve: a SIGINT (Ctrl-C) during it raises
-    :class:`KeyboardInterrupt` once the solve has returned or raised (whatever CasADi made of
-    it). In the main thread only (signal handlers live there); elsewhere it does nothing."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    hits: list[int] = []
-
-    def on_sigint(signum, frame) -> None:
-        hits.append(signum)
-        raise KeyboardInterrupt  # what CasADi's interrupt check sees and turns into a failure
-
-    previous = signal.signal(signal.SIGINT, on_sigint)
+def interruptible(opti: ca.Opti) -> Iterator[None]:
+    """Context manager around a solve of ``opti``: when CasADi stopped it on Ctrl-C
+    (:data:`INTERRUPTED_STATUS`), raise :class:`KeyboardInterrupt` once it has returned or
+    raised, instead of letting the caller take it for an ordinary failure."""
     try:
         yield
     except RuntimeError:
-        if hits:
+        if _interrupted(opti):
             raise KeyboardInterrupt from None
         raise
-    finally:
-        signal.signal(signal.SIGINT, previous)
-    if hits:
+    if _interrupted(opti):
         raise KeyboardInterrupt
+
+
+def _interrupted(opti: ca.Opti) -> bool:
+    try:
+        return opti.stats().get("return_status") == INTERRUPTED_STATUS
+    except RuntimeError:  # no solve has run
+        return False
 
 
 @dataclass(frozen=True)
@@ -87,7 +86,7 @@ def solve_opti(
     opti.set_initial(opti.lam_g, 0)
     t0 = time.perf_counter()
     try:
-        with interruptible():
+        with interruptible(opti):
             value = opti.solve_limited().value
     except RuntimeError:  # IPOPT gave up (e.g. infeasible): inspect the last iterate
         value = opti.debug.value
