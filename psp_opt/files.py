@@ -209,11 +209,6 @@ def json_bytes(obj, indent: int | None = None) -> bytes:
     return orjson.dumps(obj, option=option)
 
 
-def dumps_json(obj, indent: int | None = None) -> str:
-    """:func:`json_bytes` as text."""
-    return json_bytes(obj, indent).decode("utf-8")
-
-
 def write_json(path, obj, indent: int | None = None) -> Path:
     """Write ``obj`` as standard JSON (:func:`json_bytes`) to ``path`` atomically."""
     return write_bytes(path, json_bytes(obj, indent))
