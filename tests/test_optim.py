@@ -167,8 +167,10 @@ def test_step_longer_than_the_limit_is_reported():
 def test_collocation_baseline_solves_the_same_problem():
     terrain = make_terrain("convex", 6, 1)
     hints = footholds_from_terrain(terrain, 6)
-    res = optimize_plan_details(terrain, 6)
-    col = solve_collocation(terrain, hints, res.warm_start)
+    # without the robustness terms: the keyframe NLP's (re-placement room) is not the
+    # baseline's (the flywheel-only push)
+    res = optimize_plan_details(terrain, 6, robustness_weight=0.0)
+    col = solve_collocation(terrain, hints, res.warm_start, robustness_weight=0.0)
     assert col.success and col.max_defect < 1e-6
     assert np.all(col.durations_s > 0)
     # same model: the apex velocities agree within the trapezoidal discretisation error

@@ -2,14 +2,14 @@
 
 Mean apex speed at the goal and each apex speed near it; smooth apex velocities, heights and
 slopes; CoM surfaces that follow the terrain (Remark 1); footholds near their path points;
-and, weighted by the parameter ``w_rob``, the smallest and the mean recoverable push.
+and, weighted by the parameter ``w_rob``, the smallest and the mean push that re-placing
+the next foothold absorbs (:mod:`.robustness`).
 """
 
 from __future__ import annotations
 
 import casadi as ca
 
-from psp_opt.optim.keyframe.closed_forms import recoverable_push
 from psp_opt.optim.keyframe.options import (
     FOOT_SCALE_M,
     H_SCALE_M,
@@ -17,12 +17,14 @@ from psp_opt.optim.keyframe.options import (
     V_SCALE_MPS,
     KeyframeNlpOptions,
 )
+from psp_opt.optim.keyframe.robustness import PUSH_SCALE_MPS
 from psp_opt.optim.keyframe.variables import Symbols
 from psp_opt.robot import RobotDescription
 
 
-def objective(S: Symbols, pushes: ca.MX, r: RobotDescription, o: KeyframeNlpOptions) -> ca.MX:
-    """The objective J of the keyframe NLP; ``pushes`` are the (N-1,) recoverable pushes."""
+def objective(S: Symbols, margins, r: RobotDescription, o: KeyframeNlpOptions) -> ca.MX:
+    """The objective J of the keyframe NLP; ``margins`` the (N-2, 4) soft-minimum pushes
+    (m/s) re-placement absorbs per step and direction (:mod:`.robustness`), or None."""
     N, nv, X, P = S.n_steps, S.n_free, S.X, S.P
     vref = P["v_ref"]
     vv = X["v"]
@@ -35,6 +37,7 @@ def objective(S: Symbols, pushes: ca.MX, r: RobotDescription, o: KeyframeNlpOpti
     J += o.slope_weight * ca.sumsqr((X["slope"] - P["slope_ref"]) / SLOPE_SCALE) / N
     J += o.foothold_weight * ca.sumsqr(X["u"] / FOOT_SCALE_M) / N
     J += o.slope_smoothness_weight * ca.sumsqr(ca.diff(X["slope"]) / SLOPE_SCALE) / (N - 1)
-    dv_ref = recoverable_push(vref, r.apex_height_m, 0.2, r)
-    J -= P["w_rob"] * (0.5 * X["rmin"] + 0.5 * ca.sum1(pushes) / (N - 1)) / dv_ref
+    if margins is not None:
+        mean = ca.sum1(ca.sum2(margins)) / margins.numel()
+        J -= P["w_rob"] * (0.5 * X["rmin"] + 0.5 * mean) / PUSH_SCALE_MPS
     return J

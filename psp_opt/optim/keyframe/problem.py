@@ -16,7 +16,6 @@ from psp_opt.errors import InvalidParameterError
 from psp_opt.model.contact import Stance
 from psp_opt.optim.ipopt import solve_opti
 from psp_opt.optim.keyframe import constraints as C
-from psp_opt.optim.keyframe.closed_forms import recoverable_push
 from psp_opt.optim.keyframe.objective import objective
 from psp_opt.optim.keyframe.options import (
     DEFAULT_NLP_OPTIONS,
@@ -28,6 +27,7 @@ from psp_opt.optim.keyframe.options import (
     KeyframeSolution,
     ProblemData,
 )
+from psp_opt.optim.keyframe.robustness import replacement_margins
 from psp_opt.optim.keyframe.variables import PAR_NAMES, VAR_NAMES, declare, problem_data
 from psp_opt.planning.keyframes import FootholdHint
 from psp_opt.planning.options import PlannerOptions
@@ -83,8 +83,12 @@ class KeyframeNlp:
         C.add_step_geometry(cs, S, r, o)
         C.add_timing(cs, S, r, o)
         C.add_swing_clearance(cs, S, r, o)
-        cs.add("recoverability_epigraph", range(self.n_steps - 1), dvs - S.X["rmin"], 0.0, np.inf)
-        J = objective(S, dvs, r, o)
+        rows, per = replacement_margins(S, r, po.dual_support_half_s, po.foot_margin_m)
+        if rows is None:  # two steps: no step with a re-placed next foot; rmin is free
+            rows, per = ca.MX(0.0), None
+        steps = np.repeat(np.arange(1, self.n_steps - 1), rows.numel() // max(self.n_steps - 2, 1))
+        cs.add("robustness_epigraph", steps, rows - S.X["rmin"], 0.0, np.inf)
+        J = objective(S, per, r, o)
         opti.minimize(J)
         self._J, self._sigma, self._push = J, sig, dvs
         opti.solver(
@@ -102,6 +106,8 @@ class KeyframeNlp:
         xs = [S.X[k] for k in VAR_NAMES]
         ps = [S.P[k] for k in PAR_NAMES]
         self._eval = ca.Function("evaluate", xs + ps, [J, cs.expression(), sig]).expand()
+        margins = per if per is not None else ca.MX(1, 4)
+        self._margins = ca.Function("margins", xs[:-1] + ps, [ca.mmin(rows), margins]).expand()
         self._lb, self._ub = cs.bounds()
         self._group_index = cs.row_names()
         self._lb_param_dependent = ("leg_length",)
@@ -154,17 +160,9 @@ class KeyframeNlp:
             mu_scale=mu_scale,
         )
 
-    def _x_args(self, d: KeyframeDesign, rmin: float | None = None) -> list:
+    def _x_args(self, d: KeyframeDesign, data: ProblemData, rmin: float | None = None) -> list:
         nv = self.n_steps - 1 if self.options.stop_at_end else self.n_steps
-        if rmin is None:
-            dv = recoverable_push(
-                d.apex_velocity_mps[:-1],
-                d.apex_height_m[:-1],
-                d.transition_after_m,
-                self.robot,
-            )
-            rmin = float(np.min(dv))
-        return [
+        x = [
             d.apex_velocity_mps[:nv],
             d.apex_height_m,
             d.slope,
@@ -173,11 +171,20 @@ class KeyframeNlp:
             d.lateral_offset_m,
             d.transition_after_m,
             d.transition_before_m,
-            rmin,
         ]
+        if rmin is None:  # the smallest row: the epigraph holds with equality
+            rmin = float(self._margins(*x, *[data.params[k] for k in PAR_NAMES])[0])
+        return [*x, rmin]
+
+    def robustness_margins(self, design: KeyframeDesign, data: ProblemData) -> np.ndarray:
+        """(N-2, 4) soft-minimum push (m/s) re-placing the next foot absorbs, per step
+        k = 1..N-2 and direction (forward, backward, inward, outward; :mod:`.robustness`)."""
+        x = self._x_args(design, data, 0.0)[:-1]
+        out = self._margins(*x, *[data.params[k] for k in PAR_NAMES])[1]
+        return np.asarray(out, float).reshape(-1, 4)
 
     def _evaluate(self, design: KeyframeDesign, data: ProblemData, rmin: float | None = None):
-        args = self._x_args(design, rmin) + [data.params[k] for k in PAR_NAMES]
+        args = self._x_args(design, data, rmin) + [data.params[k] for k in PAR_NAMES]
         J, g, sig = self._eval(*args)
         return float(J), self._violations(np.asarray(g).ravel(), 1e-6), np.asarray(sig).ravel()
 
@@ -197,7 +204,7 @@ class KeyframeNlp:
         run = solve_opti(
             self.opti,
             [(self.P[name], data.params[name]) for name in PAR_NAMES],
-            zip([self.X[name] for name in VAR_NAMES], self._x_args(warm_start), strict=True),
+            zip([self.X[name] for name in VAR_NAMES], self._x_args(warm_start, data), strict=True),
         )
         vals = {
             name: np.atleast_1d(np.asarray(run.value(self.X[name]), float)).ravel()

@@ -19,6 +19,7 @@ from psp_opt.errors import InvalidParameterError
 from psp_opt.model.contact import Stance, parse_stance
 from psp_opt.model.frames import heading_frame
 from psp_opt.optim.keyframe.options import KeyframeNlpOptions, ProblemData
+from psp_opt.optim.keyframe.room import edge_room_parameters
 from psp_opt.planning.keyframes import FootholdHint
 from psp_opt.terrain.blocks import Terrain
 from psp_opt.validation import finite, non_negative
@@ -43,6 +44,8 @@ PAR_NAMES = (
     "com0_lat",
     "v_ref",
     "w_rob",
+    "room_a",
+    "room_far",
 )
 """Names of the parameters (see :func:`problem_data` for their meaning and shapes)."""
 
@@ -111,6 +114,8 @@ def declare(opti: ca.Opti, n_steps: int, stop: bool, gravity: float, half_s: flo
         "com0_lat": opti.parameter(),
         "v_ref": opti.parameter(),
         "w_rob": opti.parameter(),
+        "room_a": opti.parameter(N, 16),
+        "room_far": opti.parameter(N, 16),
     }
     v = [X["v"][k] for k in range(nv)] + ([0.0] if stop else [])
     h = [X["h"][k] for k in range(N)]
@@ -221,7 +226,10 @@ def problem_data(
     left0 = 1.0 if first_stance == Stance.LEFT else -1.0
     left = np.array([left0 * (1.0 if k % 2 == 0 else -1.0) for k in range(N)])
     params = _terrain_parameters(terrain, hints)
+    room_a, room_far = edge_room_parameters(params["e"], left, params["edge_n"])
     params.update(
+        room_a=room_a,
+        room_far=room_far,
         stretch=np.full(N, 0.005) if stretch_s is None else np.asarray(stretch_s, float),
         left=left,
         leg_extra=np.zeros(N - 1) if leg_extra_m is None else np.asarray(leg_extra_m, float),
