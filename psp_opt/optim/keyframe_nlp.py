@@ -67,20 +67,21 @@ Objective (each term normalised to O(1) per step): mean apex speed at ``speed_mp
 each apex speed near it; smooth apex velocities and heights (squared differences); CoM
 surfaces that follow the terrain (Remark 1: apex heights near the nominal one and slopes
 near the terrain's central-difference slope at each foothold); footholds near the path
-points; and, with ``robustness_weight``, the recoverability margin of the paper's Theorem
-before each transition, for a disturbance at apex (``x0`` = foot)::
+points; and, with ``robustness_weight``, a smooth surrogate of the margin to the viability
+limit (:mod:`psp_opt.control.viability`) with room for re-placement
+(:mod:`psp_opt.optim.keyframe.robustness`): for a push at mid-stance of each step
+``1 <= k <= N-2`` and each direction (forward, backward, inward, outward), the push that
+moving foot ``k+1`` absorbs, ``dv = w (rho e^{-w tau} + r (1 - e^{-w tau}))`` with ``rho`` the
+room the foot has to move that way (to its block's edges, to the step-length and step-width
+limits), ``tau`` the time from the push to the switch onto it (the swing foot's earliest
+landing after its minimum swing time, so swing-time slack counts) and ``r`` the flywheel's
+pivot shift. The smallest over all rows (epigraph variable) and the mean of the soft minima
+per step and direction are rewarded, over ``PUSH_SCALE_MPS``. It replaces the Theorem's
+flywheel-only bundle radius, which rewards only the DP's share of a recovery (0-0.06 m/s of
+pushes) while re-placement does most of the work. The Theorem's ``sigma_0^max`` per
+transition is still reported::
 
-    sigma_0^max_k = eps + (sqrt2/2) mu (x_trans - x0) |tau_min|,  mu = 2 sqrt2 v_k^2 / (m g)
-                  = eps + 2 v_k^2 s+_k tau_max / (m g)
-
-which is ``(v^2/w^2)`` times the exact largest orbital-energy change the flywheel can make
-between apex and transition, ``2 w^2 tau_max s+ / (m g)``. Because sigma's scale grows with
-``v^2``, maximising ``sigma_0^max`` itself would reward walking faster although a faster
-walk absorbs *smaller* velocity pushes; the objective therefore uses the same bundle radius
-expressed as the largest apex-speed push it absorbs, :func:`recoverable_push`
-``dv_k = sqrt(v_k^2 + 2 s+_k tau_max / (m h_k)) - v_k`` (m/s), and rewards the smallest one
-(epigraph variable) and the mean, both over ``dv_ref`` (the value at ``speed_mps``,
-the nominal apex height and ``s+ = 0.2 m``). ``sigma_0^max`` is still reported.
+    sigma_0^max_k = eps + 2 v_k^2 s+_k tau_max / (m g)
 
 The NLP is built once per (number of steps, robot, options) and cached; terrain, path,
 stance sides, speed goal, robustness weight and tightening margins are parameters. Every

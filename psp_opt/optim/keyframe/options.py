@@ -18,9 +18,10 @@ from psp_opt.planning.options import PlannerOptions
 from psp_opt.validation import non_negative, positive
 
 DEFAULT_ROBUSTNESS_WEIGHT = 5.0
-"""Default weight of the recoverable-push margin. Measured on convex, inclined and circular
-25-step terrains: 0 lets the smallest margin fall below the heuristic plan's, 5 lifts it by
-30-40 % above the heuristic's at a 3 % lower mean apex speed, 20 slows the walk by 20 %."""
+"""Default weight of the re-placement robustness term (:mod:`.robustness`), kept at the old
+term's value. Measured on convex 41, inclined 42 and circular 43, 8 steps: the smallest
+surrogate margin (m/s) is 0.07-0.10 with weight 0, 0.30-0.36 with 5 (heuristic plans
+0.16-0.28) at a 2-4 % lower mean apex speed, 0.41-0.43 with 20 at 8-11 % lower."""
 
 V_SCALE_MPS = 0.1
 """Velocity scale of the objective's squared terms (m/s)."""
