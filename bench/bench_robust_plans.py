@@ -3,7 +3,7 @@
     PYTHONPATH=. .venv/bin/python -m bench.bench_robust_plans [--cases convex:41,inclined:42]
         [--steps 8] [--push-step 2] [--phase 0.5] [--directions forward,inward,outward]
         [--iterations 4] [--dv-max-sagittal 1.6] [--dv-max-lateral 1.6] [--weight 5]
-        [--run-timeout 60] [--no-viability]
+        [--run-timeout 45] [--no-viability]
 
 For every terrain (kind:seed) three plans on the same foothold hints: the heuristic one
 (:func:`~psp_opt.planning.planner.plan_walk`), the keyframe NLP's with the robustness term at
@@ -16,8 +16,9 @@ foot re-placement on) recovers, judged as :func:`psp_opt.control.robustness.larg
 judges it (the run finishes the plan, the flywheel moment within the robot's limit); by
 bisection over ``[0, dv_max]`` **without testing dv_max itself** (a failing run is the slow
 one): ``--iterations`` halvings, so a value is a lower bound with resolution
-``dv_max / 2^iterations``, and ``dv_max - resolution`` means "at least that". A run longer
-than ``--run-timeout`` seconds counts as a failure (counted in the table's ``t/o``; 0 waits
+``dv_max / 2^iterations``, and ``dv_max - resolution`` means "at least that". A run using
+more than ``--run-timeout`` seconds of CPU time (not wall time: the machine is shared)
+counts as a failure (counted in the table's ``t/o``; 0 waits
 forever). Also printed: the NLP's surrogate (``sur``, m/s, the soft minimum for that step and
 direction) and the reduced model's viability limit under the loop's rules (``via``,
 ``bench_robustness.LOOP_MODEL``, reachable blocks; nan: none found). No timed assertions.
@@ -74,8 +75,8 @@ def recovered(plan, direction: str, step: int, phase: float, dv: float, timeout_
     d = Disturbance(sign * dv, axis, step=step, phase=phase)
     _ALARM["rang"] = False
     if timeout_s > 0:
-        signal.signal(signal.SIGALRM, _on_alarm)
-        signal.setitimer(signal.ITIMER_REAL, timeout_s)
+        signal.signal(signal.SIGPROF, _on_alarm)
+        signal.setitimer(signal.ITIMER_PROF, timeout_s)
     try:
         r = simulate_plan_closed_loop(plan, [d])
     except InfeasiblePlanError:
@@ -85,7 +86,7 @@ def recovered(plan, direction: str, step: int, phase: float, dv: float, timeout_
             raise
         return False, True
     finally:
-        signal.setitimer(signal.ITIMER_REAL, 0.0)
+        signal.setitimer(signal.ITIMER_PROF, 0.0)
     return r.max_flywheel_torque_nm <= plan.robot.flywheel_torque_max_nm + 1e-9, False
 
 
@@ -131,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--dv-max-sagittal", type=float, default=1.6)
     ap.add_argument("--dv-max-lateral", type=float, default=1.6)
     ap.add_argument("--weight", type=float, default=DEFAULT_ROBUSTNESS_WEIGHT)
-    ap.add_argument("--run-timeout", type=float, default=60.0, help="s per run; 0: none")
+    ap.add_argument("--run-timeout", type=float, default=45.0, help="CPU s per run; 0: none")
     ap.add_argument("--no-viability", action="store_true")
     args = ap.parse_args(argv)
     t0, rows = time.perf_counter(), []
