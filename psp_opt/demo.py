@@ -198,7 +198,7 @@ def run_demo(
     Args:
         out_dir: output folder (created if missing).
         seed: seed of the circular rough terrain.
-        robustness_weight: the optimiser's weight of the recoverable-push margin (default:
+        robustness_weight: the optimiser's weight of the re-placement robustness margin (default:
             :data:`psp_opt.optim.keyframe_nlp.DEFAULT_ROBUSTNESS_WEIGHT`).
         report: called with one line of text per stage, ending with its wall time (s).
         robot: the :class:`~psp_opt.robot.RobotDescription` every stage plans for (default:

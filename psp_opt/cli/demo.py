@@ -47,7 +47,7 @@ def add_commands(subparsers) -> None:
         "--robustness-weight",
         type=number(float, lo=0.0, hi=MAX_ROBUSTNESS_WEIGHT),
         default=None,
-        help="weight of the recoverable-push margin in the optimiser (default: psp optimize's)",
+        help="weight of the re-placement robustness margin (default: psp optimize's)",
     )
     add_robot(d)
     d.set_defaults(func=cmd_demo)

@@ -125,7 +125,7 @@ def add_commands(subparsers) -> None:
         "--robustness-weight",
         type=number(float, lo=0.0, hi=MAX_ROBUSTNESS_WEIGHT),
         default=None,
-        help="weight of the recoverable-push margin "
+        help="weight of the re-placement robustness margin "
         f"(default {HELP_DEFAULT_ROBUSTNESS_WEIGHT:g}, 0 switches it off)",
     )
     p.add_argument(
