@@ -19,7 +19,13 @@ import numpy as np
 
 from psp_opt.control.live_walk import ActiveRecovery
 from psp_opt.control.robust_types import ControllerState
-from psp_opt.control.stepping import RecoveryProblem, StepTarget, rejoining_surface, solve_recovery
+from psp_opt.control.stepping import (
+    NextStance,
+    RecoveryProblem,
+    StepTarget,
+    rejoining_surface,
+    solve_recovery,
+)
 from psp_opt.errors import InfeasiblePlanError
 from psp_opt.model.pendulum import CoMSurface
 from psp_opt.planning.lateral import lateral_apex_offset
@@ -118,7 +124,17 @@ class RecoveryHorizon:
             1.5 * half,
             tuple(self.terrain.blocks[cur.block].plane) if cur.block is not None else None,
             last.transition_com_W.copy() if end < len(nom) - 1 else None,
+            self._next_stance(end),
         )
+
+    def _next_stance(self, end: int) -> NextStance | None:
+        """The plan's step after terminal step ``end`` (None after the last one)."""
+        if end >= len(self.nom.steps) - 1:
+            return None
+        nxt = self.steps[end + 1]
+        face = tuple(self.terrain.blocks[nxt.block].plane)
+        surf = (nxt.surface.a, nxt.surface.b, nxt.surface.c)
+        return NextStance(nxt.foot.copy(), surf, face, self.half[end])
 
     def _solve_horizon(self, state: ControllerState, k: int, p, v):
         """(solution, terminal step, half dual support s) of the horizon from this state."""

@@ -58,7 +58,11 @@ Constraints (those of the planner and of the closed loop):
   foot); the lateral offset from foot N at the terminal orbit's sagittal apex near the plan's
   (paper Def. 4; for a stop the lateral capture point on the foot) with the lateral velocity
   there zero (the planned lateral orbit turns at the apex), within 2 cm (and 2 cm times
-  omega) and pulled towards both by a heavily weighted cost.
+  omega) and pulled towards both by a heavily weighted cost;
+* walking on, the dual support from the terminal orbit into the plan's next step (its foot,
+  CoM surface and dual support, ``RecoveryProblem.next_stance``), at the plan's transition
+  point: legs, the one-leg friction cones at its ends and the transfer's peak acceleration,
+  as for the horizon's own dual supports (the loop walks onto that step next).
 
 Cost: squared foothold deviations from the planned footholds (weights growing along the
 horizon), squared stance-duration deviations, the terminal lateral term. Solved by IPOPT
@@ -96,6 +100,7 @@ __all__ = [
     "CONSTRAINT_NAMES",
     "FRICTION_SHARE",
     "MAX_STANCE_S",
+    "NextStance",
     "RecoveryPlan",
     "RecoveryProblem",
     "StepTarget",
@@ -145,6 +150,23 @@ class StepTarget:
 
 
 @dataclass(frozen=True, eq=False)
+class NextStance:
+    """The plan's step after a horizon's terminal one, which the closed loop then walks onto
+    (at the plan's transition point, ``RecoveryProblem.terminal_transition_W``).
+
+    Attributes:
+        foot_W: (3,) its foothold (m); ``surface`` its CoM surface ``(a, b, c)``; ``face``
+            its block's top ``(a, b, c)``; ``half_ds_s`` the half duration of the dual support
+            into it (s).
+    """
+
+    foot_W: np.ndarray
+    surface: tuple[float, float, float]
+    face: tuple[float, float, float]
+    half_ds_s: float
+
+
+@dataclass(frozen=True, eq=False)
 class RecoveryProblem:
     """The state at decision time and the horizon of planned steps (see module docstring).
 
@@ -170,6 +192,9 @@ class RecoveryProblem:
             the next one (m): the plan's next swing must fit between ``T_N`` and the terminal
             orbit's arrival there, and the terminal CoM surface rejoins the plan's there.
             None (default): no next step.
+        next_stance: the plan's step after the terminal one (:class:`NextStance`), whose dual
+            support from the terminal orbit is checked too (legs, friction cones, transfer);
+            None (default): not checked.
     """
 
     t0_s: float
@@ -188,6 +213,7 @@ class RecoveryProblem:
     ds_after_s: float | None = None
     stance_face: tuple[float, float, float] | None = None
     terminal_transition_W: np.ndarray | None = None
+    next_stance: NextStance | None = None
 
     def __post_init__(self) -> None:
         if self.terminal_transition_W is None:

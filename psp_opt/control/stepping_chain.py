@@ -210,6 +210,30 @@ def _terminal(lib, prm, st, u, w, Pb, Vb, out, c):
     return prm["wlat"] * ((zeta - prm["zeta_term"]) ** 2 + (vel_apex / w) ** 2)
 
 
+def _next_transfer(lib, prm, st, u, zu, w, surf, Pb, Vb, c) -> None:
+    """The dual support from the terminal orbit into the plan's next step (``prm["nx_on"]``
+    1; else every expression is 0): the terminal orbit from the switch (Pb, Vb) about foot
+    ``u`` reaches the plan's transition point, the next stance continues about the plan's
+    next foot; legs at the dual support's ends, the friction cones of the one leg at each end
+    and the transfer's peak acceleration, as for the horizon's own dual supports."""
+    on, nh = prm["nx_on"], prm["nx_half"]
+    e = st["e"]
+    vt = prm["v_term"] + (1.0 - prm["next"])
+    q = e[0] * (Pb[0] - u[0]) + e[1] * (Pb[1] - u[1])
+    tq = (lib.asinh(w * prm["q_trans"] / vt) - lib.asinh(w * q / vt)) / w
+    Pa, Va = _pendulum(lib, Pb, Vb, u, w, tq - nh)
+    Pq, Vq = _pendulum(lib, Pb, Vb, u, w, tq)
+    un, zn, sn = prm["nx_u"], prm["nx_z"], prm["nx_surf"]
+    Pc, Vc = _pendulum(lib, Pq, Vq, un, prm["nx_w"], nh)
+    lmin2, lmax2 = prm["lmin"] ** 2, prm["lmax"] ** 2
+    for leg in (_leg_sq(Pa, surf, un, zn), _leg_sq(Pc, sn, u, zu)):
+        c["leg"] += [on * (lmax2 - leg), on * (leg - lmin2)]
+    c["friction"].append(on * _friction(Pa, surf, u, zu, st["plane"], prm["mu"]))
+    c["friction"].append(on * _friction(Pc, sn, un, zn, prm["nx_plane"], prm["mu"]))
+    cones = transfer_cone(Va, surf, Vc, sn, 2.0 * nh, prm["g"], prm["mu"])
+    c["friction"] += [on * x for x in cones]
+
+
 def chain(lib, T, U, R, prm):
     """Constraint expressions of the chain: ``{name: list of (expr >= 0)}``, terminal, cost.
 
@@ -248,6 +272,7 @@ def chain(lib, T, U, R, prm):
             cost = cost + prm["wdur"] * (T[j] - prev["t"] - d_prev) ** 2
         if j == N - 1:
             cost = cost + _terminal(lib, prm, st, u, w, Pb, Vb, out, c)
+            _next_transfer(lib, prm, st, u, zu, w, surf, Pb, Vb, c)
         prev = {"P": Pb, "V": Vb, "u": u, "z": zu, "surf": surf, "w": w, "t": T[j]}
         prev["plane"] = st["plane"]
     return c, out, cost
@@ -302,6 +327,13 @@ def parameters(
     nxt = walk and bool(np.all(np.isfinite(q_point)))
     if not nxt:
         q_point = np.asarray(last.planned_foot_W, float) + np.array([*last.e, 1.0])
+    ns = problem.next_stance if nxt else None
+    if ns is not None:
+        un = np.asarray(ns.foot_W, float)
+        sn, fn, nh = tuple(ns.surface), tuple(ns.face), float(ns.half_ds_s)
+        hn = float(sn[0] * un[0] + sn[1] * un[1] + sn[2] - un[2])
+    else:  # placeholders of the same structure (the expressions are multiplied by 0)
+        un, sn, fn, nh, hn = np.asarray(last.planned_foot_W, float), (0, 0, 1), (0, 0, 0), 0.1, 1
     return {
         "g": robot.gravity_mps2,
         "half": problem.half_ds_s,
@@ -336,6 +368,13 @@ def parameters(
         "q_point": q_point,
         "next": 1.0 if nxt else 0.0,
         "walk": 1.0 if walk else 0.0,
+        "nx_on": 1.0 if ns is not None else 0.0,
+        "nx_u": un[:2],
+        "nx_z": float(un[2]),
+        "nx_surf": sn,
+        "nx_plane": fn,
+        "nx_half": nh,
+        "nx_w": math.sqrt(robot.gravity_mps2 / max(hn, 0.1)),
         "steps": _step_numbers(problem, terrain, blocks, margin_m, approach),
     }
 
