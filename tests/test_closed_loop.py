@@ -144,11 +144,23 @@ def test_lateral_push_replaces_the_lateral_foot(flat_plan):
         check_plan_document(piece, nominal=False)
 
 
-def test_impossible_push_is_reported(flat_plan):
+def test_impossible_push_is_reported(flat_plan, monkeypatch):
+    import psp_opt.control.stepping as stepping
+
+    parameters, approaches = stepping.parameters, set()
+
+    def recording(*args, **kwargs):
+        approaches.add(tuple(args[5]) if len(args) > 5 and args[5] is not None else None)
+        return parameters(*args, **kwargs)
+
+    monkeypatch.setattr(stepping, "parameters", recording)
     with pytest.raises(InfeasiblePlanError) as exc:
         simulate_plan_closed_loop(flat_plan, [Disturbance(3.0, "sagittal", step=2)])
     # beyond the model's limits: the horizon names the limit it cannot meet
     assert exc.value.constraint in CONSTRAINT_NAMES.values() and exc.value.step == 3
+    # the CoM passes its foot whatever the flywheel does: no step back is tried (they cost
+    # most of a failing search)
+    assert approaches and all(a is None or min(a) > 0.0 for a in approaches)
     assert "no recovery" in str(exc.value)
     with pytest.raises(InfeasiblePlanError):
         simulate_plan_closed_loop(flat_plan, [Disturbance(2.5, "lateral", step=2)])

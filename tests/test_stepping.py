@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from psp_opt.control.stepping import RecoveryProblem, StepTarget, solve_recovery
+from psp_opt.control.stepping import RecoveryProblem, StepTarget, may_stall, solve_recovery
 from psp_opt.planning import plan_walk
 from psp_opt.terrain.generators import make_terrain
 
@@ -294,3 +294,14 @@ def test_other_block_combinations_are_nearby_reachable_and_not_the_planned_ones(
             assert gap(blocks[b], pts[j]) <= reach
     dist = [sum(gap(blocks[b], free[j][None]) for j, b in enumerate(c)) for c in combos]
     assert dist == sorted(dist) or np.allclose(np.diff(dist).clip(max=0), 0.0, atol=1e-3)
+
+
+def test_steps_back_are_tried_only_when_the_com_may_stall():
+    """A forward or sideways push leaves the CoM passing its foot whatever the flywheel does
+    (no step back can be made); a 1.6 m/s backward one turns it back before the foot."""
+    plan = _plan("flat")
+    rb = plan.robot
+    g, r_max = rb.gravity_mps2, 0.6 * rb.flywheel_torque_max_nm / (rb.mass_kg * rb.gravity_mps2)
+    for dv in ((3.0, 0.0), (0.0, 2.5), (0.0, 0.0)):
+        assert not may_stall(_problem(plan, np.array(dv), 3, flywheel=r_max), g)
+    assert may_stall(_problem(plan, np.array([-1.6, 0.0]), 3, flywheel=r_max), g)

@@ -403,6 +403,20 @@ def approach_patterns(n: int) -> list[tuple[float, ...]]:
     return [(-1.0,) * m + (1.0,) * (n - m) for m in range(n)]
 
 
+def may_stall(problem: RecoveryProblem, g: float = 9.81) -> bool:
+    """False when the CoM passes its stance foot moving forward whatever the first stance's
+    pivot shift: its sagittal orbit about the foot shifted forward by the largest shift
+    (the most it can be slowed) passes it. Its velocity along the heading then stays
+    positive, so no first switch can be made backwards (a step back is pointless)."""
+    e0 = heading_frame(problem.stance_heading_rad)[0]
+    u0 = problem.stance_foot_W
+    h0 = float(np.dot(problem.stance_surface[:2], u0[:2]) + problem.stance_surface[2] - u0[2])
+    w = math.sqrt(g / max(h0, 0.1))
+    q = float(e0 @ (problem.com_W[:2] - u0[:2])) - problem.pivot_shift_max_m
+    qd = float(e0 @ problem.com_velocity_W[:2])
+    return not (qd > 0.0 and (q >= 0.0 or qd * qd - w * w * q * q > 0.0))
+
+
 def solve_recovery(
     problem: RecoveryProblem,
     robot: RobotDescription,
@@ -419,13 +433,15 @@ def solve_recovery(
     nothing feasible, from the plan; if neither is feasible and every switch is forward, on
     other blocks (:func:`block_combinations`, from the plan's feet moved into them, up to the
     first feasible). With every switch forward first; if nothing is feasible and
-    ``backward``, with the first switches made backwards (:func:`approach_patterns`: steps
-    back). If nothing is feasible, the plan with the smallest violation (of the all-forward
-    horizons) is returned with ``feasible = False`` (the caller reports it).
+    ``backward`` (and the CoM may stall, :func:`may_stall`), with the first switches made
+    backwards (:func:`approach_patterns`: steps back). If nothing is feasible, the plan with
+    the smallest violation (of the all-forward horizons) is returned with ``feasible = False``
+    (the caller reports it).
     """
     n = len(problem.steps)
     solver = solver_for(n, parameters(problem, robot, terrain, (None,) * n, margin_m))
     candidates = []
+    backward = backward and may_stall(problem, robot.gravity_mps2)
     patterns = approach_patterns(n) if backward else approach_patterns(n)[:1]
     for approach in patterns:
         g = robot.gravity_mps2
