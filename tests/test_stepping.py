@@ -305,3 +305,23 @@ def test_steps_back_are_tried_only_when_the_com_may_stall():
     for dv in ((3.0, 0.0), (0.0, 2.5), (0.0, 0.0)):
         assert not may_stall(_problem(plan, np.array(dv), 3, flywheel=r_max), g)
     assert may_stall(_problem(plan, np.array([-1.6, 0.0]), 3, flywheel=r_max), g)
+
+
+def test_a_failing_search_solves_each_start_once(monkeypatch):
+    """A forward push too large to recover: every start and block choice is tried, none twice
+    (a fast CoM passes the middle of the step before the earliest switch: the midway start is
+    the early one)."""
+    import psp_opt.control.stepping_solver as solver
+
+    solve, seen = solver.HorizonSolver.solve, []
+
+    def recording(self, prm, T0, U0):
+        blocks = tuple(tuple(np.ravel(st["offset"])) for st in prm["steps"])
+        seen.append((blocks, prm["steps"][0]["approach"], T0.tobytes(), U0.tobytes()))
+        return solve(self, prm, T0, U0)
+
+    monkeypatch.setattr(solver.HorizonSolver, "solve", recording)
+    plan = _plan("flat")
+    sol = solve_recovery(_problem(plan, np.array([3.0, 0.0]), 3), plan.robot, plan.terrain)
+    assert not sol.feasible
+    assert len(seen) >= 2 and len(set(seen)) == len(seen)

@@ -403,6 +403,15 @@ def approach_patterns(n: int) -> list[tuple[float, ...]]:
     return [(-1.0,) * m + (1.0,) * (n - m) for m in range(n)]
 
 
+def _distinct(starts):
+    """``starts`` without repeats (the midway guess is often the early one: same solves)."""
+    out = []
+    for T, U in starts:
+        if not any(np.array_equal(T, a) and np.array_equal(U, b) for a, b in out):
+            out.append((T, U))
+    return out
+
+
 def may_stall(problem: RecoveryProblem, g: float = 9.81) -> bool:
     """False when the CoM passes its stance foot moving forward whatever the first stance's
     pivot shift: its sagittal orbit about the foot shifted forward by the largest shift
@@ -448,6 +457,7 @@ def solve_recovery(
         starts = [_initial_guess(problem, approach, g), _initial_guess(problem, approach, g, False)]
         if guess is not None and (len(guess) < 3 or tuple(guess[2]) == approach):
             starts.insert(0, (np.asarray(guess[0], float), np.asarray(guess[1], float)[:, :2]))
+        starts = _distinct(starts)
         found, free = [], []
         for start in starts:
             found += _candidates(problem, robot, terrain, margin_m, solver, start, approach, free)
