@@ -102,12 +102,14 @@ class ControllerGains:
             only on a step the controller gave up, logged); ``"dcm"``: the capture-point (DCM)
             rule above on every step; ``"none"``.
         replacement_min_m: re-placements smaller than this do not count as re-placed (m).
-        retarget_until: swing progress (0..1) after which the swing target is frozen, so that
-            the foot does not land moving sideways.
-        retime_until: swing progress (0..1) after which a recovery horizon no longer moves the
-            swing's touchdown time (a late change speeds the descent up: the foot then landed
-            sliding). Its target follows the horizon up to ``retarget_until``: freezing it at
-            0.5 too made the 12 N s lateral push of tests/test_sim_robust.py fall.
+        retarget_until: swing progress (0..1) after which the capture-point rule no longer
+            moves the swing target, so that the foot does not land moving sideways.
+        retime_until: swing progress (0..1) up to which a recovery horizon's touchdown time
+            and target are followed by stretching the swing (:func:`~psp_opt.sim.swing.retimed`);
+            from then on a new target or time redirects the rest of the swing from the
+            commanded foot state (:class:`~psp_opt.sim.swing.RedirectedSwing`: a push at
+            mid-stance leaves less than half a swing, and a target frozen late in the swing
+            landed the foot where the horizon did not put it, 0.16 s early).
     """
 
     period_s: float = 0.002

@@ -17,7 +17,17 @@ import numpy as np
 
 from psp_opt.sim.biped_model import FOOT_RADIUS_M, SIDES
 from psp_opt.sim.controller_memory import ControllerMemory, FootMode, TouchdownRecord
-from psp_opt.sim.swing import SwingTrajectory, earliest_apex, retimed, swing_apex_z
+from psp_opt.sim.swing import (
+    RedirectedSwing,
+    SwingTrajectory,
+    earliest_apex,
+    redirected,
+    retimed,
+    swing_apex_z,
+)
+
+REDIRECT_MIN_S = 0.1
+"""Shortest time (s) a redirected swing foot is given to reach a horizon's new target."""
 
 
 class FootModes:
@@ -167,8 +177,6 @@ class FootModes:
             for foot, m in feet.items():
                 if m.in_stance or m.swing is None:
                     continue
-                if (t - m.swing.t0_s) / (m.swing.t1_s - m.swing.t0_s) > g.retarget_until:
-                    continue
                 feet[foot] = self._retarget(t, mem, com, m, foot_pos_W[foot])
         return replace(mem, feet=tuple(feet[s] for s in SIDES), touchdowns=tuple(touchdowns))
 
@@ -179,12 +187,19 @@ class FootModes:
         iv = self._ref.intervals_of(m.foot)[m.interval_index]
         n = np.asarray(iv.normal_W)
         horizon = self._horizon_target(iv)
+        sw = m.swing
+        progress = (t - sw.t0_s) / (sw.t1_s - sw.t0_s)
         if horizon is not None:
             target = horizon.foothold_W + FOOT_RADIUS_M * n
-            sw = m.swing
-            if (t - sw.t0_s) / (sw.t1_s - sw.t0_s) < g.retime_until:
-                sw = retimed(sw, t, horizon.touchdown_time_s, 0.5 * g.min_swing_time_s)
-            return replace(m, swing=replace(sw, target_W=target), replaced=True)
+            if progress >= g.retime_until or isinstance(sw, RedirectedSwing):
+                return replace(m, swing=self._redirect(t, sw, target, horizon), replaced=True)
+            sw = retimed(sw, t, horizon.touchdown_time_s, 0.5 * g.min_swing_time_s)
+            apex = sw.apex_z_m
+            if progress < sw.apex_at:  # still rising: clear the obstacles on the way there
+                apex = max(apex, self._swing(sw.start_W, target, sw.t0_s, sw.t1_s).apex_z_m)
+            return replace(m, swing=replace(sw, target_W=target, apex_z_m=apex), replaced=True)
+        if progress > g.retarget_until:
+            return m
         robust = g.replacement == "robust" and self._robust is not None
         if robust and not self._robust.fell_back(iv.step):
             return m
@@ -192,6 +207,18 @@ class FootModes:
         target = self._foothold(iv, mem.offset_W + err) + FOOT_RADIUS_M * n
         moved = bool(np.linalg.norm(err) > g.replacement_min_m)
         return replace(m, swing=replace(m.swing, target_W=target), replaced=moved)
+
+    def _redirect(self, t, sw, target_W, horizon):
+        """``sw`` redirected from now to a horizon's target and touchdown time (at least
+        ``REDIRECT_MIN_S`` ahead), or ``sw`` if it already goes there then (1 cm, 10 ms)."""
+        g = self._gains
+        t1 = max(float(horizon.touchdown_time_s), t + REDIRECT_MIN_S)
+        same = np.linalg.norm(np.asarray(sw.target_W) - target_W) < 0.01
+        if same and abs(sw.t1_s - t1) < 0.01:
+            return sw
+        if same and t1 < sw.t1_s and t >= sw.t1_s - REDIRECT_MIN_S:
+            return sw  # landing now anyway
+        return redirected(sw, t, target_W, t1, self._terrain, g.swing_clearance_m, FOOT_RADIUS_M)
 
     def _replacement_dcm(self, t, mem, com, m) -> np.ndarray:
         """Capture-point rule: predicted DCM error at touchdown beyond the dead band (3,)."""

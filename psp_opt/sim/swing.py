@@ -190,3 +190,126 @@ def retimed(
         return traj
     T_new = (t1 - t_s) / (1.0 - s)
     return replace(traj, t0_s=t1 - T_new, t1_s=t1)
+
+
+@dataclass(frozen=True, eq=False)
+class RedirectedSwing:
+    """The rest of a swing sent to a new target or touchdown time mid-swing.
+
+    A recovery horizon may move a swing foot's target late in its swing (a push at mid-stance
+    leaves less than half a swing), when :class:`SwingTrajectory`'s fixed profile would jump
+    or scuff. This path starts from the commanded foot state at ``redirect_s`` (so the
+    reference is continuous in position and velocity) and, over the remaining time
+    ``T = t1_s - redirect_s``:
+
+    * horizontally: a quintic to the target at rest, done at ``horizontal_until`` of ``T``;
+    * vertically: a quintic to ``hover_z_m`` (at rest) by ``rise_until`` of ``T``, held while
+      the foot moves, then from ``horizontal_until`` a quintic down to ``sink_m`` below the
+      target arriving at ``late_descent_mps`` with zero acceleration, continued straight down
+      at that speed after ``t1_s`` while no contact is detected (as in
+      :class:`SwingTrajectory`).
+
+    ``t0_s`` stays the swing's lift-off, so swing progress ``(t - t0_s) / (t1_s - t0_s)``
+    keeps its meaning (touchdown detection past half the swing). Positions are of the
+    foot-sphere centre in the world frame (m).
+
+    Attributes:
+        start_W, start_velocity_W: (3,) commanded foot position (m) and velocity (m/s) at
+            ``redirect_s``.
+        target_W: (3,) foot-sphere centre at touchdown (m).
+        t0_s: the swing's lift-off (s); redirect_s: start of this path (s), ``>= t0_s``;
+            t1_s: planned touchdown (s), ``> redirect_s``.
+        hover_z_m: height the foot moves across at (m).
+        sink_m, late_descent_mps: as in :class:`SwingTrajectory`.
+        rise_until, horizontal_until: fractions of the remaining time, ``0 < rise_until <=
+            horizontal_until < 1``.
+    """
+
+    start_W: np.ndarray
+    start_velocity_W: np.ndarray
+    target_W: np.ndarray
+    t0_s: float
+    redirect_s: float
+    t1_s: float
+    hover_z_m: float
+    sink_m: float = 0.01
+    late_descent_mps: float = 0.3
+    rise_until: float = 0.3
+    horizontal_until: float = 0.65
+
+    def __post_init__(self) -> None:
+        if not self.t1_s > self.redirect_s >= self.t0_s:
+            raise InvalidParameterError("a redirected swing needs t1_s > redirect_s >= t0_s")
+        if not 0.0 < self.rise_until <= self.horizontal_until < 1.0:
+            raise InvalidParameterError("need 0 < rise_until <= horizontal_until < 1")
+
+    def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Foot-centre position, velocity, acceleration (3,) each at ``t_s``."""
+        T = self.t1_s - self.redirect_s
+        tau = max(t_s - self.redirect_s, 0.0)
+        p0, v0 = np.asarray(self.start_W, float), np.asarray(self.start_velocity_W, float)
+        p1 = np.asarray(self.target_W, float)
+        zero2 = np.zeros(2)
+        p, v, a = np.zeros(3), np.zeros(3), np.zeros(3)
+        p[:2], v[:2], a[:2] = _segment(
+            p0[:2], v0[:2], p1[:2], zero2, self.horizontal_until * T, min(tau, T)
+        )
+        z1, vd = p1[2] - self.sink_m, self.late_descent_mps
+        t_rise, t_down = self.rise_until * T, self.horizontal_until * T
+        if tau < t_rise:
+            z = _segment(p0[2:], v0[2:], [self.hover_z_m], [0.0], t_rise, tau)
+        elif tau < t_down:
+            z = (np.array([self.hover_z_m]), np.zeros(1), np.zeros(1))
+        elif tau < T:
+            z = _segment([self.hover_z_m], [0.0], [z1], [-vd], T - t_down, tau - t_down)
+        else:
+            z = (np.array([z1 - vd * (tau - T)]), np.array([-vd]), np.zeros(1))
+        p[2], v[2], a[2] = z[0][0], z[1][0], z[2][0]
+        return p, v, a
+
+
+def _segment(x0, v0, x1, v1, duration_s: float, tau: float):
+    """Quintic from ``(x0, v0, 0)`` to ``(x1, v1, 0)`` over ``duration_s``: position,
+    velocity, acceleration (D,) at ``tau`` (held at the end after it)."""
+    from psp_opt.planning.multicontact import quintic_coefficients, quintic_eval
+
+    x0, v0, x1, v1 = (np.atleast_1d(np.asarray(q, float)) for q in (x0, v0, x1, v1))
+    if tau >= duration_s:
+        return x1 + v1 * (tau - duration_s), v1.copy(), np.zeros_like(x1)
+    c = quintic_coefficients(x0, v0, np.zeros_like(x0), x1, v1, np.zeros_like(x1), duration_s)
+    p, v, a = quintic_eval(c, [tau])
+    return p[0], v[0], a[0]
+
+
+def redirected(
+    swing,
+    t_s: float,
+    target_W,
+    t1_s: float,
+    terrain,
+    clearance_m: float,
+    foot_radius_m: float,
+    n_samples: int = 25,
+) -> RedirectedSwing:
+    """``swing`` (a :class:`SwingTrajectory` or :class:`RedirectedSwing`) sent from its
+    commanded state at ``t_s`` to ``target_W`` (3,) by ``t1_s`` (s, ``> t_s``). It moves
+    across at half of ``clearance_m`` above the highest of the target and the terrain under
+    its horizontal path (``n_samples`` points; ``terrain`` None: the target only)."""
+    p, v, _ = swing.evaluate(t_s)
+    target = np.asarray(target_W, float)
+    path = RedirectedSwing(p, v, target, min(swing.t0_s, t_s), t_s, float(t1_s), target[2])
+    # the horizontal quintic starts with the foot's velocity and may leave the straight line:
+    # the obstacles are those under the path it takes
+    t_end = t_s + path.horizontal_until * (path.t1_s - t_s)
+    xy = np.array([path.evaluate(t)[0][:2] for t in np.linspace(t_s, t_end, n_samples)])
+    top = target[2]
+    if terrain is not None:
+        heights = terrain.height_profile(xy[:, 0], xy[:, 1])
+        if np.any(np.isfinite(heights)):
+            top = max(top, float(np.nanmax(heights)) + foot_radius_m)
+    return replace(
+        path,
+        hover_z_m=top + 0.5 * clearance_m,
+        sink_m=swing.sink_m,
+        late_descent_mps=swing.late_descent_mps,
+    )

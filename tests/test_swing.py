@@ -1,0 +1,80 @@
+"""Swing-foot paths (no Drake): the redirected rest of a swing is continuous with the swing it
+replaces, clears the terrain on its way and lands on its target at its time."""
+
+import numpy as np
+import pytest
+
+from psp_opt.errors import InvalidParameterError
+from psp_opt.sim.swing import RedirectedSwing, SwingTrajectory, redirected, swing_apex_z
+from psp_opt.terrain.generators import make_terrain
+
+RADIUS_M, CLEARANCE_M = 0.025, 0.06
+
+
+def _swing_up_the_stairs(terrain):
+    """A swing from block 1 (z 0.20) onto block 3 (z 0.62) of convex seed 1."""
+    start = np.array([0.4, 0.11, 0.202 + RADIUS_M])
+    target = np.array([1.2, 0.115, 0.621 + RADIUS_M])
+    apex = swing_apex_z(terrain, start, target, CLEARANCE_M, RADIUS_M)
+    return SwingTrajectory(start, target, 0.93, 1.57, apex)
+
+
+def _numeric_rates(path, t, h=1e-5):
+    p_m, p_p = path.evaluate(t - h)[0], path.evaluate(t + h)[0]
+    return (p_p - p_m) / (2 * h)
+
+
+@pytest.mark.parametrize("at", [0.55, 0.75, 0.9])
+def test_redirect_back_over_the_riser_is_continuous_and_clears_it(at):
+    terrain = make_terrain("convex", 7, 1)
+    sw = _swing_up_the_stairs(terrain)
+    t_r = sw.t0_s + at * (sw.t1_s - sw.t0_s)
+    # the horizon moves the foot back onto block 2 (z 0.49), behind block 3's riser at x = 1.0
+    target = np.array([0.94, 0.0, 0.492 + RADIUS_M])
+    red = redirected(sw, t_r, target, 1.75, terrain, CLEARANCE_M, RADIUS_M)
+    assert isinstance(red, RedirectedSwing) and red.t0_s == sw.t0_s
+    p_old, v_old, _ = sw.evaluate(t_r)
+    p_new, v_new, _ = red.evaluate(t_r)
+    np.testing.assert_allclose(p_new, p_old, atol=1e-12)
+    np.testing.assert_allclose(v_new, v_old, atol=1e-9)
+    # velocity and acceleration are the derivatives of the path (finite differences)
+    for t in np.linspace(t_r + 0.003, 1.8, 23):
+        p, v, a = red.evaluate(t)
+        np.testing.assert_allclose(v, _numeric_rates(red, t), atol=2e-5)
+        dv = (red.evaluate(t + 1e-5)[1] - red.evaluate(t - 1e-5)[1]) / 2e-5
+        np.testing.assert_allclose(a, dv, atol=2e-3)
+    # the foot sphere stays above the ground under it until it comes down on the target
+    for t in np.linspace(t_r, 1.75 - 0.04, 200):
+        p = red.evaluate(t)[0]
+        ground = terrain.height_profile(np.array([p[0]]), np.array([p[1]]))[0]
+        assert p[2] - RADIUS_M > ground, (t, p, ground)
+    # it arrives above the target, coming down at late_descent_mps, and keeps descending
+    p1, v1, a1 = red.evaluate(1.75)
+    np.testing.assert_allclose(p1, target - [0, 0, red.sink_m], atol=1e-9)
+    np.testing.assert_allclose(v1, [0, 0, -red.late_descent_mps], atol=1e-9)
+    p2 = red.evaluate(1.8)[0]
+    assert p2[2] == pytest.approx(p1[2] - 0.05 * red.late_descent_mps)
+    # the horizontal motion is over before the descent starts
+    t_h = t_r + red.horizontal_until * (1.75 - t_r)
+    np.testing.assert_allclose(red.evaluate(t_h)[0][:2], target[:2], atol=1e-12)
+    assert red.evaluate(t_h)[0][2] == pytest.approx(red.hover_z_m)
+    # the hover height clears block 3 (the riser's top) by half the clearance
+    assert red.hover_z_m == pytest.approx(0.6212889867491652 + RADIUS_M + 0.5 * CLEARANCE_M)
+
+
+def test_redirect_of_a_redirect_keeps_the_lift_off_and_continuity():
+    terrain = make_terrain("convex", 7, 1)
+    sw = _swing_up_the_stairs(terrain)
+    first = redirected(sw, 1.45, np.array([1.25, 0.05, 0.646]), 1.7, terrain, CLEARANCE_M, 0.025)
+    second = redirected(first, 1.52, np.array([1.3, 0.0, 0.646]), 1.72, terrain, CLEARANCE_M, 0.025)
+    assert second.t0_s == sw.t0_s and second.redirect_s == 1.52
+    for k in (0, 1):
+        np.testing.assert_allclose(second.evaluate(1.52)[k], first.evaluate(1.52)[k], atol=1e-9)
+
+
+def test_redirected_swing_rejects_bad_times():
+    z = np.zeros(3)
+    with pytest.raises(InvalidParameterError, match="t1_s > redirect_s"):
+        RedirectedSwing(z, z, z, 1.0, 1.2, 1.1, 0.1)
+    with pytest.raises(InvalidParameterError, match="rise_until"):
+        RedirectedSwing(z, z, z, 1.0, 1.1, 1.3, 0.1, rise_until=0.8, horizontal_until=0.5)
