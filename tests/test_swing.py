@@ -5,7 +5,14 @@ import numpy as np
 import pytest
 
 from psp_opt.errors import InvalidParameterError
-from psp_opt.sim.swing import RedirectedSwing, SwingTrajectory, redirected, swing_apex_z
+from psp_opt.sim.swing import (
+    REDIRECT_MIN_S,
+    RedirectedSwing,
+    SwingTrajectory,
+    follow_horizon,
+    redirected,
+    swing_apex_z,
+)
 from psp_opt.terrain.generators import make_terrain
 
 RADIUS_M, CLEARANCE_M = 0.025, 0.06
@@ -78,3 +85,24 @@ def test_redirected_swing_rejects_bad_times():
         RedirectedSwing(z, z, z, 1.0, 1.2, 1.1, 0.1)
     with pytest.raises(InvalidParameterError, match="rise_until"):
         RedirectedSwing(z, z, z, 1.0, 1.1, 1.3, 0.1, rise_until=0.8, horizontal_until=0.5)
+
+
+def test_following_a_past_touchdown_time_lands_instead_of_hovering():
+    """A stale horizon's touchdown time in the past: the foot is redirected once to land
+    REDIRECT_MIN_S later, and then keeps that time (it must not be pushed ahead each period)."""
+    terrain = make_terrain("convex", 7, 1)
+    sw = _swing_up_the_stairs(terrain)
+    target = np.array([1.15, 0.05, 0.621 + RADIUS_M])
+    cur = follow_horizon(sw, 1.40, target, 1.30, terrain, CLEARANCE_M, RADIUS_M)
+    assert isinstance(cur, RedirectedSwing)
+    assert cur.t1_s == pytest.approx(1.40 + REDIRECT_MIN_S)
+    t1 = cur.t1_s
+    for t in np.arange(1.402, 1.56, 0.002):
+        cur = follow_horizon(cur, t, target, 1.30, terrain, CLEARANCE_M, RADIUS_M)
+        assert cur.t1_s == t1
+    # the same target at a later time is followed; a target 1 cm away re-plans the path
+    later = follow_horizon(cur, 1.45, target, 1.62, terrain, CLEARANCE_M, RADIUS_M)
+    assert later.t1_s == pytest.approx(1.62) and later.redirect_s == 1.45
+    moved = follow_horizon(later, 1.46, target + [0.02, 0, 0], 1.62, terrain, CLEARANCE_M, RADIUS_M)
+    assert moved.redirect_s == 1.46 and np.allclose(moved.target_W, target + [0.02, 0, 0])
+    assert follow_horizon(moved, 1.47, moved.target_W, 1.625, terrain, 0.06, RADIUS_M) is moved

@@ -259,6 +259,8 @@ class RobustController(FirstStage, FootPlacement, RecoveryHorizon):
             # moves on (a push may still be acting) and a new horizon may fit
             if self._on_prediction(rec, state.t_s, p, v) and not (rec.stale and since >= RETRY_S):
                 return
+            if rec.stale and since < self.opt.stale_retry_s:
+                return
             self._plan_recovery(state, k, p, v, "replanned")
             return
         if k + 1 >= len(self.steps) or self.steps[k + 1].replaced:

@@ -56,6 +56,10 @@ class ControllerOptions:
             this far (m, m/s) from where its first stance predicts it.
         retime_dual_support: pick the duration of a perturbed dual-support phase by the
             least flywheel moment (else ``tau_guard + half`` plus the plan's stretch).
+        stale_retry_s: a horizon kept after a failed re-solve is re-solved at most this often
+            (s), even off its prediction (0: whenever off it; it is re-solved at least every
+            ``RETRY_S`` either way). A loop whose state follows a horizon with errors (Drake)
+            may be off a stale horizon every period, and each failing re-solve takes seconds.
         stop_distance_m: the final stop ends this close to its foot (m).
         stop_speed_tolerance_mps: the run fails (``final_stop``) if the CoM arrives there
             faster than its capture orbit ``w |s - s_f|`` by more than this (m/s).
@@ -79,6 +83,7 @@ class ControllerOptions:
     replan_position_m: float = 0.005
     replan_velocity_mps: float = 0.02
     retime_dual_support: bool = True
+    stale_retry_s: float = 0.0
     stop_distance_m: float = 0.02
     stop_speed_tolerance_mps: float = 0.1
     base: DPParameters | None = None
@@ -95,6 +100,8 @@ class ControllerOptions:
             if finite(name, getattr(self, name)) < 0.0:
                 raise InvalidParameterError(f"{name} must be >= 0")
         positive("stop_distance_m", self.stop_distance_m)
+        if finite("stale_retry_s", self.stale_retry_s) < 0.0:
+            raise InvalidParameterError(f"stale_retry_s must be >= 0, got {self.stale_retry_s}")
         if int(self.max_recovery_steps) != self.max_recovery_steps or self.max_recovery_steps < 1:
             raise InvalidParameterError("max_recovery_steps must be an integer >= 1")
 

@@ -21,13 +21,10 @@ from psp_opt.sim.swing import (
     RedirectedSwing,
     SwingTrajectory,
     earliest_apex,
-    redirected,
+    follow_horizon,
     retimed,
     swing_apex_z,
 )
-
-REDIRECT_MIN_S = 0.1
-"""Shortest time (s) a redirected swing foot is given to reach a horizon's new target."""
 
 
 class FootModes:
@@ -209,16 +206,16 @@ class FootModes:
         return replace(m, swing=replace(m.swing, target_W=target), replaced=moved)
 
     def _redirect(self, t, sw, target_W, horizon):
-        """``sw`` redirected from now to a horizon's target and touchdown time (at least
-        ``REDIRECT_MIN_S`` ahead), or ``sw`` if it already goes there then (1 cm, 10 ms)."""
         g = self._gains
-        t1 = max(float(horizon.touchdown_time_s), t + REDIRECT_MIN_S)
-        same = np.linalg.norm(np.asarray(sw.target_W) - target_W) < 0.01
-        if same and abs(sw.t1_s - t1) < 0.01:
-            return sw
-        if same and t1 < sw.t1_s and t >= sw.t1_s - REDIRECT_MIN_S:
-            return sw  # landing now anyway
-        return redirected(sw, t, target_W, t1, self._terrain, g.swing_clearance_m, FOOT_RADIUS_M)
+        return follow_horizon(
+            sw,
+            t,
+            target_W,
+            horizon.touchdown_time_s,
+            self._terrain,
+            g.swing_clearance_m,
+            FOOT_RADIUS_M,
+        )
 
     def _replacement_dcm(self, t, mem, com, m) -> np.ndarray:
         """Capture-point rule: predicted DCM error at touchdown beyond the dead band (3,)."""

@@ -313,3 +313,31 @@ def redirected(
         sink_m=swing.sink_m,
         late_descent_mps=swing.late_descent_mps,
     )
+
+
+REDIRECT_MIN_S = 0.1
+"""Shortest time (s) a redirected swing foot is given to reach a new target."""
+
+
+def follow_horizon(
+    swing,
+    t_s: float,
+    target_W,
+    touchdown_s: float,
+    terrain,
+    clearance_m: float,
+    foot_radius_m: float,
+    min_time_s: float = REDIRECT_MIN_S,
+):
+    """``swing`` sent to a recovery horizon's ``target_W`` (3,) and ``touchdown_s`` (s) from
+    ``t_s`` on (:func:`redirected`, at least ``min_time_s`` ahead), or ``swing`` itself when it
+    already goes there (1 cm) then (10 ms), or lands there within ``min_time_s`` while the
+    horizon's time is as close or already past (a stale horizon's time must not push the
+    touchdown ahead of the foot every period)."""
+    target = np.asarray(target_W, float)
+    soon = t_s + min_time_s
+    if np.linalg.norm(np.asarray(swing.target_W) - target) < 0.01:
+        if abs(swing.t1_s - touchdown_s) < 0.01 or (touchdown_s < soon and swing.t1_s <= soon):
+            return swing
+    t1 = max(float(touchdown_s), soon)
+    return redirected(swing, t_s, target, t1, terrain, clearance_m, foot_radius_m)
