@@ -9,6 +9,9 @@ from psp_opt.sim.swing import (
     REDIRECT_MIN_S,
     RedirectedSwing,
     SwingTrajectory,
+    clear_of_terrain,
+    collides,
+    earliest_apex,
     follow_horizon,
     redirected,
     swing_apex_z,
@@ -106,3 +109,24 @@ def test_following_a_past_touchdown_time_lands_instead_of_hovering():
     moved = follow_horizon(later, 1.46, target + [0.02, 0, 0], 1.62, terrain, CLEARANCE_M, RADIUS_M)
     assert moved.redirect_s == 1.46 and np.allclose(moved.target_W, target + [0.02, 0, 0])
     assert follow_horizon(moved, 1.47, moved.target_W, 1.625, terrain, 0.06, RADIUS_M) is moved
+
+
+def test_a_foot_lifting_off_next_to_a_riser_waits_to_move_until_it_clears_it():
+    """From block 2, 3 cm before block 3's 13 cm riser, over blocks 3 and 4 onto block 5: the
+    default profile (moving from 15 % of the swing) hits the riser; the cleared one does not,
+    and a swing that already cleared is returned unchanged."""
+    terrain = make_terrain("convex", 7, 1)
+    start = np.array([0.97, 0.17, 0.4925 + RADIUS_M])
+    target = np.array([1.85, 0.33, 0.1692 + RADIUS_M])
+    apex = swing_apex_z(terrain, start, target, CLEARANCE_M, RADIUS_M)
+    sw = earliest_apex(
+        SwingTrajectory(start, target, 2.38, 3.12, apex), terrain, CLEARANCE_M, RADIUS_M
+    )
+    assert collides(sw, terrain, RADIUS_M)
+    cleared = clear_of_terrain(sw, terrain, RADIUS_M)
+    assert cleared.horizontal_start > sw.horizontal_start
+    assert not collides(cleared, terrain, RADIUS_M, n_samples=400)
+    np.testing.assert_allclose(cleared.evaluate(3.12)[0], sw.evaluate(3.12)[0], atol=1e-12)
+    assert (
+        clear_of_terrain(_swing_up_the_stairs(terrain), terrain, RADIUS_M).horizontal_start == 0.15
+    )

@@ -20,6 +20,7 @@ from psp_opt.sim.controller_memory import ControllerMemory, FootMode, TouchdownR
 from psp_opt.sim.swing import (
     RedirectedSwing,
     SwingTrajectory,
+    clear_of_terrain,
     earliest_apex,
     follow_horizon,
     retimed,
@@ -115,7 +116,8 @@ class FootModes:
         g = self._gains
         apex = swing_apex_z(self._terrain, start_W, target_W, g.swing_clearance_m, FOOT_RADIUS_M)
         traj = SwingTrajectory(np.array(start_W), np.asarray(target_W, float), t0_s, t1_s, apex)
-        return earliest_apex(traj, self._terrain, g.swing_clearance_m, FOOT_RADIUS_M)
+        traj = earliest_apex(traj, self._terrain, g.swing_clearance_m, FOOT_RADIUS_M)
+        return clear_of_terrain(traj, self._terrain, FOOT_RADIUS_M)
 
     def _update_modes(
         self, t, mem: ControllerMemory, forces_W, foot_pos_W, com=None

@@ -51,6 +51,10 @@ def _hermite_v1(u: float) -> tuple[float, float, float]:
     )
 
 
+HORIZONTAL_END = 0.85
+"""Swing fraction by which a :class:`SwingTrajectory`'s horizontal motion is done."""
+
+
 @dataclass(frozen=True)
 class SwingTrajectory:
     """Foot-centre path from ``start_W`` (at ``t0_s``) to ``target_W`` (at ``t1_s``).
@@ -64,6 +68,9 @@ class SwingTrajectory:
             swing on and after ``t1_s`` while no contact is detected (m/s).
         approach_start: swing fraction (``apex_at``..1) where the final straight descent starts.
         apex_at: swing fraction (0..``approach_start``) at the apex.
+        horizontal_start: swing fraction where the horizontal motion starts (it ends at
+            :data:`HORIZONTAL_END`); later when a riser next to the lift-off foot is in the way
+            (:func:`clear_of_terrain`).
     """
 
     start_W: np.ndarray
@@ -75,12 +82,17 @@ class SwingTrajectory:
     late_descent_mps: float = 0.3
     approach_start: float = 1.0
     apex_at: float = 0.5
+    horizontal_start: float = 0.15
 
     def __post_init__(self) -> None:
         if not self.t1_s > self.t0_s:
             raise InvalidParameterError("swing needs t1_s > t0_s")
         if not 0.0 < self.apex_at < self.approach_start <= 1.0:
             raise InvalidParameterError("need 0 < apex_at < approach_start <= 1")
+        if not 0.0 <= self.horizontal_start < HORIZONTAL_END:
+            raise InvalidParameterError(
+                f"need 0 <= horizontal_start < {HORIZONTAL_END}, got {self.horizontal_start}"
+            )
 
     def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Foot-centre position, velocity, acceleration (3,) each at ``t_s``."""
@@ -90,12 +102,13 @@ class SwingTrajectory:
         p = np.zeros(3)
         v = np.zeros(3)
         a = np.zeros(3)
-        # Horizontal: smoothstep over s in [0.15, 0.85].
-        h, dh, ddh = _smooth((s - 0.15) / 0.7)
+        # Horizontal: smoothstep over s in [horizontal_start, HORIZONTAL_END].
+        span_h = HORIZONTAL_END - self.horizontal_start
+        h, dh, ddh = _smooth((s - self.horizontal_start) / span_h)
         d = p1[:2] - p0[:2]
         p[:2] = p0[:2] + d * h
-        v[:2] = d * dh / (0.7 * T)
-        a[:2] = d * ddh / (0.7 * T) ** 2
+        v[:2] = d * dh / (span_h * T)
+        a[:2] = d * ddh / (span_h * T) ** 2
         # Vertical: up to the apex over [0, apex_at]; down over [apex_at, approach_start] to the
         # start of the straight final descent (quintic Hermite, end velocity -late_descent_mps).
         z1 = p1[2] - self.sink_m
@@ -167,6 +180,43 @@ def earliest_apex(
         ground = terrain.height_profile(pts[:, 0], pts[:, 1])
         ok = ~np.isfinite(ground) | (pts[:, 2] - foot_radius_m >= ground + 0.5 * clearance_m)
         if np.all(ok):
+            return cand
+    return trajectory
+
+
+def collides(trajectory, terrain, foot_radius_m: float, n_samples: int = 60) -> bool:
+    """The foot sphere of ``trajectory`` dips into the terrain between 2 % and 90 % of its
+    swing (its ends touch the ground by design), by more than 1 mm."""
+    if terrain is None:
+        return False
+    T = trajectory.t1_s - trajectory.t0_s
+    ss = np.linspace(0.02, 0.9, n_samples)
+    pts = np.array([trajectory.evaluate(trajectory.t0_s + si * T)[0] for si in ss])
+    ground = terrain.height_profile(pts[:, 0], pts[:, 1])
+    return bool(np.any(np.isfinite(ground) & (pts[:, 2] - foot_radius_m < ground - 1e-3)))
+
+
+def clear_of_terrain(
+    trajectory: SwingTrajectory,
+    terrain,
+    foot_radius_m: float,
+    starts=(0.25, 0.35, 0.45),
+) -> SwingTrajectory:
+    """``trajectory``, or if it dips into the terrain (:func:`collides`: a foot lifting off
+    next to a higher block's riser meets the riser while still low), the first of ``starts``
+    as a later horizontal start (with the apex no earlier) that does not; unchanged if none
+    does."""
+    if not collides(trajectory, terrain, foot_radius_m):
+        return trajectory
+    for h in starts:
+        if not h < trajectory.approach_start:
+            continue
+        cand = replace(
+            trajectory,
+            horizontal_start=h,
+            apex_at=min(max(trajectory.apex_at, h), 0.5 * (h + trajectory.approach_start)),
+        )
+        if not collides(cand, terrain, foot_radius_m):
             return cand
     return trajectory
 
