@@ -1,6 +1,8 @@
 """Swing-foot paths (no Drake): the redirected rest of a swing is continuous with the swing it
 replaces, clears the terrain on its way and lands on its target at its time."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -130,3 +132,19 @@ def test_a_foot_lifting_off_next_to_a_riser_waits_to_move_until_it_clears_it():
     assert (
         clear_of_terrain(_swing_up_the_stairs(terrain), terrain, RADIUS_M).horizontal_start == 0.15
     )
+
+
+def test_a_redirected_foot_low_beside_a_riser_lifts_before_it_moves():
+    """The foot has just lifted off block 2 at the riser of block 3 (13 cm higher) when the
+    horizon sends it over blocks 3 and 4: moving at once would push it into the riser."""
+    terrain = make_terrain("convex", 7, 1)
+    start = np.array([0.975, 0.17, 0.4925 + RADIUS_M])
+    target = np.array([1.85, 0.33, 0.1692 + RADIUS_M])
+    sw = SwingTrajectory(start, start + [0.01, 0, 0], 2.50, 2.60, start[2] + 0.03)
+    red = redirected(sw, 2.52, target, 2.90, terrain, CLEARANCE_M, RADIUS_M)
+    assert red.lift_first
+    assert not collides(red, terrain, RADIUS_M, n_samples=400)
+    straight = replace(red, lift_first=False)
+    assert collides(straight, terrain, RADIUS_M, n_samples=400)
+    for k in (0, 1):
+        np.testing.assert_allclose(red.evaluate(2.52)[k], sw.evaluate(2.52)[k], atol=1e-9)

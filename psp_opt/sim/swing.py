@@ -271,8 +271,11 @@ class RedirectedSwing:
             t1_s: planned touchdown (s), ``> redirect_s``.
         hover_z_m: height the foot moves across at (m).
         sink_m, late_descent_mps: as in :class:`SwingTrajectory`.
-        rise_until, horizontal_until: fractions of the remaining time, ``0 < rise_until <=
+        rise_until, horizontal_until: fractions of the remaining time, ``0 < rise_until <
             horizontal_until < 1``.
+        lift_first: the horizontal motion only brakes to rest (half the velocity times the
+            rise) while the foot rises, and moves to the target from ``rise_until`` on (a foot
+            low beside a riser).
     """
 
     start_W: np.ndarray
@@ -286,12 +289,13 @@ class RedirectedSwing:
     late_descent_mps: float = 0.3
     rise_until: float = 0.3
     horizontal_until: float = 0.65
+    lift_first: bool = False
 
     def __post_init__(self) -> None:
         if not self.t1_s > self.redirect_s >= self.t0_s:
             raise InvalidParameterError("a redirected swing needs t1_s > redirect_s >= t0_s")
-        if not 0.0 < self.rise_until <= self.horizontal_until < 1.0:
-            raise InvalidParameterError("need 0 < rise_until <= horizontal_until < 1")
+        if not 0.0 < self.rise_until < self.horizontal_until < 1.0:
+            raise InvalidParameterError("need 0 < rise_until < horizontal_until < 1")
 
     def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Foot-centre position, velocity, acceleration (3,) each at ``t_s``."""
@@ -301,11 +305,17 @@ class RedirectedSwing:
         p1 = np.asarray(self.target_W, float)
         zero2 = np.zeros(2)
         p, v, a = np.zeros(3), np.zeros(3), np.zeros(3)
-        p[:2], v[:2], a[:2] = _segment(
-            p0[:2], v0[:2], p1[:2], zero2, self.horizontal_until * T, min(tau, T)
-        )
         z1, vd = p1[2] - self.sink_m, self.late_descent_mps
         t_rise, t_down = self.rise_until * T, self.horizontal_until * T
+        if not self.lift_first:
+            p[:2], v[:2], a[:2] = _segment(p0[:2], v0[:2], p1[:2], zero2, t_down, min(tau, T))
+        else:
+            rest = p0[:2] + 0.5 * t_rise * v0[:2]
+            if tau < t_rise:
+                p[:2], v[:2], a[:2] = _segment(p0[:2], v0[:2], rest, zero2, t_rise, tau)
+            else:
+                move = min(tau, T) - t_rise
+                p[:2], v[:2], a[:2] = _segment(rest, zero2, p1[:2], zero2, t_down - t_rise, move)
         if tau < t_rise:
             z = _segment(p0[2:], v0[2:], [self.hover_z_m], [0.0], t_rise, tau)
         elif tau < t_down:
@@ -348,21 +358,28 @@ def redirected(
     p, v, _ = swing.evaluate(t_s)
     target = np.asarray(target_W, float)
     path = RedirectedSwing(p, v, target, min(swing.t0_s, t_s), t_s, float(t1_s), target[2])
-    # the horizontal quintic starts with the foot's velocity and may leave the straight line:
-    # the obstacles are those under the path it takes
-    t_end = t_s + path.horizontal_until * (path.t1_s - t_s)
-    xy = np.array([path.evaluate(t)[0][:2] for t in np.linspace(t_s, t_end, n_samples)])
-    top = target[2]
+    path = replace(path, sink_m=swing.sink_m, late_descent_mps=swing.late_descent_mps)
+    for lift_first in (False, True):
+        cand = replace(path, lift_first=lift_first)
+        cand = replace(cand, hover_z_m=_hover(cand, terrain, foot_radius_m, n_samples))
+        cand = replace(cand, hover_z_m=cand.hover_z_m + 0.5 * clearance_m)
+        if not collides(cand, terrain, foot_radius_m):
+            return cand
+    return cand
+
+
+def _hover(path: RedirectedSwing, terrain, foot_radius_m: float, n_samples: int) -> float:
+    """Highest foot-centre height (m) of the target and the terrain under ``path``'s
+    horizontal motion (the quintic starts with the foot's velocity and may leave the
+    straight line)."""
+    t_end = path.redirect_s + path.horizontal_until * (path.t1_s - path.redirect_s)
+    xy = np.array([path.evaluate(t)[0][:2] for t in np.linspace(path.redirect_s, t_end, n_samples)])
+    top = float(path.target_W[2])
     if terrain is not None:
         heights = terrain.height_profile(xy[:, 0], xy[:, 1])
         if np.any(np.isfinite(heights)):
             top = max(top, float(np.nanmax(heights)) + foot_radius_m)
-    return replace(
-        path,
-        hover_z_m=top + 0.5 * clearance_m,
-        sink_m=swing.sink_m,
-        late_descent_mps=swing.late_descent_mps,
-    )
+    return top
 
 
 REDIRECT_MIN_S = 0.1
