@@ -136,8 +136,9 @@ class RecoveryHorizon:
         surf = (nxt.surface.a, nxt.surface.b, nxt.surface.c)
         return NextStance(nxt.foot.copy(), surf, face, self.half[end])
 
-    def _solve_horizon(self, state: ControllerState, k: int, p, v):
-        """(solution, terminal step, half dual support s) of the horizon from this state."""
+    def _solve_horizon(self, state: ControllerState, k: int, p, v, other_blocks: bool = True):
+        """(solution, terminal step, half dual support s) of the horizon from this state
+        (``other_blocks``: see :func:`~psp_opt.control.stepping.solve_recovery`)."""
         n = len(self.steps)
         end = self.recovery.end if self.recovery is not None else k + self.opt.recovery_steps
         end = min(max(end, k + 1), n - 1)
@@ -147,16 +148,20 @@ class RecoveryHorizon:
             skip = k - old.stance
             guess = (old.plan.switch_times_s[skip:], old.plan.footholds_W[skip:])
         half = min(self.half[k], self.opt.recovery_half_ds_s)
-        sol = solve_recovery(
-            self._problem(state, k, end, p, v, half), self.robot, self.terrain, guess=guess
-        )
+        prob = self._problem(state, k, end, p, v, half)
+        sol = solve_recovery(prob, self.robot, self.terrain, guess=guess, other_blocks=other_blocks)
         if not sol.feasible:
             # before giving up: one more step of horizon (outward pushes need a short step, a
             # wide one and one back), then shorter dual supports
             for h, e in ((half, end + 1), (0.5 * half, end), (0.5 * half, end + 1)):
                 if e > n - 1:
                     continue
-                alt = solve_recovery(self._problem(state, k, e, p, v, h), self.robot, self.terrain)
+                alt = solve_recovery(
+                    self._problem(state, k, e, p, v, h),
+                    self.robot,
+                    self.terrain,
+                    other_blocks=other_blocks,
+                )
                 if alt.feasible:
                     return alt, e, h
         return sol, end, half
@@ -170,7 +175,8 @@ class RecoveryHorizon:
         Eq. (16) fallback.
         """
         old = self.recovery
-        sol, end, half = self._solve_horizon(state, k, p, v)
+        other = kind != "replanned" or self.opt.resolve_other_blocks
+        sol, end, half = self._solve_horizon(state, k, p, v, other)
         if sol.feasible:
             self._apply_horizon(state, k, p, v, sol, end, half)
             self._event(

@@ -60,6 +60,9 @@ class ControllerOptions:
             (s), even off its prediction (0: whenever off it; it is re-solved at least every
             ``RETRY_S`` either way). A loop whose state follows a horizon with errors (Drake)
             may be off a stale horizon every period, and each failing re-solve takes seconds.
+        resolve_other_blocks: a re-solve (``replanned``) that finds nothing on the planned
+            blocks or a free solve's also tries other nearby block combinations, as the first
+            solve of a recovery does (:func:`~psp_opt.control.stepping.solve_recovery`).
         stop_distance_m: the final stop ends this close to its foot (m).
         stop_speed_tolerance_mps: the run fails (``final_stop``) if the CoM arrives there
             faster than its capture orbit ``w |s - s_f|`` by more than this (m/s).
@@ -84,6 +87,7 @@ class ControllerOptions:
     replan_velocity_mps: float = 0.02
     retime_dual_support: bool = True
     stale_retry_s: float = 0.0
+    resolve_other_blocks: bool = True
     stop_distance_m: float = 0.02
     stop_speed_tolerance_mps: float = 0.1
     base: DPParameters | None = None

@@ -433,6 +433,7 @@ def solve_recovery(
     margin_m: float = 0.03,
     guess: tuple[np.ndarray, np.ndarray] | None = None,
     backward: bool = True,
+    other_blocks: bool = True,
 ) -> RecoveryPlan:
     """Best horizon for ``problem`` (see the module docstring), on any reachable block.
 
@@ -445,7 +446,8 @@ def solve_recovery(
     ``backward`` (and the CoM may stall, :func:`may_stall`), with the first switches made
     backwards (:func:`approach_patterns`: steps back). If nothing is feasible, the plan with
     the smallest violation (of the all-forward horizons) is returned with ``feasible = False``
-    (the caller reports it).
+    (the caller reports it). ``other_blocks`` False skips the other combinations (up to 12
+    more solves when nothing fits).
     """
     n = len(problem.steps)
     solver = solver_for(n, parameters(problem, robot, terrain, (None,) * n, margin_m))
@@ -463,7 +465,7 @@ def solve_recovery(
             found += _candidates(problem, robot, terrain, margin_m, solver, start, approach, free)
             if any(c[0] for c in found):
                 break
-        if not any(c[0] for c in found) and approach == patterns[0]:
+        if other_blocks and not any(c[0] for c in found) and approach == patterns[0]:
             # all forward: other blocks before stepping back (the last free solve's feet first)
             found += _other_blocks(problem, robot, terrain, margin_m, solver, approach, free[-1])
         candidates += found

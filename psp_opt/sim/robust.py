@@ -62,12 +62,14 @@ DRAKE_OPTIONS = ControllerOptions(
     replan_velocity_mps=0.08,
     recovery_torque_share=0.3,
     stale_retry_s=0.05,
+    resolve_other_blocks=False,
 )
 """Controller options for the whole-body loop: it tracks the plan with errors of a few cm and
 cm/s, which must not count as leaving R(eps) (the reduced loop's 3 cm lateral threshold and the
 bare bundle test would re-plan unpushed walks), and it follows a horizon's motion with errors of
 1-2 cm that must not re-solve it every few ticks; a horizon kept after a failed re-solve is
-re-solved every 50 ms at most (each failing re-solve costs seconds of wall time)."""
+re-solved every 50 ms at most, and re-solves do not search other block combinations (each
+failing re-solve costs seconds of wall time; only a recovery's first solve searches them)."""
 
 
 @dataclass(frozen=True, eq=False)
