@@ -148,3 +148,19 @@ def test_a_redirected_foot_low_beside_a_riser_lifts_before_it_moves():
     assert collides(straight, terrain, RADIUS_M, n_samples=400)
     for k in (0, 1):
         np.testing.assert_allclose(red.evaluate(2.52)[k], sw.evaluate(2.52)[k], atol=1e-9)
+
+
+def test_a_foot_sunk_a_few_mm_into_the_ground_at_lift_off_is_no_collision():
+    """The simulated contact sinks the foot 2-3 mm: a swing lifting off from there is judged
+    by the riser it meets, not by its start (the Drake run that stuck at block 3's riser)."""
+    terrain = make_terrain("convex", 7, 1)
+    start = np.array([0.98, 0.173, 0.4925 + RADIUS_M - 0.0025])
+    target = np.array([2.0014, 0.1447, 0.1692 + RADIUS_M])
+    apex = swing_apex_z(terrain, start, target, CLEARANCE_M, RADIUS_M)
+    sw = SwingTrajectory(start, target, 2.50, 2.805, apex)
+    assert collides(sw, terrain, RADIUS_M)
+    cleared = clear_of_terrain(sw, terrain, RADIUS_M)
+    assert cleared.horizontal_start > 0.15
+    assert not collides(cleared, terrain, RADIUS_M, n_samples=400)
+    back = start - [0.3, 0, 0]  # a step back on block 2, from the sunk foot
+    assert not collides(SwingTrajectory(start, back, 2.5, 2.9, start[2] + 0.06), terrain, RADIUS_M)

@@ -186,14 +186,15 @@ def earliest_apex(
 
 def collides(trajectory, terrain, foot_radius_m: float, n_samples: int = 60) -> bool:
     """The foot sphere of ``trajectory`` dips into the terrain between 2 % and 90 % of its
-    swing (its ends touch the ground by design), by more than 1 mm."""
+    swing (its ends touch the ground by design) by more than 5 mm (a foot in contact sinks a
+    few mm into the simulated ground, and a swing starts there)."""
     if terrain is None:
         return False
     T = trajectory.t1_s - trajectory.t0_s
     ss = np.linspace(0.02, 0.9, n_samples)
     pts = np.array([trajectory.evaluate(trajectory.t0_s + si * T)[0] for si in ss])
     ground = terrain.height_profile(pts[:, 0], pts[:, 1])
-    return bool(np.any(np.isfinite(ground) & (pts[:, 2] - foot_radius_m < ground - 1e-3)))
+    return bool(np.any(np.isfinite(ground) & (pts[:, 2] - foot_radius_m < ground - 5e-3)))
 
 
 def clear_of_terrain(
