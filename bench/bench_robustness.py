@@ -2,7 +2,7 @@
 
     .venv/bin/python -m bench.bench_robustness [--steps 8] [--push-step 2] [--iterations 6]
         [--terrains flat,convex,inclined,circular] [--phases 0.2,0.5,0.8] [--jobs 2]
-        [--viability]
+        [--viability] [--check-fraction 0.7]
 
 Each value is a bisection (``--iterations`` halvings of [0, ``--dv-max``] m/s, by default the
 viability search's own cap of 3 m/s, so that a ratio of 1 can be seen) over whole closed-loop
@@ -15,13 +15,16 @@ instantaneous transfers and the whole flywheel (an idealised bound), ``loop`` un
 own rules (dual supports of 0.1 s around each switch, the shortest its recovery horizons use,
 the pivot shift off in them, the horizons' 0.6 share of the flywheel torque and 0.9 share of
 the friction coefficient). ``nan``: the
-NLP found no verified recovery.
+NLP found no verified recovery. ``--check-fraction F`` replaces the bisection by one push per
+cell at the first bisection value at or above F of the loop's-rules limit (a lower bound of
+the recovered push; printed negative if it was not recovered).
 """
 
 from __future__ import annotations
 
 import argparse
 import itertools
+import math
 import sys
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -29,7 +32,7 @@ from concurrent.futures import ProcessPoolExecutor
 from tqdm import tqdm
 
 from psp_opt.control.robust_controller import DEFAULT_OPTIONS
-from psp_opt.control.robustness import PUSH_DIRECTIONS, largest_push
+from psp_opt.control.robustness import PUSH_DIRECTIONS, directed_push_recovered, largest_push
 from psp_opt.control.stepping import FRICTION_SHARE
 from psp_opt.control.viability import ViabilityOptions
 from psp_opt.planning import plan_walk
@@ -54,14 +57,28 @@ def _limit(plan, k, direction, phase, **kw) -> float:
 
 
 def _one(job):
-    kind, steps, seed, k, direction, phase, iterations, viability, dv_max = job
+    kind, steps, seed, k, direction, phase, iterations, viability, dv_max, check = job
     plan = plan_walk(make_terrain(kind, steps, seed), steps)
+    if check is not None:
+        return _check(plan, kind, k, direction, phase, iterations, dv_max, check)
     dv = largest_push(plan, direction, k, phase, iterations=iterations, dv_max=dv_max)
     limit = loop = float("nan")
     if viability:
         limit = _limit(plan, k, direction, phase)
         loop = _limit(plan, k, direction, phase, **LOOP_MODEL)
     return kind, direction, phase, dv, limit, loop
+
+
+def _check(plan, kind, k, direction, phase, iterations, dv_max, fraction):
+    """One push per cell: the first value of the bisection's grid (``dv_max / 2^iterations``
+    apart) at or above ``fraction`` of the loop's-rules limit; its ``dv`` is negated if it
+    was not recovered (a lower bound of the recovered push when it was)."""
+    limit = _limit(plan, k, direction, phase)
+    loop = _limit(plan, k, direction, phase, **LOOP_MODEL)
+    grid = dv_max / 2**iterations
+    dv = math.ceil(fraction * loop / grid) * grid
+    ok = directed_push_recovered(plan, dv, direction, k, phase)
+    return kind, direction, phase, dv if ok else -dv, limit, loop
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -81,6 +98,13 @@ def main(argv: list[str] | None = None) -> int:
         default=ViabilityOptions().dv_max_mps,
         help="upper end of the bisection (m/s); default the viability search's own cap",
     )
+    ap.add_argument(
+        "--check-fraction",
+        type=float,
+        default=None,
+        help="instead of bisecting, one push per cell at the first bisection value at or above"
+        " this fraction of the loop's-rules limit; a negative dv means it was not recovered",
+    )
     args = ap.parse_args(argv)
     jobs = [
         (
@@ -93,6 +117,7 @@ def main(argv: list[str] | None = None) -> int:
             args.iterations,
             args.viability,
             args.dv_max,
+            args.check_fraction,
         )
         for kind, d, ph in itertools.product(
             args.terrains.split(","), args.directions.split(","), args.phases.split(",")

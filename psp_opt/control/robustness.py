@@ -139,17 +139,32 @@ def largest_push(
 ) -> float:
     """Bisection for the largest impulse (m/s, >= 0) in ``direction`` at ``phase`` of
     ``step``'s single support that the closed loop (both stages) recovers."""
-    axis, sign = signed_push(plan, step, direction)
 
     def ok(dv: float) -> bool:
-        d = Disturbance(sign * dv, axis, step=step, phase=phase)
-        try:
-            r = simulate_plan_closed_loop(plan, [d], options)
-        except InfeasiblePlanError:
-            return False
-        return r.max_flywheel_torque_nm <= plan.robot.flywheel_torque_max_nm + 1e-9
+        return directed_push_recovered(plan, dv, direction, step, phase, options=options)
 
     return _bisect(ok, dv_max, iterations)
+
+
+def directed_push_recovered(
+    plan: Plan,
+    dv: float,
+    direction: str,
+    step: int,
+    phase: float = 0.5,
+    *,
+    options: ClosedLoopOptions = DEFAULT_OPTIONS,
+) -> bool:
+    """True if the closed loop (both stages) recovers from an impulse of ``dv`` (m/s) in
+    ``direction`` (:data:`PUSH_DIRECTIONS`) at ``phase`` of ``step``'s single support,
+    within the flywheel's torque limit."""
+    axis, sign = signed_push(plan, step, direction)
+    d = Disturbance(sign * dv, axis, step=step, phase=phase)
+    try:
+        r = simulate_plan_closed_loop(plan, [d], options)
+    except InfeasiblePlanError:
+        return False
+    return r.max_flywheel_torque_nm <= plan.robot.flywheel_torque_max_nm + 1e-9
 
 
 @dataclass(frozen=True)
