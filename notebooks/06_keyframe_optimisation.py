@@ -24,13 +24,21 @@
 # blocks; legs, friction cones, step length and width, swing time, swing clearance and the
 # vertical-velocity jump at each switch are constrained. The objective asks for the mean
 # apex speed goal, smooth apex velocities and heights, CoM surfaces that follow the
-# terrain (Remark 1), footholds near the path, and, with `robustness_weight`, a large
-# recoverability margin before each transition: the Theorem's tube radius for a disturbance
-# at apex, `sigma_0^max = eps + 2 v_apex^2 s_trans tau_max / (m g)`, expressed as the largest
-# apex-speed push the flywheel alone absorbs,
-# `dv = sqrt(v_apex^2 + 2 s_trans tau_max / (m h)) - v_apex` (m/s). (Maximising `sigma_0^max`
-# itself would reward walking faster, since sigma's scale grows with `v_apex^2`, although a
-# faster walk absorbs smaller velocity pushes.)
+# terrain (Remark 1), footholds near the path, and, with `robustness_weight` (default 5), a
+# large push-recovery margin by foot re-placement: for a push at mid-stance of each step
+# `k = 1..N-2`, forward, backward, inward or outward (in the next foot's frame), the largest
+# velocity push (m/s) that moving the next foothold absorbs, in the linear inverted
+# pendulum's capture-point model, `dv = w (rho e^{-w tau} + r (1 - e^{-w tau}))`: `rho` is the
+# room the next foot has in the push direction (to the edges of its block facing the push,
+# beyond the foot margin, and to the step-length and step-width limits), `tau` the time from
+# the push to the switch onto the re-placed foot (its earliest landing after the minimum
+# swing time, so swing-time slack counts) and `r` the flywheel's pivot shift at 0.6 of
+# `tau_max / (m g)`. The objective rewards the smallest of these margins over all steps and
+# directions and their mean (`psp_opt.optim.keyframe.robustness`; leg lengths, friction
+# cones and the later recovery steps are left out of this surrogate). It replaced the
+# Theorem's flywheel-only bundle radius `sigma_0^max` (the push the flywheel alone absorbs,
+# 0-0.06 m/s), which rewarded only the DP's share of a recovery while re-placement does most
+# of the work; the NLP still reports `sigma_0^max` per transition.
 #
 # The NLP is warm-started from the heuristic plan, and its solution goes through the same
 # `plan_from_steps` and checks as the planner's. At the end, a direct-collocation baseline
@@ -46,12 +54,14 @@ import numpy as np
 
 from psp_opt import make_terrain, plan_walk
 from psp_opt.optim.collocation import solve_collocation
+from psp_opt.optim.keyframe.room import PUSH_DIRECTIONS
 from psp_opt.optim.keyframe_nlp import (
     DEFAULT_NLP_OPTIONS,
+    design_from_plan,
+    get_nlp,
     optimize_plan,
     optimize_plan_details,
     recoverability_sigma,
-    recoverable_push,
 )
 from psp_opt.planning import check_plan_limits, footholds_from_terrain
 from psp_opt.viz.plan_plots import plot_plan_summary
@@ -104,19 +114,67 @@ for name, p in (("heuristic", heuristic), ("optimised", optimised)):
     )
 
 # %% [markdown]
-# ## Keyframes and recoverability per step
+# ## Keyframes and re-placement margins per step
 #
-# Apex velocities and apex heights (CoM surface height above each foot) of both plans, the
-# Theorem's `sigma_0^max` before each transition (for the optimised plan
-# `plan.extra["optimizer"]["recoverability_sigma_max"]`; for the heuristic plan the same
-# formula on the warm-start design), and the recoverable apex-speed push `dv` that the
-# optimiser maximises. The speed goal is on the *mean* apex speed; the robustness term
-# (default weight 5) lifts the smallest push margin above the heuristic plan's, which
-# `robustness_weight=0` does not. Objective values with different weights are not
-# comparable (the term is a reward).
+# Apex velocities and apex heights (CoM surface height above each foot) of both plans, and
+# the robustness term the optimiser maximises: the push (m/s) that re-placing foot `k+1`
+# absorbs for a push at mid-stance of step `k`, per direction, as the NLP computes it
+# (`KeyframeNlp.robustness_margins(design, data)`, the smooth minimum over each direction's
+# limits), evaluated on each plan's design with the same problem data. The table and the
+# third panel show the smallest over the four directions per step; the summary lines give
+# each direction's smallest over the steps. The speed goal is on the *mean* apex speed; the
+# robustness term (default weight 5) lifts the smallest margin above the heuristic plan's,
+# which `robustness_weight=0` does not. Objective values with different weights are not
+# comparable (the term is a reward). The Theorem's `sigma_0^max` before each transition is
+# printed last as a diagnostic only: the optimiser no longer maximises it.
 
 # %%
 warm = result.warm_start
+no_robustness = optimize_plan(terrain, N_STEPS, speed_mps=0.6, robustness_weight=0.0)
+hints = list(footholds_from_terrain(terrain, N_STEPS))
+nlp = get_nlp(N_STEPS)
+data = nlp.problem_data(terrain, hints, speed_mps=0.6)
+
+
+def replacement_margins(plan):
+    # (N-2, 4) push (m/s) re-placing foot k+1 absorbs, steps k = 1..N-2, per direction
+    return nlp.robustness_margins(design_from_plan(plan, hints), data)
+
+
+plans = {
+    "heuristic": heuristic,
+    "optimised": optimised,
+    "optimised, robustness_weight=0": no_robustness,
+}
+margins = {name: replacement_margins(p) for name, p in plans.items()}
+margin_heuristic = margins["heuristic"].min(axis=1)
+margin_optimised = margins["optimised"].min(axis=1)
+margin_no_robustness = margins["optimised, robustness_weight=0"].min(axis=1)
+v_h = np.array([st.apex_velocity_mps for st in heuristic.steps])
+v_o = np.array([st.apex_velocity_mps for st in optimised.steps])
+h_h = np.array([st.apex_height_m for st in heuristic.steps])
+h_o = np.array([st.apex_height_m for st in optimised.steps])
+print("step  v_apex heur/opt (m/s)  h_apex heur/opt (m)  re-placement margin heur/opt/w=0 (m/s)")
+for k in range(N_STEPS):
+    if 1 <= k <= N_STEPS - 2:
+        i = k - 1
+        weakest = PUSH_DIRECTIONS[int(np.argmin(margins["optimised"][i]))]
+        mar = (
+            f"{margin_heuristic[i]:.3f} / {margin_optimised[i]:.3f} / "
+            f"{margin_no_robustness[i]:.3f}  (opt: {weakest})"
+        )
+    else:
+        mar = "(no re-placed next foot)" if k == 0 else "(stop)"
+    print(f"{k:4d}  {v_h[k]:8.3f} / {v_o[k]:.3f}     {h_h[k]:7.3f} / {h_o[k]:.3f}      {mar}")
+print(f"{'re-placement margin (m/s)':30s}    min   mean  " + "  ".join(PUSH_DIRECTIONS))
+for name, m in margins.items():
+    smallest = m.min(axis=0)  # per direction, over the steps
+    per_direction = "  ".join(
+        f"{x:>{len(d)}.3f}" for d, x in zip(PUSH_DIRECTIONS, smallest, strict=True)
+    )
+    print(f"{name:30s}: {m.min():.3f}  {m.min(axis=1).mean():.3f}  {per_direction}")
+
+# diagnostic only (the old robustness term, no longer maximised): the Theorem's sigma_0^max
 sigma_heuristic = recoverability_sigma(
     warm.apex_velocity_mps[:-1],
     warm.transition_after_m,
@@ -124,44 +182,13 @@ sigma_heuristic = recoverability_sigma(
     DEFAULT_NLP_OPTIONS.sigma_epsilon,
 )
 sigma_optimised = np.array(summary["recoverability_sigma_max"])
-no_robustness = optimize_plan(terrain, N_STEPS, speed_mps=0.6, robustness_weight=0.0)
 sigma_no_robustness = np.array(no_robustness.extra["optimizer"]["recoverability_sigma_max"])
-
-
-def push_margin(plan):
-    # largest apex-speed push (m/s) the flywheel absorbs before each transition
-    v = np.array([st.apex_velocity_mps for st in plan.steps[:-1]])
-    h = np.array([st.apex_height_m for st in plan.steps[:-1]])
-    e = [np.array([np.cos(st.heading_rad), np.sin(st.heading_rad)]) for st in plan.steps]
-    s_after = np.array(
-        [e[k] @ (st.transition_com_W[:2] - st.foot_W[:2]) for k, st in enumerate(plan.steps[:-1])]
-    )
-    return recoverable_push(v, h, s_after, plan.robot)
-
-
-dv_heuristic = push_margin(heuristic)
-dv_optimised = push_margin(optimised)
-dv_no_robustness = push_margin(no_robustness)
-v_h = np.array([st.apex_velocity_mps for st in heuristic.steps])
-v_o = np.array([st.apex_velocity_mps for st in optimised.steps])
-h_h = np.array([st.apex_height_m for st in heuristic.steps])
-h_o = np.array([st.apex_height_m for st in optimised.steps])
-print("step  v_apex heur/opt (m/s)  h_apex heur/opt (m)  sigma_0^max heur/opt (m^4/s^2)")
-for k in range(N_STEPS):
-    sig = f"{sigma_heuristic[k]:.4f} / {sigma_optimised[k]:.4f}" if k < N_STEPS - 1 else "(stop)"
-    print(f"{k:4d}  {v_h[k]:8.3f} / {v_o[k]:.3f}     {h_h[k]:7.3f} / {h_o[k]:.3f}      {sig}")
 for name, s in (
     ("heuristic", sigma_heuristic),
     ("optimised", sigma_optimised),
     ("optimised, robustness_weight=0", sigma_no_robustness),
 ):
-    print(f"sigma_0^max {name:30s}: min {s.min():.4f}, mean {s.mean():.4f}")
-for name, s in (
-    ("heuristic", dv_heuristic),
-    ("optimised", dv_optimised),
-    ("optimised, robustness_weight=0", dv_no_robustness),
-):
-    print(f"recoverable push {name:25s}: min {s.min():.3f} m/s, mean {s.mean():.3f} m/s")
+    print(f"diagnostic sigma_0^max {name:30s}: min {s.min():.4f}, mean {s.mean():.4f} m^4/s^2")
 
 steps = np.arange(N_STEPS)
 fig, axes = plt.subplots(1, 3, figsize=(13, 3.6), layout="constrained")
@@ -172,14 +199,18 @@ axes[0].set(xlabel="step", ylabel="apex velocity (m/s)", title="apex velocities"
 axes[1].plot(steps, h_h, "o--", label="heuristic")
 axes[1].plot(steps, h_o, "s-", label="optimised")
 axes[1].set(xlabel="step", ylabel="apex height above the foot (m)", title="apex heights")
-axes[2].plot(steps[:-1], dv_heuristic, "o--", label="heuristic")
-axes[2].plot(steps[:-1], dv_optimised, "s-", label="optimised")
-axes[2].plot(steps[:-1], dv_no_robustness, "^:", label="optimised, robustness_weight=0")
+pushed = steps[1:-1]
+axes[2].plot(pushed, margin_heuristic, "o--", label="heuristic")
+axes[2].plot(pushed, margin_optimised, "s-", label="optimised")
+axes[2].plot(pushed, margin_no_robustness, "^:", label="optimised, robustness_weight=0")
 axes[2].set(
-    xlabel="transition after step", ylabel="recoverable apex push (m/s)", title="robustness"
+    xlabel="push at mid-stance of step",
+    ylabel="push absorbed by re-placement (m/s)",
+    title="robustness (smallest over directions)",
+    ylim=(0.0, 0.56),
 )
 for ax in axes:
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper center" if ax is axes[2] else "best")
 plt.show()
 
 # %% [markdown]

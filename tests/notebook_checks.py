@@ -60,9 +60,10 @@ def _check_06(ns: dict) -> None:
     assert summary["objective"] <= summary["warm_start_objective"]
     check_plan_limits(ns["optimised"])
     assert len(ns["sigma_optimised"]) == ns["N_STEPS"] - 1
-    # the robustness term lifts the smallest recoverable push above the heuristic plan's
-    assert ns["dv_optimised"].min() > ns["dv_heuristic"].min()
-    assert ns["dv_optimised"].min() > ns["dv_no_robustness"].min()
+    # the robustness term lifts the smallest re-placement margin above the heuristic plan's
+    assert len(ns["margin_optimised"]) == ns["N_STEPS"] - 2
+    assert ns["margin_optimised"].min() > ns["margin_heuristic"].min()
+    assert ns["margin_optimised"].min() > ns["margin_no_robustness"].min()
     assert ns["collocation"].success
 
 
