@@ -227,23 +227,28 @@ plot_plan_summary(optimised, title="optimised keyframes, convex terrain, 10 step
 #
 # `solve_collocation` poses the same model, terrain, limits and objective as a trapezoidal
 # direct collocation (10 intervals per step, free step durations), warm-started from the
-# same heuristic design. Only its outcome and solve time are compared; it is not turned
-# into a plan. Both are solved in tens to hundreds of milliseconds, so their ratio depends
+# same heuristic design, except the robustness term: it keeps the earlier flywheel-only one.
+# So both are compared with `robustness_weight=0` (the keyframe NLP's solve above with
+# weight 0). Only its outcome and solve time are compared; it is not turned into a plan.
+# Both are solved in tens to hundreds of milliseconds, so their ratio depends
 # on the machine and its load (`bench/bench_optim.py` takes medians over many terrains).
 
 # %%
 hints = footholds_from_terrain(terrain, N_STEPS)
 t0 = time.perf_counter()
-collocation = solve_collocation(terrain, hints, warm, speed_mps=0.6)
+collocation = solve_collocation(terrain, hints, warm, speed_mps=0.6, robustness_weight=0.0)
 collocation_seconds = time.perf_counter() - t0
 print(
     f"collocation: IPOPT {collocation.status} in {collocation.iterations} iterations, "
     f"{collocation.solve_seconds * 1e3:.0f} ms (with the build {collocation_seconds * 1e3:.0f} "
     f"ms), objective {collocation.objective:.4f}, largest defect {collocation.max_defect:.1e}"
 )
+summary_0 = no_robustness.extra["optimizer"]
 print(
-    f"keyframe NLP: {summary['solve_seconds'] * 1e3:.0f} ms; collocation / keyframe solve time "
-    f"= {collocation.solve_seconds / summary['solve_seconds']:.1f}"
+    f"keyframe NLP (weight 0): {summary_0['solve_seconds'] * 1e3:.0f} ms, objective "
+    f"{summary_0['objective']:.4f}; collocation / keyframe solve time "
+    f"= {collocation.solve_seconds / summary_0['solve_seconds']:.1f}"
 )
-dv = np.abs(collocation.apex_velocity_mps - result.solution.design.apex_velocity_mps).max()
+v_0 = np.array([st.apex_velocity_mps for st in no_robustness.steps])
+dv = np.abs(collocation.apex_velocity_mps - v_0).max()
 print(f"largest apex-velocity difference between the two solutions: {dv:.3f} m/s")

@@ -65,6 +65,9 @@ def _check_06(ns: dict) -> None:
     assert ns["margin_optimised"].min() > ns["margin_heuristic"].min()
     assert ns["margin_optimised"].min() > ns["margin_no_robustness"].min()
     assert ns["collocation"].success
+    # with the robustness weight 0 both pose the same objective: the same optimum
+    assert abs(ns["collocation"].objective - ns["summary_0"]["objective"]) < 1e-3
+    assert ns["dv"] < 0.01
 
 
 CHECKS = {
