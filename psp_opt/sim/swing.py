@@ -18,10 +18,12 @@ All positions are of the foot-sphere centre in the world frame (m).
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 
 from psp_opt.errors import InvalidParameterError
+from psp_opt.planning.multicontact import quintic_coefficients, quintic_eval
 
 
 def _smooth(s: float) -> tuple[float, float, float]:
@@ -170,18 +172,24 @@ def earliest_apex(
     (unchanged if none does, or without a terrain)."""
     if terrain is None:
         return trajectory
-    T = trajectory.t1_s - trajectory.t0_s
     ss = np.linspace(0.15, 0.85, n_samples)
     for c in sorted(candidates):
         if not c < trajectory.apex_at:
             continue
         cand = replace(trajectory, apex_at=c)
-        pts = np.array([cand.evaluate(trajectory.t0_s + si * T)[0] for si in ss])
-        ground = terrain.height_profile(pts[:, 0], pts[:, 1])
-        ok = ~np.isfinite(ground) | (pts[:, 2] - foot_radius_m >= ground + 0.5 * clearance_m)
+        bottom, ground = _bottom_and_ground(cand, terrain, foot_radius_m, ss)
+        ok = ~np.isfinite(ground) | (bottom >= ground + 0.5 * clearance_m)
         if np.all(ok):
             return cand
     return trajectory
+
+
+def _bottom_and_ground(trajectory, terrain, foot_radius_m: float, fractions: np.ndarray):
+    """Height of the foot sphere's bottom and of the terrain under it (nan off every block),
+    (M,) each (m), at the swing ``fractions`` (M,) of ``trajectory``."""
+    T = trajectory.t1_s - trajectory.t0_s
+    pts = np.array([trajectory.evaluate(trajectory.t0_s + si * T)[0] for si in fractions])
+    return pts[:, 2] - foot_radius_m, terrain.height_profile(pts[:, 0], pts[:, 1])
 
 
 def collides(trajectory, terrain, foot_radius_m: float, n_samples: int = 60) -> bool:
@@ -190,11 +198,9 @@ def collides(trajectory, terrain, foot_radius_m: float, n_samples: int = 60) -> 
     few mm into the simulated ground, and a swing starts there)."""
     if terrain is None:
         return False
-    T = trajectory.t1_s - trajectory.t0_s
     ss = np.linspace(0.02, 0.9, n_samples)
-    pts = np.array([trajectory.evaluate(trajectory.t0_s + si * T)[0] for si in ss])
-    ground = terrain.height_profile(pts[:, 0], pts[:, 1])
-    return bool(np.any(np.isfinite(ground) & (pts[:, 2] - foot_radius_m < ground - 5e-3)))
+    bottom, ground = _bottom_and_ground(trajectory, terrain, foot_radius_m, ss)
+    return bool(np.any(np.isfinite(ground) & (bottom < ground - 5e-3)))
 
 
 def clear_of_terrain(
@@ -298,46 +304,72 @@ class RedirectedSwing:
         if not 0.0 < self.rise_until < self.horizontal_until < 1.0:
             raise InvalidParameterError("need 0 < rise_until < horizontal_until < 1")
 
+    @cached_property
+    def _pieces(self) -> dict:
+        """The path's quintic pieces (:func:`_piece`), computed once."""
+        T = self.t1_s - self.redirect_s
+        p0, v0 = np.asarray(self.start_W, float), np.asarray(self.start_velocity_W, float)
+        p1 = np.asarray(self.target_W, float)
+        zero2 = np.zeros(2)
+        t_rise, t_down = self.rise_until * T, self.horizontal_until * T
+        pieces = {
+            "rise": _piece(p0[2:], v0[2:], [self.hover_z_m], [0.0], t_rise),
+            "down": _piece(
+                [self.hover_z_m],
+                [0.0],
+                [p1[2] - self.sink_m],
+                [-self.late_descent_mps],
+                T - t_down,
+            ),
+        }
+        if not self.lift_first:
+            pieces["across"] = _piece(p0[:2], v0[:2], p1[:2], zero2, t_down)
+        else:
+            rest = p0[:2] + 0.5 * t_rise * v0[:2]
+            pieces["brake"] = _piece(p0[:2], v0[:2], rest, zero2, t_rise)
+            pieces["across"] = _piece(rest, zero2, p1[:2], zero2, t_down - t_rise)
+        return pieces
+
     def evaluate(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Foot-centre position, velocity, acceleration (3,) each at ``t_s``."""
         T = self.t1_s - self.redirect_s
         tau = max(t_s - self.redirect_s, 0.0)
-        p0, v0 = np.asarray(self.start_W, float), np.asarray(self.start_velocity_W, float)
-        p1 = np.asarray(self.target_W, float)
-        zero2 = np.zeros(2)
+        pieces = self._pieces
         p, v, a = np.zeros(3), np.zeros(3), np.zeros(3)
-        z1, vd = p1[2] - self.sink_m, self.late_descent_mps
+        z1, vd = self.target_W[2] - self.sink_m, self.late_descent_mps
         t_rise, t_down = self.rise_until * T, self.horizontal_until * T
         if not self.lift_first:
-            p[:2], v[:2], a[:2] = _segment(p0[:2], v0[:2], p1[:2], zero2, t_down, min(tau, T))
+            p[:2], v[:2], a[:2] = _at(pieces["across"], min(tau, T))
+        elif tau < t_rise:
+            p[:2], v[:2], a[:2] = _at(pieces["brake"], tau)
         else:
-            rest = p0[:2] + 0.5 * t_rise * v0[:2]
-            if tau < t_rise:
-                p[:2], v[:2], a[:2] = _segment(p0[:2], v0[:2], rest, zero2, t_rise, tau)
-            else:
-                move = min(tau, T) - t_rise
-                p[:2], v[:2], a[:2] = _segment(rest, zero2, p1[:2], zero2, t_down - t_rise, move)
+            p[:2], v[:2], a[:2] = _at(pieces["across"], min(tau, T) - t_rise)
         if tau < t_rise:
-            z = _segment(p0[2:], v0[2:], [self.hover_z_m], [0.0], t_rise, tau)
+            z = _at(pieces["rise"], tau)
         elif tau < t_down:
             z = (np.array([self.hover_z_m]), np.zeros(1), np.zeros(1))
         elif tau < T:
-            z = _segment([self.hover_z_m], [0.0], [z1], [-vd], T - t_down, tau - t_down)
+            z = _at(pieces["down"], tau - t_down)
         else:
             z = (np.array([z1 - vd * (tau - T)]), np.array([-vd]), np.zeros(1))
         p[2], v[2], a[2] = z[0][0], z[1][0], z[2][0]
         return p, v, a
 
 
-def _segment(x0, v0, x1, v1, duration_s: float, tau: float):
-    """Quintic from ``(x0, v0, 0)`` to ``(x1, v1, 0)`` over ``duration_s``: position,
-    velocity, acceleration (D,) at ``tau`` (held at the end after it)."""
-    from psp_opt.planning.multicontact import quintic_coefficients, quintic_eval
-
+def _piece(x0, v0, x1, v1, duration_s: float):
+    """A quintic from ``(x0, v0, 0)`` to ``(x1, v1, 0)`` over ``duration_s`` (s), (D,) ends:
+    ``(coefficients, x1, v1, duration_s)`` for :func:`_at`."""
     x0, v0, x1, v1 = (np.atleast_1d(np.asarray(q, float)) for q in (x0, v0, x1, v1))
+    c = quintic_coefficients(x0, v0, np.zeros_like(x0), x1, v1, np.zeros_like(x1), duration_s)
+    return c, x1, v1, duration_s
+
+
+def _at(piece, tau: float):
+    """Position, velocity, acceleration (D,) of a :func:`_piece` at ``tau`` (s) after its
+    start; after its end it moves on at its end velocity."""
+    c, x1, v1, duration_s = piece
     if tau >= duration_s:
         return x1 + v1 * (tau - duration_s), v1.copy(), np.zeros_like(x1)
-    c = quintic_coefficients(x0, v0, np.zeros_like(x0), x1, v1, np.zeros_like(x1), duration_s)
     p, v, a = quintic_eval(c, [tau])
     return p[0], v[0], a[0]
 
