@@ -22,6 +22,7 @@ from psp_opt.terrain.generators import make_terrain  # noqa: E402
 JOINTS = (
     "pitch_wheel",
     "roll_wheel",
+    "yaw_wheel",
     "left_hip_roll",
     "left_hip_pitch",
     "left_leg_length",

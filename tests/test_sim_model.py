@@ -35,8 +35,8 @@ def test_drake_loads_urdf_with_robot_mass_and_limits():
     plant = _load()
     ctx = plant.CreateDefaultContext()
     assert plant.CalcTotalMass(ctx) == pytest.approx(DEFAULT_ROBOT.mass_kg, abs=1e-9)
-    assert plant.num_velocities() == 6 + 2 * 3 + 2
-    assert plant.num_actuators() == 8
+    assert plant.num_velocities() == 6 + 2 * 3 + 3  # base, legs, three wheels
+    assert plant.num_actuators() == 9
     leg = plant.GetJointByName("left_leg_length")
     assert leg.position_lower_limits()[0] == pytest.approx(DEFAULT_ROBOT.leg_length_min_m)
     assert leg.position_upper_limits()[0] == pytest.approx(DEFAULT_ROBOT.leg_length_max_m)
@@ -59,7 +59,7 @@ def test_wheel_inertia_and_speed_limit_come_from_the_description():
     robot = RobotDescription(flywheel_inertia_kgm2=0.1, flywheel_speed_max_radps=123.0)
     plant = _load(biped_urdf(robot))
     ctx = plant.CreateDefaultContext()
-    for name, axis in (("pitch_wheel", 1), ("roll_wheel", 0)):
+    for name, axis in (("pitch_wheel", 1), ("roll_wheel", 0), ("yaw_wheel", 2)):
         joint = plant.GetJointByName(name)
         assert joint.velocity_upper_limits()[0] == pytest.approx(123.0)
         assert joint.velocity_lower_limits()[0] == pytest.approx(-123.0)

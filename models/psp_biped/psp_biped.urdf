@@ -6,8 +6,8 @@
   <link name="torso">
     <inertial>
       <origin xyz="0 0 0.1" rpy="0 0 0"/>
-      <mass value="24.2"/>
-      <inertia ixx="0.504167" ixy="0" ixz="0" iyy="0.448708" iyz="0" izz="0.307542"/>
+      <mass value="23.2"/>
+      <inertia ixx="0.483333" ixy="0" ixz="0" iyy="0.430167" iyz="0" izz="0.294833"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.1" rpy="0 0 0"/>
@@ -60,6 +60,29 @@
   <transmission name="roll_wheel_transmission" type="SimpleTransmission">
     <joint name="roll_wheel"/>
     <actuator name="roll_wheel_motor"/>
+  </transmission>
+  <link name="yaw_wheel">
+    <inertial>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <mass value="1"/>
+      <inertia ixx="0.03125" ixy="0" ixz="0" iyy="0.03125" iyz="0" izz="0.0625"/>
+    </inertial>
+    <visual>
+      <origin xyz="0 0 0" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.25" length="0.02"/></geometry>
+      <material><color rgba="0.9 0.6 0.1 0.6"/></material>
+    </visual>
+  </link>
+  <joint name="yaw_wheel" type="continuous">
+    <parent link="torso"/>
+    <child link="yaw_wheel"/>
+    <origin xyz="0 0 0.1" rpy="0 0 0"/>
+    <axis xyz="0 0 1"/>
+    <limit effort="30" velocity="400"/>
+  </joint>
+  <transmission name="yaw_wheel_transmission" type="SimpleTransmission">
+    <joint name="yaw_wheel"/>
+    <actuator name="yaw_wheel_motor"/>
   </transmission>
   <link name="left_hip">
     <inertial>

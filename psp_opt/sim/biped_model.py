@@ -1,4 +1,4 @@
-"""The point-foot biped with two reaction wheels, generated as URDF from a RobotDescription.
+"""The point-foot biped with three reaction wheels, generated as URDF from a RobotDescription.
 
 The model is the prismatic inverted pendulum with a flywheel made physical:
 
@@ -13,6 +13,10 @@ The model is the prismatic inverted pendulum with a flywheel made physical:
   ``flywheel_inertia_kgm2`` about its axis (a thin ring: half of it about a diameter) and the
   joint velocity limit ``flywheel_speed_max_radps`` (Drake does not enforce velocity limits in
   the dynamics; the whole-body QP does, :mod:`psp_opt.sim.controller`).
+* ``yaw_wheel`` (about torso z), the same ring with the same limits: not in the reduced model,
+  which has no yaw. Point feet have no torsional friction and the hips no yaw joint, so
+  without it only the feet's horizontal forces (coupled to the CoM's motion) resist the swing
+  leg's yaw reaction; in long recovery swings the torso yawed past 1 rad and fell.
 
 Only the feet collide (spheres of radius :data:`FOOT_RADIUS_M`); the torso and legs are visual.
 The total mass equals ``RobotDescription.mass_kg`` exactly (the torso takes the remainder).
@@ -66,7 +70,7 @@ class BipedMassBudget:
 
     def torso_kg(self, total_kg: float) -> float:
         """Torso mass (kg) so that the whole robot weighs ``total_kg``."""
-        rest = 2 * (self.hip_kg + self.thigh_kg + self.shin_kg) + 2 * self.wheel_kg
+        rest = 2 * (self.hip_kg + self.thigh_kg + self.shin_kg) + 3 * self.wheel_kg
         torso = total_kg - rest
         if torso <= 0.5 * total_kg:
             raise InvalidParameterError(
@@ -193,8 +197,8 @@ def _joint(name, kind, parent, child, xyz, axis, limit) -> list[str]:
 
 
 def _wheels(robot: RobotDescription, budget: BipedMassBudget) -> list[str]:
-    """The two reaction wheels: thin rings of ``flywheel_inertia_kgm2`` about their axis
-    (half of it about a diameter), effort and velocity limits from ``robot``."""
+    """The three reaction wheels (pitch, roll, yaw): thin rings of ``flywheel_inertia_kgm2``
+    about their axis (half of it about a diameter), effort and velocity limits from ``robot``."""
     r_w = budget.wheel_radius_m
     i_axis = robot.flywheel_inertia_kgm2
     i_diam = 0.5 * i_axis
@@ -205,8 +209,10 @@ def _wheels(robot: RobotDescription, budget: BipedMassBudget) -> list[str]:
     for name, axis, rpy in (
         ("pitch_wheel", "0 1 0", (np.pi / 2, 0, 0)),
         ("roll_wheel", "1 0 0", (0, np.pi / 2, 0)),
+        ("yaw_wheel", "0 0 1", (0, 0, 0)),
     ):
-        ixyz = (i_diam, i_axis, i_diam) if name == "pitch_wheel" else (i_axis, i_diam, i_diam)
+        k = {"roll_wheel": 0, "pitch_wheel": 1, "yaw_wheel": 2}[name]
+        ixyz = tuple(i_axis if j == k else i_diam for j in range(3))
         out.append(f'  <link name="{name}">\n')
         out.append(_inertial(budget.wheel_kg, (0, 0, 0), ixyz))
         out.append(

@@ -53,6 +53,7 @@ from psp_opt.sim.controller_qp import WholeBodyQP
 from psp_opt.sim.controller_wheels import WheelsAndFeedforward
 from psp_opt.sim.plant_signals import (
     WHEELS,
+    YAW_WHEEL,
     check_same_layout,
     foot_contact_forces_W,
     loaded_friction_ratio,
@@ -125,6 +126,10 @@ class WholeBodyController(FootModes, WholeBodyQP, WheelsAndFeedforward, LeafSyst
         self._wheel_v = [j.velocity_start() for j in wheels]
         self._wheel_u = [plant.GetJointActuatorByName(f"{n}_motor").input_start() for n in WHEELS]
         self._wheel_max = np.array([j.velocity_upper_limits()[0] for j in wheels])
+        yaw = plant.GetJointByName(YAW_WHEEL)
+        self._yaw_v = yaw.velocity_start()
+        self._yaw_u = plant.GetJointActuatorByName(f"{YAW_WHEEL}_motor").input_start()
+        self._yaw_max = float(yaw.velocity_upper_limits()[0])
         self._solver = OsqpSolver()
         self._options = SolverOptions()
         for k, v in (("eps_abs", 1e-5), ("eps_rel", 1e-5), ("max_iter", 4000)):

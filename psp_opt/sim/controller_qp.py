@@ -180,6 +180,7 @@ class WholeBodyQP:
         w_lo, w_hi = self.wheel_torque_bounds(w)
         u_lo, u_hi = -self._u_max.copy(), self._u_max.copy()
         u_lo[self._wheel_u], u_hi[self._wheel_u] = w_lo, w_hi
+        u_lo[self._yaw_u], u_hi[self._yaw_u] = self.yaw_wheel_torque_bounds(v[self._yaw_v])
         lb = np.full(nx, -np.inf)
         ub = np.full(nx, np.inf)
         lb[iu_], ub[iu_] = u_lo, u_hi

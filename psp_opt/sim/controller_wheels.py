@@ -33,8 +33,19 @@ class WheelsAndFeedforward:
         at the limit; past the limit (the torso turning under a wheel without torque) the
         motor must brake it back at that rate. The torque that slows a wheel is not limited.
         """
+        return self._speed_limited(w, self._u_max[self._wheel_u], self._wheel_max)
+
+    def yaw_wheel_torque_bounds(self, w_yaw: float) -> tuple[float, float]:
+        """Torque bounds (N m) of the yaw wheel's motor at its speed ``w_yaw`` (rad/s): the
+        rule of :meth:`wheel_torque_bounds`."""
+        lo, hi = self._speed_limited(
+            np.array([w_yaw]), self._u_max[[self._yaw_u]], np.array([self._yaw_max])
+        )
+        return float(lo[0]), float(hi[0])
+
+    def _speed_limited(self, w, u_max, w_max) -> tuple[np.ndarray, np.ndarray]:
+        """Effort- and speed-limited torque bounds (n,), (n,) of wheels at speeds ``w`` (n,)."""
         I, T = self._robot.flywheel_inertia_kgm2, self._gains.wheel_limit_time_s
-        u_max, w_max = self._u_max[self._wheel_u], self._wheel_max
         w = np.asarray(w, float)
         hi = np.clip(I * (w_max - w) / T, -u_max, u_max)
         lo = np.clip(-I * (w_max + w) / T, -u_max, u_max)
@@ -111,9 +122,10 @@ class WheelsAndFeedforward:
         planned flywheel torque (within the speed-limited bounds ``lo``, ``hi``)."""
         g = self._gains
         nv, nu, nx = self._nv, self._nu, X.size
-        Jw = np.zeros((2, nv))
-        Jw[[0, 1], self._wheel_v] = 1.0
-        self._task(prog, X, Jw, -g.wheel_kd * v[self._wheel_v], g.w_wheel)
+        Jw = np.zeros((3, nv))
+        Jw[[0, 1, 2], [*self._wheel_v, self._yaw_v]] = 1.0
+        w_all = v[[*self._wheel_v, self._yaw_v]]
+        self._task(prog, X, Jw, -g.wheel_kd * w_all, g.w_wheel)
         if g.w_ff_wheel > 0:
             A = np.zeros((2, nx))
             A[[0, 1], [nv + self._wheel_u[0], nv + self._wheel_u[1]]] = 1.0

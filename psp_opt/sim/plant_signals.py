@@ -15,7 +15,14 @@ from psp_opt.errors import InvalidParameterError
 from psp_opt.sim.biped_model import SIDES
 
 WHEELS = ("pitch_wheel", "roll_wheel")
-"""The reaction-wheel joints (about the torso's y and x axes); their motors are ``{name}_motor``."""
+"""The reaction-wheel joints (about the torso's y and x axes); their motors are ``{name}_motor``.
+They are the paper's flywheel: the plan's flywheel torque is theirs."""
+
+YAW_WHEEL = "yaw_wheel"
+"""The reaction wheel about the torso's z axis (motor ``yaw_wheel_motor``). Not part of the
+reduced model, which has no yaw: it holds the heading the reduced model assumes, against the
+yaw reaction of the swing leg, which the point feet (no torsional friction) and the hips (no
+yaw joint) cannot resist."""
 
 
 @dataclass(frozen=True)
@@ -39,7 +46,7 @@ class ActuatedJoint:
 
 def actuated_joints(plant) -> tuple[ActuatedJoint, ...]:
     """The plant's one-degree-of-freedom actuated joints, in actuation-vector order (the
-    biped's: the two wheels, then each leg's hip roll, hip pitch and leg length)."""
+    biped's: the pitch, roll and yaw wheels, then each leg's hip roll, hip pitch and leg length)."""
     out = []
     for i in plant.GetJointActuatorIndices():
         actuator = plant.get_joint_actuator(i)
@@ -113,7 +120,7 @@ def check_same_layout(plant, model_plant) -> None:
     sizes = [
         (p.num_positions(), p.num_velocities(), p.num_actuators()) for p in (plant, model_plant)
     ]
-    names = ("torso", *WHEELS, *(f"{s}_shin" for s in SIDES))
+    names = ("torso", *WHEELS, YAW_WHEEL, *(f"{s}_shin" for s in SIDES))
     index = [[p.GetBodyByName(n).index() for n in names] for p in (plant, model_plant)]
     if sizes[0] != sizes[1] or index[0] != index[1]:
         raise InvalidParameterError(
