@@ -56,14 +56,14 @@ sample (its speed limit ``speed_max`` held its torque at the bound, see
 the wheel speeds it read (rad/s), the motor torques it commanded (N m; null at a tick whose
 QP failed, when the previous command is held) and the saturation flags.
 ``joints`` names the actuated joints (the plant's actuation order: ``pitch_wheel``,
-``roll_wheel``, ``yaw_wheel`` (the heading's wheel, which ``wheel_*`` leave out: its speed
-is its column of ``joint_velocities``), then per leg ``{side}_hip_roll``, ``{side}_hip_pitch``
-(revolute, rad) and ``{side}_leg_length`` (prismatic: the hip-to-foot distance, m)) with their units; they are the
-columns of ``joint_positions``, ``joint_velocities`` (per sample, of the simulated plant) and
-``joint_torques`` (N m for a revolute joint, N for the prismatic one). A sample's torques
-(``joint_torques`` and ``wheel_torque``) are those the plant applied in its last time step
-before the sample (its net actuation), the controller's command held since its last tick
-before the sample; they are 0 at t = 0, before the first step.
+``roll_wheel``, ``yaw_wheel`` (the heading's wheel, which ``wheel_*`` leave out: its speed is
+its column of ``joint_velocities``), then per leg ``{side}_hip_roll``, ``{side}_hip_pitch``
+(revolute, rad) and ``{side}_leg_length`` (prismatic: the hip-to-foot distance, m)) with their
+units; they are the columns of ``joint_positions``, ``joint_velocities`` (per sample, of the
+simulated plant) and ``joint_torques`` (N m for a revolute joint, N for the prismatic one). A
+sample's torques (``joint_torques`` and ``wheel_torque``) are those the plant applied in its
+last time step before the sample (its net actuation), the controller's command held since its
+last tick before the sample; they are 0 at t = 0, before the first step.
 ``foot_positions`` is the centre of each foot sphere (the ``{side}_shin`` frame's origin),
 world frame (m); a foot touches the ground ``foot_radius`` below its centre (the contact
 points of ``touchdowns`` are on the ground). ``swing_foot`` is, per sample, the foot the
