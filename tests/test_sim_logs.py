@@ -71,8 +71,8 @@ def test_joints_are_named_with_units_and_logged_every_sample(run):
     assert res.joint_names == JOINTS
     d = res.to_dict()
     units = d["joints"]
-    assert units["position_units"] == ["rad"] * 4 + ["m"] + ["rad"] * 2 + ["m"]
-    assert units["torque_units"] == ["N m"] * 4 + ["N"] + ["N m"] * 2 + ["N"]
+    assert units["position_units"] == ["rad"] * 5 + ["m"] + ["rad"] * 2 + ["m"]
+    assert units["torque_units"] == ["N m"] * 5 + ["N"] + ["N m"] * 2 + ["N"]
     for a in (res.joint_positions, res.joint_velocities, res.joint_torques):
         assert a.shape == (n, len(JOINTS)) and np.all(np.isfinite(a))
     assert res.wheel_torque_nm.shape == (n, 2)
@@ -81,10 +81,10 @@ def test_joints_are_named_with_units_and_logged_every_sample(run):
     # The wheels' columns are the wheel logs; the legs carry the weight in stance.
     np.testing.assert_array_equal(res.joint_velocities[:, :2], res.wheel_speed_radps)
     np.testing.assert_array_equal(res.joint_torques[:, :2], res.wheel_torque_nm)
-    legs = res.joint_torques[:, [4, 7]]  # leg-length forces (N): push the body up
+    legs = res.joint_torques[:, [5, 8]]  # leg-length forces (N): push the body up
     assert np.median(legs.sum(axis=1)[len(legs) // 2 :]) > 0.5 * res.mass_kg * 9.81
     # Leg lengths are the hip-to-foot distances within the robot's range (m).
-    lengths = res.joint_positions[:, [4, 7]]
+    lengths = res.joint_positions[:, [5, 8]]
     assert lengths.min() >= 0.55 - 1e-3 and lengths.max() <= 1.3 + 1e-3
     assert np.ptp(lengths) > 0.05
 
