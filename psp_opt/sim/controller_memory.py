@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from psp_opt.sim.swing import SwingTrajectory
+from psp_opt.sim.swing import RedirectedSwing, SwingTrajectory
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,8 @@ class FootMode:
             or of the targeted next stance (swing); -1 if none.
         contact_W: (3,) contact point in stance (m), or None.
         normal_W: (3,) contact normal in stance.
-        swing: the swing trajectory (swing), or None.
+        swing: the swing path (swing): the planned :class:`SwingTrajectory`, or a
+            :class:`RedirectedSwing` once a recovery horizon redirected it; None in stance.
         replaced: the swing target is a re-placed foothold (second stage or DCM rule).
         since_s: time the mode began (touchdown or liftoff) (s); -inf for the initial mode.
     """
@@ -37,7 +38,7 @@ class FootMode:
     interval_index: int
     contact_W: np.ndarray | None = None
     normal_W: np.ndarray | None = None
-    swing: SwingTrajectory | None = None
+    swing: SwingTrajectory | RedirectedSwing | None = None
     replaced: bool = False
     since_s: float = -math.inf
 

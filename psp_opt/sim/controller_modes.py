@@ -191,7 +191,16 @@ class FootModes:
         if horizon is not None:
             target = horizon.foothold_W + FOOT_RADIUS_M * n
             if progress >= g.retime_until or isinstance(sw, RedirectedSwing):
-                return replace(m, swing=self._redirect(t, sw, target, horizon), replaced=True)
+                path = follow_horizon(
+                    sw,
+                    t,
+                    target,
+                    horizon.touchdown_time_s,
+                    self._terrain,
+                    g.swing_clearance_m,
+                    FOOT_RADIUS_M,
+                )
+                return replace(m, swing=path, replaced=True)
             sw = retimed(sw, t, horizon.touchdown_time_s, 0.5 * g.min_swing_time_s)
             apex = sw.apex_z_m
             if progress < sw.apex_at:  # still rising: clear the obstacles on the way there
@@ -206,18 +215,6 @@ class FootModes:
         target = self._foothold(iv, mem.offset_W + err) + FOOT_RADIUS_M * n
         moved = bool(np.linalg.norm(err) > g.replacement_min_m)
         return replace(m, swing=replace(m.swing, target_W=target), replaced=moved)
-
-    def _redirect(self, t, sw, target_W, horizon):
-        g = self._gains
-        return follow_horizon(
-            sw,
-            t,
-            target_W,
-            horizon.touchdown_time_s,
-            self._terrain,
-            g.swing_clearance_m,
-            FOOT_RADIUS_M,
-        )
 
     def _replacement_dcm(self, t, mem, com, m) -> np.ndarray:
         """Capture-point rule: predicted DCM error at touchdown beyond the dead band (3,)."""
