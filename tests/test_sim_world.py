@@ -116,9 +116,11 @@ def test_a_payload_is_carried_by_the_world_and_the_robot_still_walks(plan, short
 
 def test_a_slippery_floor_makes_the_feet_slide(plan, short, nominal):
     slippery = simulate_plan(plan, config=short, world=WorldErrors(friction_coefficient=0.2))
-    # the nominal floor (mu 1) holds the feet; the QP asks for up to 0.65 of the robot's mu
+    # the nominal floor (mu 1) holds the feet; the QP asks for up to 0.19 of the robot's mu
+    # (0.65 before the yaw wheel, when the feet's horizontal forces also held the heading),
+    # close enough to 0.2 that the slippery floor's cone binds
     assert nominal.stance_slip_m < 0.02
-    assert np.nanmax(nominal.friction_ratio_loaded) > 0.3
+    assert np.nanmax(nominal.friction_ratio_loaded) > 0.15
     # at mu 0.2 the loaded contacts sit on the true cone and the feet slide (or it falls)
     assert np.nanmax(slippery.friction_ratio_loaded) == pytest.approx(0.2, abs=0.01)
     assert slippery.fell or slippery.stance_slip_m > 10 * max(nominal.stance_slip_m, 0.01)
@@ -169,7 +171,8 @@ def test_the_controller_is_told_a_delayed_noisy_state():
     w = WorldErrors(latency_s=0.01, com_position_noise_m=0.005, com_velocity_noise_mps=0.02, seed=4)
     est, x = _estimates(w, times)
     assert est.delay_s == pytest.approx(0.01)
-    base_p, base_v = slice(4, 7), slice(15 + 3, 15 + 6)  # torso x, y, z and vx, vy, vz
+    nq = (x.shape[1] + 1) // 2  # positions: nq = nv + 1 (the base's quaternion)
+    base_p, base_v = slice(4, 7), slice(nq + 3, nq + 6)  # torso x, y, z and vx, vy, vz
     others = np.ones(x.shape[1], bool)
     others[base_p] = others[base_v] = False
     # every entry is the state of 10 ms ago; the base translation and velocity carry noise
