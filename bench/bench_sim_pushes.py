@@ -33,9 +33,12 @@ from __future__ import annotations
 
 import argparse
 import math
+import sys
 from pathlib import Path
 
 import numpy as np
+
+sys.path.append(str(Path(__file__).resolve().parents[1]))  # bench.bench_robustness's limits
 
 from psp_opt.campaign.config import config_from_dict
 from psp_opt.campaign.report import logistic_p50
