@@ -206,12 +206,12 @@ def _wheels(robot: RobotDescription, budget: BipedMassBudget) -> list[str]:
         f'effort="{robot.flywheel_torque_max_nm:g}" velocity="{robot.flywheel_speed_max_radps:g}"'
     )
     out = []
-    for name, axis, rpy in (
-        ("pitch_wheel", "0 1 0", (np.pi / 2, 0, 0)),
-        ("roll_wheel", "1 0 0", (0, np.pi / 2, 0)),
-        ("yaw_wheel", "0 0 1", (0, 0, 0)),
+    for name, k, rpy in (  # k: the spin axis (x 0, y 1, z 2) of the torso frame
+        ("pitch_wheel", 1, (np.pi / 2, 0, 0)),
+        ("roll_wheel", 0, (0, np.pi / 2, 0)),
+        ("yaw_wheel", 2, (0, 0, 0)),
     ):
-        k = {"roll_wheel": 0, "pitch_wheel": 1, "yaw_wheel": 2}[name]
+        axis = " ".join("1" if j == k else "0" for j in range(3))
         ixyz = tuple(i_axis if j == k else i_diam for j in range(3))
         out.append(f'  <link name="{name}">\n')
         out.append(_inertial(budget.wheel_kg, (0, 0, 0), ixyz))

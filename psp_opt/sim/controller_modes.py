@@ -204,7 +204,12 @@ class FootModes:
             sw = retimed(sw, t, horizon.touchdown_time_s, 0.5 * g.min_swing_time_s)
             apex = sw.apex_z_m
             if progress < sw.apex_at:  # still rising: clear the obstacles on the way there
-                apex = max(apex, self._swing(sw.start_W, target, sw.t0_s, sw.t1_s).apex_z_m)
+                apex = max(
+                    apex,
+                    swing_apex_z(
+                        self._terrain, sw.start_W, target, g.swing_clearance_m, FOOT_RADIUS_M
+                    ),
+                )
             return replace(m, swing=replace(sw, target_W=target, apex_z_m=apex), replaced=True)
         if progress > g.retarget_until:
             return m
