@@ -46,3 +46,59 @@ def test_the_dual_support_after_the_horizon_s_terminal_step_keeps_its_friction_c
     assert nxt is not None and np.allclose(nxt.foot_W, plan.steps[6].foot_W)
     for piece in split_at_disturbances(r.to_dict()):
         check_plan_document(piece, nominal=False)
+
+
+def test_a_push_still_acting_holds_the_first_touchdown_back_until_it_is_felt_whole(monkeypatch):
+    """Convex ground (7 steps, seed 1), a 225 N x 0.1 s pulse towards the swing side (0.75
+    m/s) at mid-stance of step 2. The horizons re-solved while the pulse acts see the CoM
+    leave their prediction faster than ``push_acceleration_mps2``: their earliest switch is
+    ``push_commit_delay_s`` later, so the swing foot lands after the pulse has ended, on a
+    foothold solved from the whole push. Recovered, and the run passes the independent plan
+    checks. (Without the delay the foot landed 40 ms into the pulse on a foothold solved
+    from a third of it; the re-solve at the next stance failed on the flywheel torque and
+    the CoM left the leg's range at step 4.)"""
+    import psp_opt.control.recovery_horizon as horizon
+
+    solve, problems = horizon.solve_recovery, []
+
+    def recording(problem, *args, **kwargs):
+        problems.append(problem)
+        return solve(problem, *args, **kwargs)
+
+    monkeypatch.setattr(horizon, "solve_recovery", recording)
+    plan = plan_walk(make_terrain("convex", 7, 1), 7)
+    pulse = Disturbance(0.0, "lateral", step=2, phase=0.5, force_n=225.0, duration_s=0.1)
+    r = simulate_plan_closed_loop(plan, [pulse])
+    kinds = [e["kind"] for e in r.events]
+    assert "recovery" in kinds and "no_recovery" not in kinds and "fallback" not in kinds
+    assert r.max_flywheel_torque_nm <= plan.robot.flywheel_torque_max_nm
+    d = r.to_dict()
+    (pushes,) = list(_find(d, "disturbances"))
+    (push,) = [x for x in pushes if x.get("duration")]
+    t_on, t_off = push["t"], push["t"] + push["duration"]
+    opt = DEFAULT_OPTIONS
+    held = [
+        p
+        for p in problems
+        if p.earliest_switch_s
+        >= p.t0_s + p.half_ds_s + 2 * opt.control_period_s + opt.push_commit_delay_s - 1e-9
+    ]
+    assert held and all(t_on < p.t0_s <= t_off + 0.011 for p in held)
+    # the swing foot of step 3 landed after the pulse
+    (ds,) = [x for x in _find(d, "dual_support") if isinstance(x, list)]
+    t_land = next(x["t_start"] for x in ds if x["steps"] == [2, 3])
+    assert t_land > t_off
+    for piece in split_at_disturbances(d):
+        check_plan_document(piece, nominal=False)
+
+
+def _find(doc, key):
+    """Every value under ``key`` anywhere in the nested dict/list ``doc``."""
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            if k == key:
+                yield v
+            yield from _find(v, key)
+    elif isinstance(doc, list):
+        for v in doc:
+            yield from _find(v, key)

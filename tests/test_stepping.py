@@ -325,3 +325,31 @@ def test_a_failing_search_solves_each_start_once(monkeypatch):
     sol = solve_recovery(_problem(plan, np.array([3.0, 0.0]), 3), plan.robot, plan.terrain)
     assert not sol.feasible
     assert len(seen) >= 2 and len(set(seen)) == len(seen)
+
+
+def test_a_swing_foot_of_finite_speed_reaches_its_foothold_by_the_touchdown():
+    """Flat ground, 0.4 m/s to the swing side at mid-stance: the free horizon moves the first
+    foothold 0.23 m from the planned one and lands 0.05 s later (4.4 m/s). With a swing
+    foot of 1 m/s heading to the planned foothold, the first foothold lies within 1 m/s
+    times the time left to its touchdown (``T_1 - half - t0``) of it, the constraint binds
+    (a later, narrower landing), and the horizon passes this file's own checks."""
+    from dataclasses import replace
+
+    plan = _plan("flat")
+    problem = _problem(plan, np.array([0.0, 0.4]), 3, flywheel=0.06)
+    target = plan.steps[K + 1].foot_W.copy()
+    free = solve_recovery(problem, plan.robot, plan.terrain)
+    assert free.feasible
+    left_free = free.switch_times_s[0] - problem.half_ds_s - problem.t0_s
+    moved_free = np.linalg.norm(free.footholds_W[0, :2] - target[:2])
+    assert moved_free > 1.0 * left_free + 0.1  # out of the slow foot's reach
+    slow = replace(problem, swing_target_W=target, swing_speed_max_mps=1.0)
+    sol = solve_recovery(slow, plan.robot, plan.terrain)
+    assert sol.feasible, sol.violations
+    left = sol.switch_times_s[0] - slow.half_ds_s - slow.t0_s
+    moved = np.linalg.norm(sol.footholds_W[0, :2] - target[:2])
+    assert moved <= 1.0 * left + 1e-6
+    assert moved == pytest.approx(1.0 * left, abs=2e-3) and left > left_free + 0.05  # binding
+    assert _check(slow, sol, plan.robot, plan.terrain) == []
+    with pytest.raises(Exception, match="swing_speed_max_mps"):
+        replace(problem, swing_speed_max_mps=0.0)

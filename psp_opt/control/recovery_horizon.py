@@ -83,7 +83,7 @@ class RecoveryHorizon:
         return P, V
 
     def _problem(
-        self, state: ControllerState, k: int, end: int, p, v, half: float
+        self, state: ControllerState, k: int, end: int, p, v, half: float, share=None
     ) -> RecoveryProblem:
         nom = self.nom.steps
         targets = []
@@ -104,9 +104,8 @@ class RecoveryHorizon:
         last = nom[end]
         zeta = float(last.lateral_apex_offset_m) if last.apex_velocity_mps > 0.0 else 0.0
         cur = self.steps[k]
-        r_max = (
-            self.opt.recovery_torque_share * self.robot.flywheel_torque_max_nm / (self.m * self.g)
-        )
+        share = self.opt.recovery_torque_share if share is None else share
+        r_max = share * self.robot.flywheel_torque_max_nm / (self.m * self.g)
         return RecoveryProblem(
             state.t_s,
             p,
@@ -119,13 +118,26 @@ class RecoveryHorizon:
             float(last.apex_velocity_mps),
             zeta,
             half,
-            state.t_s + half + 2.0 * self.opt.control_period_s,
+            state.t_s + half + 2.0 * self.opt.control_period_s + self._commit_delay(state.t_s),
             r_max,
             1.5 * half,
             tuple(self.terrain.blocks[cur.block].plane) if cur.block is not None else None,
             last.transition_com_W.copy() if end < len(nom) - 1 else None,
             self._next_stance(end),
+            self._swing_target(k),
+            self.opt.swing_speed_max_mps,
         )
+
+    def _swing_target(self, k: int) -> np.ndarray:
+        """(3,) the foothold the swing foot of step k + 1 is heading to (m): the horizon's
+        re-placed one, else the live walk's."""
+        nxt = self.steps[k + 1]
+        return (nxt.recovery_foot if nxt.recovery_foot is not None else nxt.foot).copy()
+
+    def _commit_delay(self, t: float) -> float:
+        """How much later (s) than otherwise the first touchdown of a horizon solved at ``t``
+        may be: ``push_commit_delay_s`` while a push acts (felt at this re-solve), else 0."""
+        return self.opt.push_commit_delay_s if self.push_felt_s == t else 0.0
 
     def _next_stance(self, end: int) -> NextStance | None:
         """The plan's step after terminal step ``end`` (None after the last one)."""
@@ -164,6 +176,18 @@ class RecoveryHorizon:
                 )
                 if alt.feasible:
                     return alt, e, h
+            # ... and, where allowed, more of the flywheel than a horizon plans with
+            top = self.opt.recovery_torque_share_max
+            if top is not None and top > self.opt.recovery_torque_share:
+                alt = solve_recovery(
+                    self._problem(state, k, end, p, v, half, top),
+                    self.robot,
+                    self.terrain,
+                    guess=guess,
+                    other_blocks=other_blocks,
+                )
+                if alt.feasible:
+                    return alt, end, half
         return sol, end, half
 
     def _plan_recovery(self, state: ControllerState, k: int, p, v, kind: str) -> bool:

@@ -110,6 +110,8 @@ class RobustController(FirstStage, FootPlacement, RecoveryHorizon):
         self._bl_l: BoundaryLayerController | None = None
         self._lat: tuple[Policy, float, float] | None = None
         self._new: list[ControllerEvent] = []
+        self.push_felt_s = -math.inf
+        """Last time (s) a re-solve found a push still acting (``push_acceleration_mps2``)."""
 
     # ---- the live walk's orbits --------------------------------------------------------
     def frame_state(self, st: LiveStep, p, v) -> tuple[float, float, float, float]:
@@ -261,6 +263,8 @@ class RobustController(FirstStage, FootPlacement, RecoveryHorizon):
                 return
             if rec.stale and since < self.opt.stale_retry_s:
                 return
+            if not rec.stale and self._push_acting(rec, state.t_s, v):
+                self.push_felt_s = state.t_s
             self._plan_recovery(state, k, p, v, "replanned")
             return
         if k + 1 >= len(self.steps) or self.steps[k + 1].replaced:
@@ -282,6 +286,16 @@ class RobustController(FirstStage, FootPlacement, RecoveryHorizon):
             return
         self._event(state.t_s, k, "outside_R", sigma=self.sigma_sag(st, s, sd))
         self._plan_recovery(state, k, p, v, "recovery")
+
+    def _push_acting(self, rec: ActiveRecovery, t: float, v) -> bool:
+        """The CoM velocity ``v`` left horizon ``rec``'s prediction faster than
+        ``push_acceleration_mps2`` since it was solved: an external force still acts."""
+        a_push = self.opt.push_acceleration_mps2
+        since = t - rec.t_solved
+        if not 0.0 < a_push < math.inf or since <= 0.0:
+            return False
+        _, vv = self._predict(rec.stance, rec.t_solved, rec.com_W, rec.com_velocity_W, t)
+        return float(np.linalg.norm(np.asarray(v, float)[:2] - vv)) > a_push * since
 
     def _lateral_outside(self, k: int, p, v, s: float, sd: float) -> bool:
         """The lateral capture point predicted at the switch is off the planned one."""

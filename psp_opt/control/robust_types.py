@@ -52,6 +52,11 @@ class ControllerOptions:
             (their retiming is limited to +- half of it).
         recovery_torque_share: share of the flywheel limit the horizon may use as a pivot
             shift in single support (the DP is off on recovery stances).
+        recovery_torque_share_max: a horizon that finds nothing within
+            ``recovery_torque_share`` (and its longer and shorter-dual-support variants) is
+            solved once more with this share (None: not; a loop whose tracking uses the rest
+            of the flywheel plans with less and spends its reserve only when nothing else
+            fits).
         replan_position_m, replan_velocity_mps: the horizon is re-solved when the CoM is
             this far (m, m/s) from where its first stance predicts it.
         retime_dual_support: pick the duration of a perturbed dual-support phase by the
@@ -63,6 +68,18 @@ class ControllerOptions:
         resolve_other_blocks: a re-solve (``replanned``) that finds nothing on the planned
             blocks or a free solve's also tries other nearby block combinations, as the first
             solve of a recovery does (:func:`~psp_opt.control.stepping.solve_recovery`).
+        push_acceleration_mps2: a re-solve within a stance counts as a push still acting
+            when the CoM's velocity left the horizon's prediction faster than this (m/s^2:
+            the velocity error over the time since the horizon was solved; 3 m/s^2 is 90 N on
+            the default 30 kg robot); 0 or inf: never.
+        push_commit_delay_s: while a push acts, the horizon's first touchdown is at least this
+            much later (s) than the earliest one otherwise (half a dual support and two
+            control periods ahead): the swing foot does not commit to a foothold computed
+            from a push only partly felt; the horizon is re-solved when the push ends.
+        swing_speed_max_mps: a horizon moves the first swing's foothold from the one it is
+            heading to by at most this speed times the time left to the touchdown (m/s): a
+            swing foot of finite speed (Drake's). inf (default): the reduced model's feet,
+            which reach any foothold within the minimum swing time.
         stop_distance_m: the final stop ends this close to its foot (m).
         stop_speed_tolerance_mps: the run fails (``final_stop``) if the CoM arrives there
             faster than its capture orbit ``w |s - s_f|`` by more than this (m/s).
@@ -83,11 +100,15 @@ class ControllerOptions:
     sagittal_recovery_mps: float = 0.0
     recovery_half_ds_s: float = 0.1
     recovery_torque_share: float = 0.6
+    recovery_torque_share_max: float | None = None
     replan_position_m: float = 0.005
     replan_velocity_mps: float = 0.02
     retime_dual_support: bool = True
     stale_retry_s: float = 0.0
     resolve_other_blocks: bool = True
+    push_acceleration_mps2: float = 3.0
+    push_commit_delay_s: float = 0.05
+    swing_speed_max_mps: float = math.inf
     stop_distance_m: float = 0.02
     stop_speed_tolerance_mps: float = 0.1
     base: DPParameters | None = None
@@ -104,6 +125,18 @@ class ControllerOptions:
             if finite(name, getattr(self, name)) < 0.0:
                 raise InvalidParameterError(f"{name} must be >= 0")
         positive("stop_distance_m", self.stop_distance_m)
+        if not self.swing_speed_max_mps > 0.0:  # NaN too
+            raise InvalidParameterError(
+                f"swing_speed_max_mps must be > 0, got {self.swing_speed_max_mps}"
+            )
+        top = self.recovery_torque_share_max
+        if top is not None and not 0.0 < top <= 1.0:
+            raise InvalidParameterError(
+                f"recovery_torque_share_max must be in (0, 1] or None, got {top}"
+            )
+        for name in ("push_acceleration_mps2", "push_commit_delay_s"):
+            if not getattr(self, name) >= 0.0:  # NaN too
+                raise InvalidParameterError(f"{name} must be >= 0, got {getattr(self, name)}")
         if finite("stale_retry_s", self.stale_retry_s) < 0.0:
             raise InvalidParameterError(f"stale_retry_s must be >= 0, got {self.stale_retry_s}")
         if int(self.max_recovery_steps) != self.max_recovery_steps or self.max_recovery_steps < 1:

@@ -195,6 +195,11 @@ class RecoveryProblem:
         next_stance: the plan's step after the terminal one (:class:`NextStance`), whose dual
             support from the terminal orbit is checked too (legs, friction cones, transfer);
             None (default): not checked.
+        swing_target_W: (3,) the foothold the first swing is heading to (m), or None.
+        swing_speed_max_mps: with a ``swing_target_W``, the first foothold is at most this
+            speed times the time left to its touchdown (``T_1 - half_ds_s - t0_s``) from it
+            (m/s): a swing foot of finite speed. inf (default): feet that reach any foothold
+            within the minimum swing time, as in the reduced model.
     """
 
     t0_s: float
@@ -214,8 +219,14 @@ class RecoveryProblem:
     stance_face: tuple[float, float, float] | None = None
     terminal_transition_W: np.ndarray | None = None
     next_stance: NextStance | None = None
+    swing_target_W: np.ndarray | None = None
+    swing_speed_max_mps: float = math.inf
 
     def __post_init__(self) -> None:
+        if not self.swing_speed_max_mps > 0.0:  # NaN too
+            raise InvalidParameterError(
+                f"swing_speed_max_mps must be > 0, got {self.swing_speed_max_mps}"
+            )
         if self.terminal_transition_W is None:
             object.__setattr__(self, "terminal_transition_W", np.full(3, np.nan))
         if self.stance_face is None:

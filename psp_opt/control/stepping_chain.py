@@ -43,6 +43,7 @@ CONSTRAINT_NAMES = {
     "behind": "terminal_orbit",
     "next_swing": "min_swing_time",
     "order": "switch_order",
+    "reach": "swing_reach",
     "stance": "max_stance_time",
 }
 """Names of the horizon's constraints in ``RecoveryPlan.violations`` and in the errors."""
@@ -57,7 +58,18 @@ _ENERGY_TOL_M2PS2 = 2e-3
 FRICTION_SHARE = 0.9
 """The horizon keeps each leg's force within this share of the friction coefficient: the
 closed loop's dual-support motion between the pendulum states is smoother than a switch."""
-_KEYS = ("swing", "width", "length", "leg", "apex", "block", "forward", "flywheel", "friction")
+_KEYS = (
+    "swing",
+    "reach",
+    "width",
+    "length",
+    "leg",
+    "apex",
+    "block",
+    "forward",
+    "flywheel",
+    "friction",
+)
 """The constraint groups of every step, in the order the NLP states them."""
 
 
@@ -125,6 +137,11 @@ def _step_limits(prm, j, st, u, prev, T_j, e_prev, Va, Vb, c) -> None:
     c["swing"].append(T_j - half - lift - prm["t_swing"])
     if j == 0:
         c["swing"].append(T_j - prm["t_first"])
+        # a swing foot of finite speed: the first foothold within reach of the target the
+        # swing is heading to by the touchdown (half a dual support before the switch)
+        dx, dy = u[0] - prm["sw_x"][0], u[1] - prm["sw_x"][1]
+        left = T_j - half - prm["t0"]
+        c["reach"].append(prm["sw_on"] * ((prm["sw_v"] * left) ** 2 - dx * dx - dy * dy))
     du = [u[0] - u_prev[0], u[1] - u_prev[1]]
     wdt = st["side"] * (st["n"][0] * du[0] + st["n"][1] * du[1])
     c["width"] += [wdt - prm["wmin"], prm["wmax"] - wdt]
@@ -328,6 +345,7 @@ def parameters(
     if not nxt:
         q_point = np.asarray(last.planned_foot_W, float) + np.array([*last.e, 1.0])
     ns = problem.next_stance if nxt else None
+    reach = problem.swing_target_W is not None and math.isfinite(problem.swing_speed_max_mps)
     if ns is not None:
         un = np.asarray(ns.foot_W, float)
         sn, fn, nh = tuple(ns.surface), tuple(ns.face), float(ns.half_ds_s)
@@ -349,6 +367,9 @@ def parameters(
         "t_free0": problem.shift_start_s,
         "t_swing": robot.min_swing_time_s,
         "t_first": problem.earliest_switch_s,
+        "sw_on": 1.0 if reach else 0.0,
+        "sw_v": float(problem.swing_speed_max_mps) if reach else 1.0,
+        "sw_x": np.asarray(problem.swing_target_W, float)[:2] if reach else (0.0, 0.0),
         "lmin": robot.leg_length_min_m + _LEG_MARGIN_M,
         "lmax": robot.leg_length_max_m - _LEG_MARGIN_M,
         "wmin": robot.step_width_min_m,

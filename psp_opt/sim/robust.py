@@ -61,15 +61,25 @@ DRAKE_OPTIONS = ControllerOptions(
     replan_position_m=0.02,
     replan_velocity_mps=0.08,
     recovery_torque_share=0.3,
+    recovery_torque_share_max=1.0,
     stale_retry_s=0.05,
     resolve_other_blocks=False,
+    swing_speed_max_mps=1.0,
 )
 """Controller options for the whole-body loop: it tracks the plan with errors of a few cm and
 cm/s, which must not count as leaving R(eps) (the reduced loop's 3 cm lateral threshold and the
 bare bundle test would re-plan unpushed walks), and it follows a horizon's motion with errors of
 1-2 cm that must not re-solve it every few ticks; a horizon kept after a failed re-solve is
 re-solved every 50 ms at most, and re-solves do not search other block combinations (each
-failing re-solve costs seconds of wall time; only a recovery's first solve searches them)."""
+failing re-solve costs seconds of wall time; only a recovery's first solve searches them).
+Its horizons plan with 0.3 of the flywheel (the QP's torso balance uses the rest) and take the
+whole of it only when nothing else fits (a re-solve after a re-placed foot landed a few cm off
+or late failed on 0.3 by 0.05 m of pivot shift, and the kept remainder led the CoM away: the
+0.1 s inward pulse of 1.0 m/s at mid-stance fell, and walks with it). Its swing feet move at
+about 1 m/s on average (the redirected swing's horizontal quintic, over 0.65 of the time
+left, peaks near 3 m/s): a re-solve late in a swing keeps the new foothold within 1 m/s times
+the time left to its touchdown of the one the foot is heading to (a re-solve 4 ms before a
+touchdown moved the target 11 cm, and the foot landed 0.1 s late)."""
 
 
 @dataclass(frozen=True, eq=False)
