@@ -8,6 +8,13 @@ before giving up), applies it to the live walk (switch time, footholds, blocks, 
 recovery stances), predicts the stance under its pivot shift in closed form, re-solves it when
 the state drifts off the prediction or a re-placed foot lands, and falls back to Eq. (16) with
 an event when nothing is admissible.
+
+While a push still acts (a re-solve finds the velocity leaving the prediction faster than
+``push_acceleration_mps2``) the first touchdown is held ``push_commit_delay_s`` further
+ahead, so that the swing foot does not land on a foothold solved from part of the push. With
+``swing_speed_max_mps`` the first foothold stays within reach of the one the swing is heading
+to; with ``recovery_torque_share_max`` a horizon that fits nowhere else may use more of the
+flywheel.
 """
 
 from __future__ import annotations
