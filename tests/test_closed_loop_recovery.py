@@ -18,14 +18,8 @@ from psp_opt.terrain.generators import make_terrain
 from tests.plan_checks import check_plan_document
 
 
-def test_the_dual_support_after_the_horizon_s_terminal_step_keeps_its_friction_cones(
-    monkeypatch,
-):
-    """Circular ground, 1.6 m/s forward at mid-stance of step 2, horizons with 0.1 s dual
-    supports: the terminal step's orbit then walks onto the plan's step 6. The horizon models
-    that dual support too (legs, friction cones, transfer), so the run passes the independent
-    checks (without it the horizon put the terminal foot where the transfer onto foot 6 left
-    its friction cone: [-120, -88, 142] N at 2.25 s, a fall)."""
+def _recorded_problems(monkeypatch) -> list:
+    """The list every horizon problem the controller solves is appended to (from now on)."""
     import psp_opt.control.recovery_horizon as horizon
 
     solve, problems = horizon.solve_recovery, []
@@ -35,6 +29,18 @@ def test_the_dual_support_after_the_horizon_s_terminal_step_keeps_its_friction_c
         return solve(problem, *args, **kwargs)
 
     monkeypatch.setattr(horizon, "solve_recovery", recording)
+    return problems
+
+
+def test_the_dual_support_after_the_horizon_s_terminal_step_keeps_its_friction_cones(
+    monkeypatch,
+):
+    """Circular ground, 1.6 m/s forward at mid-stance of step 2, horizons with 0.1 s dual
+    supports: the terminal step's orbit then walks onto the plan's step 6. The horizon models
+    that dual support too (legs, friction cones, transfer), so the run passes the independent
+    checks (without it the horizon put the terminal foot where the transfer onto foot 6 left
+    its friction cone: [-120, -88, 142] N at 2.25 s, a fall)."""
+    problems = _recorded_problems(monkeypatch)
     plan = plan_walk(make_terrain("circular", 8, 0), 8)
     opts = replace(DEFAULT_OPTIONS, recovery_half_ds_s=0.05)
     r = simulate_plan_closed_loop(plan, [Disturbance(1.6, "sagittal", step=2)], opts)
@@ -57,15 +63,7 @@ def test_a_push_still_acting_holds_the_first_touchdown_back_until_it_is_felt_who
     checks. (Without the delay the foot landed 40 ms into the pulse on a foothold solved
     from a third of it; the re-solve at the next stance failed on the flywheel torque and
     the CoM left the leg's range at step 4.)"""
-    import psp_opt.control.recovery_horizon as horizon
-
-    solve, problems = horizon.solve_recovery, []
-
-    def recording(problem, *args, **kwargs):
-        problems.append(problem)
-        return solve(problem, *args, **kwargs)
-
-    monkeypatch.setattr(horizon, "solve_recovery", recording)
+    problems = _recorded_problems(monkeypatch)
     plan = plan_walk(make_terrain("convex", 7, 1), 7)
     pulse = Disturbance(0.0, "lateral", step=2, phase=0.5, force_n=225.0, duration_s=0.1)
     r = simulate_plan_closed_loop(plan, [pulse])
