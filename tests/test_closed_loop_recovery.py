@@ -6,6 +6,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 import numpy as np
+import pytest
 
 from psp_opt.control.closed_loop import (
     DEFAULT_OPTIONS,
@@ -100,3 +101,19 @@ def _find(doc, key):
     elif isinstance(doc, list):
         for v in doc:
             yield from _find(v, key)
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("push_acceleration_mps2", -1.0),
+        ("push_commit_delay_s", float("nan")),
+        ("swing_speed_max_mps", 0.0),
+        ("recovery_torque_share_max", 1.5),
+    ],
+)
+def test_bad_recovery_options_are_refused_by_name(field, value):
+    from psp_opt.errors import InvalidParameterError
+
+    with pytest.raises(InvalidParameterError, match=field):
+        replace(DEFAULT_OPTIONS, **{field: value})
