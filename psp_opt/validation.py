@@ -36,6 +36,19 @@ def non_negative(name: str, value: float) -> float:
     return v
 
 
+def positive_or_inf(name: str, value: float, *, allow_zero: bool = False) -> float:
+    """Return ``float(value)`` or raise unless it is > 0 (``allow_zero``: >= 0) or +inf; NaN
+    and non-numbers raise too (for limits where inf means none)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InvalidParameterError(f"{name} must be a number, got {value!r}") from exc
+    if not (v >= 0.0 if allow_zero else v > 0.0):  # NaN too
+        bound = ">= 0" if allow_zero else "> 0"
+        raise InvalidParameterError(f"{name} must be {bound} (inf: no limit), got {value!r}")
+    return v
+
+
 def finite_array(name: str, value, shape: tuple[int, ...] | None = None) -> np.ndarray:
     """Return ``value`` as a float array, checking finiteness and (optionally) shape."""
     try:

@@ -14,7 +14,7 @@ import numpy as np
 
 from psp_opt.control.dp import DPParameters
 from psp_opt.errors import InvalidParameterError
-from psp_opt.validation import finite, positive
+from psp_opt.validation import finite, non_negative, positive, positive_or_inf
 
 
 @dataclass(frozen=True)
@@ -125,18 +125,14 @@ class ControllerOptions:
             if finite(name, getattr(self, name)) < 0.0:
                 raise InvalidParameterError(f"{name} must be >= 0")
         positive("stop_distance_m", self.stop_distance_m)
-        if not self.swing_speed_max_mps > 0.0:  # NaN too
-            raise InvalidParameterError(
-                f"swing_speed_max_mps must be > 0, got {self.swing_speed_max_mps}"
-            )
+        positive_or_inf("swing_speed_max_mps", self.swing_speed_max_mps)
         top = self.recovery_torque_share_max
-        if top is not None and not 0.0 < top <= 1.0:
+        if top is not None and not 0.0 < finite("recovery_torque_share_max", top) <= 1.0:
             raise InvalidParameterError(
                 f"recovery_torque_share_max must be in (0, 1] or None, got {top}"
             )
-        for name in ("push_acceleration_mps2", "push_commit_delay_s"):
-            if not getattr(self, name) >= 0.0:  # NaN too
-                raise InvalidParameterError(f"{name} must be >= 0, got {getattr(self, name)}")
+        positive_or_inf("push_acceleration_mps2", self.push_acceleration_mps2, allow_zero=True)
+        non_negative("push_commit_delay_s", self.push_commit_delay_s)
         if finite("stale_retry_s", self.stale_retry_s) < 0.0:
             raise InvalidParameterError(f"stale_retry_s must be >= 0, got {self.stale_retry_s}")
         if int(self.max_recovery_steps) != self.max_recovery_steps or self.max_recovery_steps < 1:

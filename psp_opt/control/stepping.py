@@ -95,6 +95,7 @@ from psp_opt.errors import InvalidParameterError
 from psp_opt.model.frames import heading_frame
 from psp_opt.model.pendulum import time_to_crossing
 from psp_opt.robot import RobotDescription
+from psp_opt.validation import positive_or_inf
 
 __all__ = [
     "CONSTRAINT_NAMES",
@@ -223,10 +224,7 @@ class RecoveryProblem:
     swing_speed_max_mps: float = math.inf
 
     def __post_init__(self) -> None:
-        if not self.swing_speed_max_mps > 0.0:  # NaN too
-            raise InvalidParameterError(
-                f"swing_speed_max_mps must be > 0, got {self.swing_speed_max_mps}"
-            )
+        positive_or_inf("swing_speed_max_mps", self.swing_speed_max_mps)
         if self.terminal_transition_W is None:
             object.__setattr__(self, "terminal_transition_W", np.full(3, np.nan))
         if self.stance_face is None:
