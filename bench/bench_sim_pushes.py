@@ -21,12 +21,13 @@ pattern column shows; the earlier version of this bench bisected the force inste
 
     .venv/bin/python bench/bench_sim_pushes.py [--config bench/campaigns/sim_pushes.toml]
         [--out out/bench_sim_pushes] [--workers 2] [--phases 0.5] [--delta-v 0.25,0.5,1.0]
-        [--directions forward,inward] [--viability]
+        [--directions forward,inward] [--viability] [--also DIR ...]
 
 ``--phases``, ``--delta-v`` and ``--directions`` replace the config's grid (and its number
-of trials): another campaign, so give it another ``--out``. The same campaign runs with
-``psp sweep bench/campaigns/sim_pushes.toml --out DIR``, and ``psp sweep-report DIR``
-draws it.
+of trials): another campaign, so give it another ``--out``; ``--also DIR`` tabulates the rows
+of such a campaign (extra sizes near a cell's edge, for example) with this one's. The same
+campaign runs with ``psp sweep bench/campaigns/sim_pushes.toml --out DIR``, and
+``psp sweep-report DIR`` draws it.
 """
 
 from __future__ import annotations
@@ -44,6 +45,7 @@ from psp_opt.campaign.config import config_from_dict
 from psp_opt.campaign.report import logistic_p50
 from psp_opt.campaign.results import read_trials
 from psp_opt.campaign.sweep import run_campaign
+from psp_opt.errors import InvalidParameterError, PspError
 from psp_opt.files import read_input
 
 CONFIG = Path(__file__).resolve().parent / "campaigns" / "sim_pushes.toml"
@@ -81,6 +83,22 @@ def viability_limits(config, kind: str, seed: int, direction: str, phase: float)
     plan = plan_walk(make_terrain(kind, config.steps, seed), config.steps)
     k = config.push.step
     return _limit(plan, k, direction, phase), _limit(plan, k, direction, phase, **LOOP_MODEL)
+
+
+def same_campaign_rows(out: str, config) -> list[dict]:
+    """The rows of the campaign in ``out``, which must push the same plan (terrain seed, steps,
+    push step) with the same pulse duration as ``config``; else :class:`BenchInputError`."""
+    rows, _ = read_trials(out)
+    p = config.push
+    for r in rows:
+        theirs = (r["terrain_seed"], r["steps"], r["push_step"], r["push_duration_s"])
+        ours = (config.terrain_seed, config.steps, p.step, p.duration_s)
+        if theirs != ours:
+            raise InvalidParameterError(
+                f"--also {out}: trial {r['trial']} pushes (terrain seed, steps, push step, "
+                f"duration s) {theirs}, this campaign {ours}"
+            )
+    return rows
 
 
 def table(rows: list[dict], config, viability: bool = False) -> str:
@@ -124,6 +142,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--delta-v", help="replace push.delta_v_grid_mps (m/s), e.g. 0.25,0.5,1.0")
     ap.add_argument("--directions", help="replace push.directions, e.g. forward,inward")
     ap.add_argument("--viability", action="store_true")
+    ap.add_argument(
+        "--also",
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="tabulate the rows of another campaign of the same plan and pulse with these "
+        "(for example extra sizes near a cell's edge); repeatable",
+    )
     args = ap.parse_args(argv)
     data = read_input(args.config, "campaign config")
     for key, value, conv in (
@@ -143,10 +169,15 @@ def main(argv: list[str] | None = None) -> int:
     config = config_from_dict(data)
     run = run_campaign(config, args.out, workers=args.workers)
     rows, _ = read_trials(args.out)
+    try:
+        for other in args.also:
+            rows += same_campaign_rows(other, config)
+    except PspError as e:
+        ap.error(str(e))
     p = config.push
     print(
         f"\n{p.duration_s} s pulses at step {p.step} of {config.steps}-step plans (terrain seed "
-        f"{config.terrain_seed}), {len(rows)} trials in {args.out}"
+        f"{config.terrain_seed}), {len(rows)} trials in {', '.join([args.out, *args.also])}"
     )
     print(table(rows, config, args.viability))
     print(f"{run.ran} trials run now in {run.wall_s:.0f} s ({run.trials_per_minute:.2f} /min)")

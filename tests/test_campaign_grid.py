@@ -5,10 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from bench.bench_sim_pushes import cell_summary, table
+from bench.bench_sim_pushes import cell_summary, same_campaign_rows, table
 from psp_opt.campaign.config import config_from_dict
 from psp_opt.campaign.report import fragility_curves, logistic_p50, summary_markdown
+from psp_opt.campaign.results import ResultStore, read_trials
 from psp_opt.campaign.trials import draw_trials
+from psp_opt.errors import InvalidParameterError
 
 GRID = {
     "campaign": {"simulator": "drake", "design": "grid", "trials": 12, "seed": 5, "steps": 7},
@@ -23,10 +25,10 @@ GRID = {
 }
 
 
-def _rows(walked_sizes: dict) -> list[dict]:
+def _rows(walked_sizes: dict, grid: dict = GRID) -> list[dict]:
     """Rows of the grid's trials, walked where ``walked_sizes[(direction, phase)]`` holds
     the size (the simulator is not run)."""
-    config = config_from_dict(GRID)
+    config = config_from_dict(grid)
     rows = []
     for s in draw_trials(config):
         ok = s.push_delta_v_mps in walked_sizes[(s.push_direction, s.push_phase)]
@@ -95,3 +97,47 @@ def test_the_report_bins_a_grid_by_its_phases_and_sizes():
         ]
     md = summary_markdown(rows, meta, curves, {}, [])
     assert "| forward | 0.20-0.50 | 3 |" in md
+
+
+def _store(path, grid: dict, walked_sizes: dict):
+    config = config_from_dict(grid)
+    store = ResultStore(path, config)
+    store.append(_rows(walked_sizes, grid))
+    store.gather()
+    return config
+
+
+def test_also_folds_the_sizes_of_another_campaign_of_the_same_plan_into_its_cells(tmp_path):
+    config = _store(tmp_path / "grid", GRID, WALKED)
+    extra = {**GRID, "push": {**GRID["push"], "delta_v_grid_mps": [0.375, 0.625]}}
+    extra["campaign"] = {**GRID["campaign"], "trials": 8}
+    walked_extra = {
+        ("forward", 0.2): {0.375},
+        ("forward", 0.8): set(),
+        ("inward", 0.2): set(),
+        ("inward", 0.8): {0.375, 0.625},
+    }
+    _store(tmp_path / "extra", extra, walked_extra)
+    rows, _ = read_trials(tmp_path / "grid")
+    rows += same_campaign_rows(str(tmp_path / "extra"), config)
+    lines = table(rows, config).splitlines()
+    assert len(lines) == 1 + 4  # the same four cells, each with five sizes
+    assert lines[1].split()[3] == "+++--"  # forward early: 0.25, 0.375, 0.5 walked
+    assert lines[3].split()[3] == "-----"
+    # the largest walked size is still the grid's 0.75 in inward late, the edge of
+    # forward early is read between the two campaigns' sizes: 0.5 walked, 0.625 fell
+    assert float(lines[4].split()[4]) == 0.75
+    fwd_early = cell_summary(
+        [r for r in rows if (r["push_direction"], r["push_phase"]) == ("forward", 0.2)]
+    )
+    assert (fwd_early["walked"], fwd_early["fell"]) == (0.5, 0.625)
+
+
+def test_also_refuses_a_campaign_of_another_plan_naming_the_trial(tmp_path):
+    config = config_from_dict(GRID)
+    other = {**GRID, "terrain": {"kinds": ["convex"], "seed": 2}}
+    _store(tmp_path / "other", other, WALKED)
+    with pytest.raises(
+        InvalidParameterError, match=r"trial 0 .*\(2, 7, 2, 0\.1\).*\(1, 7, 2, 0\.1\)"
+    ):
+        same_campaign_rows(str(tmp_path / "other"), config)
