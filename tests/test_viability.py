@@ -75,6 +75,11 @@ def violations(plan, k, direction, phase, dv, T, U, R, opt):
 
     t_first = max(tp + opt.reaction_time_s, liftoff + rob.min_swing_time_s)
     worst("first_touchdown", t_first - (T[..., 0] - h))
+    if math.isfinite(opt.swing_speed_max_mps):  # the swing heads to the planned foothold
+        reach = opt.swing_speed_max_mps * (T[..., 0] - h - tp)
+        worst(
+            "swing_reach", np.linalg.norm(U[..., 0, :] - steps[k + 1].foot_W[:2], axis=-1) - reach
+        )
     starts = np.concatenate([np.broadcast_to(tp, T[..., :1].shape), T[..., :-1]], -1)
     worst("stance_time", np.max(T - starts, axis=-1) - opt.max_stance_s)
     if n > 1:
@@ -290,6 +295,25 @@ def test_the_loops_model_with_dual_supports_agrees_with_brute_force(flat, direct
     assert worst_violation(flat, res, opt)[1] <= TOL
 
 
+@pytest.mark.parametrize("direction", ["inward", "forward"])
+def test_a_swing_foot_of_finite_speed_agrees_with_brute_force_and_lowers_the_limit(flat, direction):
+    """The first foothold within 1 m/s times the time from the push to its touchdown of the
+    planned one (the whole-body loop's swing): the NLP's limit matches the grid's, the bound
+    binds, and it is below the free swing's limit."""
+    opt = ViabilityOptions(n_steps=1, swing_speed_max_mps=1.0)
+    res = viability_limit(flat, 2, direction, 0.5, opt)
+    grid = brute_force_limit(flat, 2, direction, 0.5, opt)
+    assert res.success
+    assert grid - 2e-3 <= res.dv_mps <= grid + 0.015, (res.dv_mps, grid)
+    assert "swing_reach" in res.binding
+    free = viability_limit(flat, 2, direction, 0.5, ViabilityOptions(n_steps=1))
+    assert res.dv_mps < free.dv_mps - 0.1
+    assert worst_violation(flat, res, opt)[1] <= TOL
+    tp = res.push_time_s
+    reach = np.linalg.norm(res.footholds_W[0, :2] - flat.steps[3].foot_W[:2])
+    assert reach == pytest.approx(1.0 * (res.touchdown_times_s[0] - tp), abs=1e-5)
+
+
 def test_closed_form_matches_numerical_integration():
     rng = np.random.default_rng(3)
     for _ in range(5):
@@ -385,6 +409,8 @@ def test_bad_inputs_raise_typed_errors(flat):
         ({"energy_tol_mps": -1.0}, "energy_tol_mps"),
         ({"dv_max_mps": 0.0}, "dv_max_mps"),
         ({"reaction_time_s": math.nan}, "reaction_time_s"),
+        ({"swing_speed_max_mps": 0.0}, "swing_speed_max_mps"),
+        ({"swing_speed_max_mps": "fast"}, "swing_speed_max_mps"),
     ):
         with pytest.raises(InvalidParameterError, match=word):
             ViabilityOptions(**kw)

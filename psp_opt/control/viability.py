@@ -7,7 +7,8 @@ frame (sagittal e, lateral n = z x e): a decision per stance and axis held all s
 <= r_max = flywheel_torque_max_nm / (m g)`` (0.10 m by default; 0 with ``flywheel=False``); the
 wheel's momentum limit is ignored (flywheel limits are upper bounds). The closed form ``c(t) = p
 + (c0 - p) cosh(w t) + c0'/w sinh(w t)`` (capture point ``p + (xi0 - p) e^{w t}``) is exact in
-any frame. Transfers are instantaneous, the swing foot's speed is free. The LIP's force is along
+any frame. Transfers are instantaneous, the swing foot's speed is free (or, with
+``swing_speed_max_mps``, bounded). The LIP's force is along
 the leg (foot to CoM) where the pivot shift is off; it stays in the friction cone of the foot's
 block face at the ends of each dual support (at the switch for instantaneous transfers): the rear
 leg as it starts, the landing leg as it ends.
@@ -19,7 +20,10 @@ N steps alternating legs, the first with the swing leg; decisions: touchdown tim
 ``T_1 < ... < T_N``, footholds ``u_j`` (heights from their blocks), pivot shifts of stances 0..N-1
 (stance 0 on step k's foot; stance j uses plan step ``k+j``, past the end its last). Constraints:
 ``T_1 >= max(t_p + reaction_time_s, liftoff(k-1) + min_swing_time_s)`` (the swing foot's planned
-lift-off; step 0: its single support's start), ``T_{j+1} - T_j >= min_swing_time_s``, stances
+lift-off; step 0: its single support's start); with a finite ``swing_speed_max_mps`` the first
+foothold within that speed times ``T_1 - d/2 - t_p`` of the planned one, which the swing foot is
+heading to when the push comes (a swing foot of finite speed, as the whole-body loop's; the
+closed loop's horizons bound it the same way); ``T_{j+1} - T_j >= min_swing_time_s``, stances
 ``<= max_stance_s``; step width ``side_j n_j . (u_j - u_{j-1})`` in ``[step_width_min,
 step_width_max]`` (``n_j``: the landing step's heading; feet never cross), ``|u_j - u_{j-1}| <=
 step_length_max``; landing and trailing leg lengths at each touchdown in the leg range, with
@@ -61,7 +65,7 @@ from psp_opt.errors import InfeasiblePlanError, InvalidParameterError
 from psp_opt.model.contact import Mode
 from psp_opt.model.frames import heading_frames
 from psp_opt.plan import Plan
-from psp_opt.validation import finite, non_negative, positive
+from psp_opt.validation import finite, non_negative, positive, positive_or_inf
 
 FEASIBILITY_TOL = 1e-6
 """Largest constraint violation (native units) of an accepted solution."""
@@ -96,6 +100,9 @@ class ViabilityOptions:
             horizons use ``recovery_torque_share``).
         friction_share: share of the robot's friction coefficient the legs may use (the
             loop's horizons use :data:`psp_opt.control.stepping.FRICTION_SHARE`).
+        swing_speed_max_mps: the first foothold lies within this speed times the time from
+            the push to its touchdown of the planned foothold (m/s; inf, default: free, the
+            reduced model's feet; ``ControllerOptions.swing_speed_max_mps`` of the loop).
     """
 
     n_steps: int = 3
@@ -111,6 +118,7 @@ class ViabilityOptions:
     dual_support_s: float = 0.0
     flywheel_share: float = 1.0
     friction_share: float = 1.0
+    swing_speed_max_mps: float = math.inf
 
     def __post_init__(self) -> None:
         if isinstance(self.n_steps, bool) or not isinstance(self.n_steps, int) or self.n_steps < 1:
@@ -130,6 +138,7 @@ class ViabilityOptions:
         for name in ("energy_tol_mps", "lateral_tol_m", "dv_max_mps", "max_stance_s"):
             positive(name, getattr(self, name))
         positive("block_radius_m", self.block_radius_m)
+        positive_or_inf("swing_speed_max_mps", self.swing_speed_max_mps)
         if self.blocks not in ("reachable", "planned"):
             raise InvalidParameterError(f"blocks must be reachable or planned: {self.blocks!r}")
 
@@ -274,6 +283,10 @@ def _rows(lib, x, p, st, rob) -> list[tuple]:
     T, U, stance = dec["T"], dec["U"], opt.max_stance_s
     rows = [("dv", dec["dv"], 0.0, opt.dv_max_mps)]
     rows.append(("first_touchdown", T[0] - h - prm["t1"], 0, inf))
+    if math.isfinite(opt.swing_speed_max_mps):  # from the planned foothold, at finite speed
+        reach = opt.swing_speed_max_mps * (T[0] - h - prm["tp"])
+        du = (U[0][0] - st.u_nom[0][0], U[0][1] - st.u_nom[0][1])
+        rows.append(("swing_reach", reach * reach - _dot(du, du), 0.0, inf))
     rows.append(("max_stance[1]", T[0] - prm["tp"], -inf, stance))
     legs, g0 = (rob.leg_length_min_m**2, rob.leg_length_max_m**2), rob.gravity_mps2
     z_prev, u_prev, face_prev = st.foot0[2], st.foot0, st.face0
