@@ -87,7 +87,8 @@ def viability_limits(config, kind: str, seed: int, direction: str, phase: float)
 
 def same_campaign_rows(out: str, config) -> list[dict]:
     """The rows of the campaign in ``out``, which must push the same plan (terrain seed, steps,
-    push step) with the same pulse duration as ``config``; else :class:`BenchInputError`."""
+    push step) with the same pulse duration as ``config``; else
+    :class:`~psp_opt.errors.InvalidParameterError` naming the first trial that does not."""
     rows, _ = read_trials(out)
     p = config.push
     for r in rows:

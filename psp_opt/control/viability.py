@@ -22,8 +22,9 @@ N steps alternating legs, the first with the swing leg; decisions: touchdown tim
 ``T_1 >= max(t_p + reaction_time_s, liftoff(k-1) + min_swing_time_s)`` (the swing foot's planned
 lift-off; step 0: its single support's start); with a finite ``swing_speed_max_mps`` the first
 foothold within that speed times ``T_1 - d/2 - t_p`` of the planned one, which the swing foot is
-heading to when the push comes (a swing foot of finite speed, as the whole-body loop's; the
-closed loop's horizons bound it the same way); ``T_{j+1} - T_j >= min_swing_time_s``, stances
+heading to when the push comes (a swing foot of finite speed; the closed loop's horizons bound
+it from the foothold each re-solve finds the swing heading to, so successive re-solves add
+up); ``T_{j+1} - T_j >= min_swing_time_s``, stances
 ``<= max_stance_s``; step width ``side_j n_j . (u_j - u_{j-1})`` in ``[step_width_min,
 step_width_max]`` (``n_j``: the landing step's heading; feet never cross), ``|u_j - u_{j-1}| <=
 step_length_max``; landing and trailing leg lengths at each touchdown in the leg range, with
