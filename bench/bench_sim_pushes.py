@@ -168,13 +168,13 @@ def main(argv: list[str] | None = None) -> int:
             + (push["delta_v_grid_mps"],)
         )  # one run of the new grid
     config = config_from_dict(data)
-    run = run_campaign(config, args.out, workers=args.workers)
-    rows, _ = read_trials(args.out)
-    try:
-        for other in args.also:
-            rows += same_campaign_rows(other, config)
+    try:  # before the campaign, which may take an hour
+        also = [r for other in args.also for r in same_campaign_rows(other, config)]
     except PspError as e:
         ap.error(str(e))
+    run = run_campaign(config, args.out, workers=args.workers)
+    rows, _ = read_trials(args.out)
+    rows += also
     p = config.push
     print(
         f"\n{p.duration_s} s pulses at step {p.step} of {config.steps}-step plans (terrain seed "

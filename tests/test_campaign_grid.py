@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from bench.bench_sim_pushes import cell_summary, same_campaign_rows, table
+from bench.bench_sim_pushes import main as bench_main
 from psp_opt.campaign.config import config_from_dict
 from psp_opt.campaign.report import fragility_curves, logistic_p50, summary_markdown
 from psp_opt.campaign.results import ResultStore, read_trials
@@ -141,3 +142,18 @@ def test_also_refuses_a_campaign_of_another_plan_naming_the_trial(tmp_path):
         InvalidParameterError, match=r"trial 0 .*\(2, 7, 2, 0\.1\).*\(1, 7, 2, 0\.1\)"
     ):
         same_campaign_rows(str(tmp_path / "other"), config)
+
+
+def test_a_bad_also_stops_the_bench_before_its_campaign_runs(tmp_path, capsys):
+    other = {**GRID, "terrain": {"kinds": ["convex"], "seed": 2}}
+    _store(tmp_path / "other", other, WALKED)
+    argv = ["--out", str(tmp_path / "new"), "--phases", "0.5", "--also", str(tmp_path / "other")]
+    with pytest.raises(SystemExit) as info:
+        bench_main(argv)
+    assert info.value.code == 2
+    err = capsys.readouterr().err
+    assert "--also" in err and "trial 0" in err and "Traceback" not in err
+    assert not (tmp_path / "new").exists()  # no campaign was started
+    with pytest.raises(SystemExit) as info:
+        bench_main(["--out", str(tmp_path / "new"), "--also", str(tmp_path / "missing")])
+    assert info.value.code == 2 and "missing" in capsys.readouterr().err
