@@ -1,5 +1,6 @@
 """Swing-foot paths (no Drake): the redirected rest of a swing is continuous with the swing it
-replaces, clears the terrain on its way and lands on its target at its time."""
+replaces, clears the terrain on its way and lands on its target at its time; a lagging re-placed
+foot is held above a riser short of its target."""
 
 from dataclasses import replace
 
@@ -9,8 +10,11 @@ import pytest
 from psp_opt.errors import InvalidParameterError
 from psp_opt.sim.swing import (
     REDIRECT_MIN_S,
+    RISER_CLEARANCE_M,
+    RISER_REACH_M,
     RedirectedSwing,
     SwingTrajectory,
+    above_riser,
     clear_of_terrain,
     collides,
     earliest_apex,
@@ -164,3 +168,33 @@ def test_a_foot_sunk_a_few_mm_into_the_ground_at_lift_off_is_no_collision():
     assert not collides(cleared, terrain, RADIUS_M, n_samples=400)
     back = start - [0.3, 0, 0]  # a step back on block 2, from the sunk foot
     assert not collides(SwingTrajectory(start, back, 2.5, 2.9, start[2] + 0.06), terrain, RADIUS_M)
+
+
+def test_a_lagging_swing_foot_is_held_above_the_riser_until_it_is_over_its_target():
+    """Convex seed 1: block 2's top (0.49 m) ends at x = 1.0 under block 3's (0.62 m). A foot
+    5 cm short of a target 3 cm inside block 3, on a path already descending to it, is held
+    above the riser's top; within RISER_REACH_M of the target, or on a path above that height,
+    or heading down to a lower block, the path is left as it is."""
+    terrain = make_terrain("convex", 7, 1)
+    top = float(terrain.height_profile(np.array([1.03]), np.array([0.436]))[0])
+    assert float(terrain.height_profile(np.array([0.98]), np.array([0.39]))[0]) < top - 0.1
+    target = np.array([1.03, 0.436, top + RADIUS_M])
+    p_des, v_des, a_des = np.array([1.03, 0.436, top]), np.array([0.0, 0.0, -0.3]), np.ones(3)
+    foot = np.array([0.98, 0.39, top - 0.02])
+    p, v, a = above_riser(terrain, target, foot, p_des, v_des, a_des, RADIUS_M)
+    assert p[2] == pytest.approx(top + RADIUS_M + RISER_CLEARANCE_M)
+    assert v[2] == 0.0 and a[2] == 0.0
+    np.testing.assert_array_equal(p[:2], p_des[:2])  # the horizontal path is unchanged
+    np.testing.assert_array_equal(a[:2], a_des[:2])
+    assert p_des[2] == top  # the caller's arrays are not modified
+    # over the target (within the reach), the path goes down as it was
+    near = target - np.array([0.5 * RISER_REACH_M, 0.0, 0.0])
+    assert above_riser(terrain, target, near, p_des, v_des, a_des, RADIUS_M)[0] is p_des
+    # a path already above the riser's top
+    high = p_des + np.array([0.0, 0.0, 0.1])
+    assert above_riser(terrain, target, foot, high, v_des, a_des, RADIUS_M)[0] is high
+    # down from block 3 to block 4 (0.33 m): no riser between
+    down = np.array([1.6, -0.1, 0.3316 + RADIUS_M])
+    from_top = np.array([1.1, 0.1, top + RADIUS_M])
+    low = np.array([1.6, -0.1, 0.3])
+    assert above_riser(terrain, down, from_top, low, v_des, a_des, RADIUS_M)[0] is low

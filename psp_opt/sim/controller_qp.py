@@ -18,14 +18,7 @@ from pydrake.solvers import MathematicalProgram
 
 from psp_opt.sim.biped_model import FOOT_RADIUS_M
 from psp_opt.sim.controller_memory import ControllerMemory
-
-RISER_REACH_M = 0.02
-"""A redirected swing foot this close to its target (horizontally, m) follows its path down."""
-RISER_MIN_M = 0.005
-"""Terrain this much higher (m) between a swing foot and its target than under it is a riser."""
-RISER_CLEARANCE_M = 0.01
-"""A lagging swing foot is held this far (m) above the riser's top (foot-centre height: plus
-the foot radius)."""
+from psp_opt.sim.swing import above_riser
 
 
 class WholeBodyQP:
@@ -171,33 +164,12 @@ class WholeBodyQP:
             p_foot = plant.EvalBodyPoseInWorld(ctx, body).translation()
             Jf, bf = self._point_jacobian(body, p_foot)
             pd, vd, ad = m.swing.evaluate(t)
-            if m.replaced:
-                pd, vd, ad = self._above_riser(m.swing.target_W, p_foot, pd, vd, ad)
+            if m.replaced and self._terrain is not None:
+                pd, vd, ad = above_riser(
+                    self._terrain, m.swing.target_W, p_foot, pd, vd, ad, FOOT_RADIUS_M
+                )
             a_des = ad + g.swing_kp * (pd - p_foot) + g.swing_kd * (vd - Jf @ v)
             self._task(prog, X, Jf, a_des - bf, g.w_swing)
-
-    def _above_riser(self, target_W, p_foot, pd, vd, ad):
-        """A re-placed swing's desired (position, velocity, acceleration) (3,) each, with its
-        height held above a riser between the measured foot ``p_foot`` (3,) and its target
-        ``target_W`` (3,) until the foot is within ``RISER_REACH_M`` of it horizontally (the
-        path descends on time; a foot lagging it would hit the riser's face short of the
-        target)."""
-        if self._terrain is None:
-            return pd, vd, ad
-        gap = np.asarray(target_W, float)[:2] - p_foot[:2]
-        if float(np.linalg.norm(gap)) < RISER_REACH_M:
-            return pd, vd, ad
-        xy = p_foot[:2] + np.linspace(0.0, 1.0, 9)[:, None] * gap
-        heights = self._terrain.height_profile(xy[:, 0], xy[:, 1])
-        if not np.any(np.isfinite(heights)) or not np.isfinite(heights[0]):
-            return pd, vd, ad
-        top = float(np.nanmax(heights))
-        floor = top + FOOT_RADIUS_M + RISER_CLEARANCE_M
-        if top < heights[0] + RISER_MIN_M or pd[2] >= floor:
-            return pd, vd, ad
-        pd, vd, ad = pd.copy(), vd.copy(), ad.copy()
-        pd[2], vd[2], ad[2] = floor, max(float(vd[2]), 0.0), 0.0
-        return pd, vd, ad
 
     def _solve_qp(self, t, mem: ControllerMemory):
         g = self._gains

@@ -441,3 +441,34 @@ def follow_horizon(
             return swing
     t1 = max(float(touchdown_s), soon)
     return redirected(swing, t_s, target, t1, terrain, clearance_m, foot_radius_m)
+
+
+RISER_REACH_M = 0.02
+"""A re-placed swing foot this close to its target (horizontally, m) follows its path down."""
+RISER_MIN_M = 0.005
+"""Terrain this much higher (m) between a swing foot and its target than under it is a riser."""
+RISER_CLEARANCE_M = 0.01
+"""A lagging swing foot's centre is held this far (m) above the riser's top plus its radius."""
+
+
+def above_riser(terrain, target_W, foot_W, p_des, v_des, a_des, foot_radius_m: float):
+    """The desired foot-centre (position, velocity, acceleration) (3,) each of a swing, with
+    its height held above a riser between the measured foot centre ``foot_W`` (3,) and the
+    swing's target ``target_W`` (3,) until the foot is within ``RISER_REACH_M`` of it
+    horizontally (a path descends on time; a foot lagging it would hit the riser's face short
+    of the target). Unchanged when the foot is that close, the terrain between is no higher
+    than under the foot (``RISER_MIN_M``), or the path is above the riser anyway."""
+    gap = np.asarray(target_W, float)[:2] - np.asarray(foot_W, float)[:2]
+    if float(np.linalg.norm(gap)) < RISER_REACH_M:
+        return p_des, v_des, a_des
+    xy = np.asarray(foot_W, float)[:2] + np.linspace(0.0, 1.0, 9)[:, None] * gap
+    heights = terrain.height_profile(xy[:, 0], xy[:, 1])
+    if not np.isfinite(heights[0]):
+        return p_des, v_des, a_des
+    top = float(np.nanmax(heights))
+    floor = top + foot_radius_m + RISER_CLEARANCE_M
+    if top < heights[0] + RISER_MIN_M or p_des[2] >= floor:
+        return p_des, v_des, a_des
+    p, v, a = (np.array(x, float) for x in (p_des, v_des, a_des))
+    p[2], v[2], a[2] = floor, max(float(v[2]), 0.0), 0.0
+    return p, v, a
