@@ -150,13 +150,18 @@ def swing_apex_z(
     p0, p1 = np.asarray(start_W, float), np.asarray(target_W, float)
     z = max(p0[2], p1[2])
     if terrain is not None:
-        s = np.linspace(0.0, 1.0, n_samples)
-        xs = p0[0] + s * (p1[0] - p0[0])
-        ys = p0[1] + s * (p1[1] - p0[1])
-        heights = terrain.height_profile(xs, ys)
+        heights = _heights_along(terrain, p0, p1, n_samples)
         if np.any(np.isfinite(heights)):
             z = max(z, float(np.nanmax(heights)) + foot_radius_m)
     return z + clearance_m
+
+
+def _heights_along(terrain, start_W, end_W, n_samples: int) -> np.ndarray:
+    """Terrain heights (m, NaN off every block) at ``n_samples`` points evenly spaced on the
+    horizontal line from ``start_W`` to ``end_W`` (both ends included), (n_samples,)."""
+    p0, p1 = np.asarray(start_W, float)[:2], np.asarray(end_W, float)[:2]
+    xy = p0 + np.linspace(0.0, 1.0, n_samples)[:, None] * (p1 - p0)
+    return terrain.height_profile(xy[:, 0], xy[:, 1])
 
 
 def earliest_apex(
@@ -461,8 +466,7 @@ def above_riser(terrain, target_W, foot_W, p_des, v_des, a_des, foot_radius_m: f
     gap = np.asarray(target_W, float)[:2] - np.asarray(foot_W, float)[:2]
     if float(np.linalg.norm(gap)) < RISER_REACH_M:
         return p_des, v_des, a_des
-    xy = np.asarray(foot_W, float)[:2] + np.linspace(0.0, 1.0, 9)[:, None] * gap
-    heights = terrain.height_profile(xy[:, 0], xy[:, 1])
+    heights = _heights_along(terrain, foot_W, target_W, 9)
     if not np.isfinite(heights[0]):
         return p_des, v_des, a_des
     top = float(np.nanmax(heights))
