@@ -101,3 +101,41 @@ def test_plan_feedforward_brings_contact_forces_and_wheel_torques_closer_to_the_
     # The wheel term alone (a larger weight than the default) pulls the motor torques to the
     # plan's flywheel torque: 6.5 vs 8.7 N m RMS.
     assert wheel_w < 0.96 * wheel_0
+
+
+def test_only_the_trailing_foot_lifts_off_whatever_the_clocks_say():
+    """Both feet in stance, the foot that just landed (the later step) past its liftoff time
+    and the trailing one not yet (a recovery horizon's plan clock was stale once, and the
+    foot of step 4 lifted again at once and flew to step 6): the leading foot stays down and
+    the trailing one lifts when its own time comes."""
+    from pydrake.all import MultibodyPlant, Parser
+
+    from psp_opt.sim.biped_model import biped_urdf
+    from psp_opt.sim.controller import WholeBodyController
+    from psp_opt.sim.controller_memory import ControllerMemory, FootMode
+
+    ref = dcm_walk_reference(n_steps=4, step_length_m=0.25)
+    plant = MultibodyPlant(1e-3)
+    Parser(plant).AddModelsFromString(biped_urdf(ref.robot), "urdf")
+    plant.Finalize()
+    ctrl = WholeBodyController(plant, ref)
+
+    def stance(foot, step):
+        idx = next(i for i, iv in enumerate(ref.intervals_of(foot)) if iv.step == step)
+        iv = ref.intervals_of(foot)[idx]
+        return FootMode(foot, True, idx, np.asarray(iv.foothold_W), np.asarray(iv.normal_W))
+
+    feet = {m.foot: m for m in (stance("left", 2), stance("right", 1))}
+    lead, trail = "left", "right"
+    t = 2.2
+    liftoff = {lead: t - 0.5, trail: t + 0.05}  # the leading foot's clock is stale
+    ctrl._liftoff_time = lambda m: liftoff[m.foot]
+    mem = ControllerMemory((feet["left"], feet["right"]))
+    zero = {s: np.zeros(3) for s in ("left", "right")}
+    pos = {s: feet[s].contact_W for s in ("left", "right")}
+    after = {m.foot: m for m in ctrl._update_modes(t, mem, zero, pos).feet}
+    assert after[lead].in_stance and after[trail].in_stance
+    after = {m.foot: m for m in ctrl._update_modes(t + 0.06, mem, zero, pos).feet}
+    assert after[lead].in_stance and not after[trail].in_stance
+    assert ref.intervals_of(trail)[after[trail].interval_index].step == 3
+    assert after[trail].since_s == pytest.approx(t + 0.06)

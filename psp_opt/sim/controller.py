@@ -17,7 +17,8 @@ stance contact ``i``):
 Contact modes are switched by detected touchdown: a swing foot becomes a stance foot when its
 normal contact force exceeds ``touchdown_force_n``, or when it touches with its centre within
 ``touchdown_height_m`` of the target (past half of its swing), and a stance foot
-lifts off at its planned liftoff time only if the other foot is then in stance. Per-foot modes
+lifts off at its planned liftoff time only if the other foot is then in stance and landed
+before it (the feet alternate). Per-foot modes
 and the touchdown log live in the system's abstract state (:class:`ControllerMemory`).
 
 The controller is split by concept: its gains (:mod:`psp_opt.sim.controller_gains`), records

@@ -3,9 +3,10 @@
 
 Touchdown is detected from the contact force (or contact near the target past half of the
 swing), a stance foot lifts off at its planned (or recovery horizon's) liftoff time only if
-the other foot is then in stance, and a swing foot's target follows the second stage in force
-(:attr:`~psp_opt.sim.controller_gains.ControllerGains.replacement`) until
-``retarget_until`` of its swing.
+the other foot is then in stance and landed before it (the feet alternate), and a swing
+foot's target follows the second stage in force
+(:attr:`~psp_opt.sim.controller_gains.ControllerGains.replacement`) until ``retarget_until``
+of its swing.
 """
 
 from __future__ import annotations
@@ -79,6 +80,10 @@ class FootModes:
     def _shift_s(self) -> float:
         """The plan's clock minus the simulation's (s): nonzero after a recovery horizon."""
         return self._robust.time_shift_s if self._robust is not None else 0.0
+
+    def _stance_step(self, m: FootMode) -> int:
+        """Plan step of stance foot ``m``'s interval."""
+        return self._ref.intervals_of(m.foot)[m.interval_index].step
 
     def _liftoff_time(self, m: FootMode) -> float:
         """Simulation time (s) stance foot ``m`` lifts off: a recovery horizon's, else the
@@ -156,10 +161,15 @@ class FootModes:
                 mem = replace(mem, offset_W=np.array([off[0], off[1], 0.0]))
                 if self._robust is not None and com is not None:
                     self._robust.touchdown(t, iv.step, actual, com[0], com[1], iv.touchdown_time_s)
-        # Then liftoffs.
+        # Then liftoffs: only the trailing foot (the one of the earlier plan step; -1, an
+        # initial or final support, orders nothing) lifts, whatever the clocks say, so the
+        # feet alternate (a horizon's stale plan clock once lifted the foot that had just
+        # landed).
         for foot, m in feet.items():
             other = feet["right" if foot == "left" else "left"]
             if not m.in_stance or not other.in_stance:
+                continue
+            if 0 <= self._stance_step(other) < self._stance_step(m):
                 continue
             if t >= self._liftoff_time(m):
                 nxt = m.interval_index + 1
