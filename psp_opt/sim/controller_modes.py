@@ -254,7 +254,7 @@ class FootModes:
             return
         stance = [m for m in mem.feet if m.in_stance]
         swing = [m for m in mem.feet if not m.in_stance]
-        steps = [self._ref.intervals_of(m.foot)[m.interval_index].step for m in stance]
+        steps = [self._stance_step(m) for m in stance]
         lift = swing[0].since_s if swing else -math.inf
         out = self._robust.tick(t, steps, p_com, v_com, lift)
         if self._gains.robust_dp:
